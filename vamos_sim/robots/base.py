@@ -1,0 +1,60 @@
+"""The contract between a robot, its low-level controller and the rollout engine.
+
+The engine (``vamos_sim.sim``) knows nothing about a particular robot: it asks the registry for a
+``RobotSpec``, builds the scene from ``spec.mjcf_path``, and between physics sub-steps calls the
+robot's ``BatchController`` on the whole batch at once.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Protocol
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+
+class BatchController(Protocol):
+    """A low-level controller evaluated on N environments at once.
+
+    The engine holds the control constant for ``control_dt`` seconds of physics (an integer number
+    of ``model.opt.timestep`` sub-steps) between calls.
+    """
+
+    control_dt: float
+    """Seconds between controller evaluations (a multiple of the model timestep)."""
+
+    def reset(self, qpos: NDArray[np.float64], commands: NDArray[np.float64]) -> None:
+        """Start N episodes.
+
+        qpos: (N, nq) initial generalised positions. commands: (N, 2) planar velocity command in
+        the world (terrain) frame, m/s: the direction and speed the robot is asked to travel.
+        """
+        ...
+
+    def __call__(
+        self, qpos: NDArray[np.float64], qvel: NDArray[np.float64], time_s: float
+    ) -> NDArray[np.float64]:
+        """(N, nq), (N, nv), seconds since reset -> (N, nu) actuator controls."""
+        ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class RobotSpec:
+    """Everything the engine needs to simulate one robot."""
+
+    name: str
+    """Registry name: ``"spot"`` or ``"hound"``."""
+    mjcf_path: Path
+    """The robot's MJCF (no terrain, no floor); its root body carries a free joint."""
+    base_body: str
+    """Name of the free-floating root body whose motion the labels read."""
+    command_speed: float
+    """Speed of the data-collection velocity command, m/s."""
+    rest_height: float
+    """Height of the root body's origin above the ground when the robot rests on flat ground, m."""
+    make_controller: Callable[[mujoco.MjModel], BatchController]
+    """Builds the default controller for a compiled scene containing this robot."""

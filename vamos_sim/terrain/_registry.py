@@ -1,0 +1,87 @@
+"""One registry of terrain kinds: ``name -> (generator, config type, difficulty map)``."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, Generic, TypeVar
+
+import numpy as np
+
+from vamos_sim.terrain._terrain import Terrain
+
+C = TypeVar("C")
+
+
+@dataclass(frozen=True)
+class TerrainKind(Generic[C]):
+    """A registered terrain generator.
+
+    ``generate(cfg, rng) -> Terrain`` is pure: it reads ``cfg`` (never mutates it) and draws every
+    random number from ``rng``. ``at_difficulty(cfg, d) -> cfg`` maps a difficulty in [0, 1] into
+    the kind's parameter ranges (0 = easiest, 1 = the paper's hardest) for curricula.
+    """
+
+    name: str
+    generate: Callable[[C, np.random.Generator], Terrain]
+    config_type: type[C]
+    at_difficulty: Callable[[C, float], C]
+
+
+_KINDS: dict[str, TerrainKind[Any]] = {}
+
+
+def register(kind: TerrainKind[Any]) -> TerrainKind[Any]:
+    """Add a kind to the registry (names are unique)."""
+    if kind.name in _KINDS:
+        raise ValueError(f"terrain kind {kind.name!r} is already registered")
+    _KINDS[kind.name] = kind
+    return kind
+
+
+def kinds() -> tuple[str, ...]:
+    """The registered kind names, in registration order."""
+    return tuple(_KINDS)
+
+
+def get_kind(name: str) -> TerrainKind[Any]:
+    """Look up a kind by name; an unknown name is an error that lists the known kinds."""
+    try:
+        return _KINDS[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown terrain kind {name!r}; known kinds: {', '.join(_KINDS) or '(none)'}"
+        ) from None
+
+
+def make_config(name: str, *, difficulty: float | None = None, **overrides: Any) -> Any:
+    """The config for ``name``: defaults, then the difficulty map, then explicit overrides."""
+    kind = get_kind(name)
+    cfg = kind.config_type()
+    if difficulty is not None:
+        d = float(difficulty)
+        if not 0.0 <= d <= 1.0:
+            raise ValueError(f"difficulty must be in [0, 1], got {difficulty!r}")
+        cfg = kind.at_difficulty(cfg, d)
+    if overrides:
+        names = {f.name for f in dataclasses.fields(cfg)}
+        unknown = sorted(set(overrides) - names)
+        if unknown:
+            raise ValueError(
+                f"unknown parameter(s) {unknown} for terrain kind {name!r}; "
+                f"valid parameters: {sorted(names)}"
+            )
+        cfg = dataclasses.replace(cfg, **overrides)
+    return cfg
+
+
+def generate(kind: str, *, seed: int, difficulty: float | None = None, **overrides: Any) -> Terrain:
+    """Generate one terrain of ``kind`` from ``seed``.
+
+    Same ``(kind, seed, difficulty, overrides)``, bit-identical heights. ``difficulty`` in [0, 1]
+    maps into the kind's ranges; explicit ``overrides`` (config field names) win over it.
+    """
+    cfg = make_config(kind, difficulty=difficulty, **overrides)
+    terrain = get_kind(kind).generate(cfg, np.random.default_rng(seed))
+    return dataclasses.replace(terrain, seed=seed)
