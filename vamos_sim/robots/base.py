@@ -58,3 +58,9 @@ class RobotSpec:
     """Height of the root body's origin above the ground when the robot rests on flat ground, m."""
     make_controller: Callable[[mujoco.MjModel], BatchController]
     """Builds the default controller for a compiled scene containing this robot."""
+    default_joint_pos: tuple[float, ...]
+    """Positions of the robot's joints after its free joint (``qpos[7:]`` of the robot alone, in
+    model order) in the nominal resting pose: rad for hinges, metres for slides."""
+    contact_points: tuple[tuple[float, float, float], ...]
+    """The lowest points of the feet / wheels in the base frame when resting on flat ground,
+    metres (z = -rest_height): what ``vamos_sim.sim.initial_qpos`` sets onto the terrain."""

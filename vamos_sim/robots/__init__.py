@@ -1,0 +1,45 @@
+"""Robots: MJCF models, specs and their own low-level controllers.
+
+Public API::
+
+    get_robot(name) -> RobotSpec, robots()      the registry ("spot", "hound")
+    RobotSpec, BatchController                   the engine contract (base.py)
+    LocomotionPolicy, LocomotionState            Spot: velocity command -> joint targets
+    DefaultPosePD, SpotController                Spot: stand-still policy, world-command wrapper
+    PurePursuitController, PurePursuitConfig     Hound: pure pursuit on a kinematic bicycle
+"""
+
+from vamos_sim.robots._registry import ASSETS, get_robot, robots
+from vamos_sim.robots.base import BatchController, RobotSpec
+from vamos_sim.robots.hound import (
+    HOUND_DRIVE,
+    HOUND_STEER,
+    PurePursuitConfig,
+    PurePursuitController,
+)
+from vamos_sim.robots.spot import (
+    SPOT_JOINTS,
+    SPOT_STAND_POSE,
+    DefaultPosePD,
+    LocomotionPolicy,
+    LocomotionState,
+    SpotController,
+)
+
+__all__ = [
+    "ASSETS",
+    "HOUND_DRIVE",
+    "HOUND_STEER",
+    "SPOT_JOINTS",
+    "SPOT_STAND_POSE",
+    "BatchController",
+    "DefaultPosePD",
+    "LocomotionPolicy",
+    "LocomotionState",
+    "PurePursuitConfig",
+    "PurePursuitController",
+    "RobotSpec",
+    "SpotController",
+    "get_robot",
+    "robots",
+]

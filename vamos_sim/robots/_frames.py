@@ -1,0 +1,37 @@
+"""Batched rigid-body frame helpers (numpy, quaternions in MuJoCo's (w, x, y, z) order)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def yaw_of(quat: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(..., 4) unit quaternions (w, x, y, z) -> (...) yaw about world z, radians in (-pi, pi]."""
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def rotate_inverse(quat: NDArray[np.float64], vec: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Express world-frame vectors in the body frame: R(quat)^T v.
+
+    quat: (N, 4) (w, x, y, z); vec: (N, 3) world frame. Returns (N, 3) body frame.
+    """
+    w = quat[:, :1]
+    u = -quat[:, 1:]  # the conjugate rotates world -> body
+    t = 2.0 * np.cross(u, vec)
+    return vec + w * t + np.cross(u, t)
+
+
+def wrap_angle(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Angles (radians) wrapped into [-pi, pi)."""
+    return (a + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def quat_from_matrix(rot: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(3, 3) rotation matrix -> (4,) unit quaternion (w, x, y, z) with w >= 0."""
+    import mujoco  # local: keeps this module importable without touching MuJoCo state
+
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot, dtype=np.float64).ravel())
+    return q if q[0] >= 0 else -q

@@ -1,0 +1,193 @@
+"""Scenes: a terrain heightfield plus one robot, through ``mujoco.MjSpec``; robot placement.
+
+``build_scene(terrain, robot)`` loads the robot's MJCF as the root spec (so its options, timestep
+and integrator, and its element names are kept unchanged: ``"base"``, ``"fl_hx"``, ...) and adds
+the terrain to it with ``vamos_sim.terrain.add_hfield``. World frame = terrain frame.
+``SceneBuilder`` keeps one spec per robot and only swaps the heightfield between terrains, which
+is the cheap path when many terrains are built for the same robot.
+
+Placement: ``initial_qpos`` fits a plane to the terrain under the robot's feet / wheels (its
+``RobotSpec.contact_points``), tilts the base to that plane at the requested yaw, sets the base so
+that the contact points sit on the plane, and then lifts it by the largest remaining penetration
+(terrain that is not a plane, e.g. a step under one foot), so nothing starts inside the ground.
+"""
+
+from __future__ import annotations
+
+import functools
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vamos_sim.robots import RobotSpec, get_robot, robots
+from vamos_sim.robots._frames import quat_from_matrix
+from vamos_sim.robots._model import free_joint_addresses
+from vamos_sim.terrain import Terrain, add_hfield, hfield_layout
+
+#: Clearance left between the lowest contact point and the terrain at placement, metres.
+PLACEMENT_CLEARANCE = 0.002
+
+
+def _spec_of(robot: str | RobotSpec) -> RobotSpec:
+    return get_robot(robot) if isinstance(robot, str) else robot
+
+
+@functools.lru_cache(maxsize=8)
+def _robot_xml(path: Path) -> str:
+    return path.read_text()
+
+
+def _scene_spec(terrain: Terrain, spec: RobotSpec) -> mujoco.MjSpec:
+    mj = mujoco.MjSpec.from_string(_robot_xml(spec.mjcf_path))
+    mj.modelname = f"{spec.name}_on_{terrain.kind}"
+    light = mj.worldbody.add_light()
+    light.pos = [0.5 * terrain.size[0], 0.5 * terrain.size[1], 10.0]
+    light.dir = [0.0, 0.0, -1.0]
+    add_hfield(mj, terrain)
+    return mj
+
+
+def build_scene(terrain: Terrain, robot: str | RobotSpec) -> mujoco.MjModel:
+    """Compile ``terrain`` (hfield geom ``"terrain"``) with ``robot`` (a registry name or spec).
+
+    The robot's MJCF is the root of the scene: its timestep and integrator apply, and every
+    robot element keeps its MJCF name. Returns the compiled model.
+    """
+    return _scene_spec(terrain, _spec_of(robot)).compile()
+
+
+class SceneBuilder:
+    """Builds scenes of one robot on many terrains, reusing one ``MjSpec``.
+
+    When the new terrain has the grid shape of the previous one, only the hfield data, size and
+    geom position are replaced before recompiling (measured: about half the cost of a fresh
+    build); otherwise the spec is rebuilt.
+    """
+
+    def __init__(self, robot: str | RobotSpec) -> None:
+        self.robot = _spec_of(robot)
+        self._spec: mujoco.MjSpec | None = None
+        self._shape: tuple[int, int] | None = None
+
+    def build(self, terrain: Terrain) -> mujoco.MjModel:
+        """The compiled scene of ``self.robot`` on ``terrain``."""
+        if self._spec is None or self._shape != terrain.shape:
+            self._spec = _scene_spec(terrain, self.robot)
+            self._shape = terrain.shape
+            return self._spec.compile()
+        size, data, z0 = hfield_layout(terrain)
+        hf = self._spec.hfield("terrain")
+        hf.size = size
+        hf.userdata = data.tolist()
+        geom = self._spec.geom("terrain")
+        rows, cols = terrain.shape
+        geom.pos = [0.5 * cols * terrain.cell_size, 0.5 * rows * terrain.cell_size, z0]
+        self._spec.modelname = f"{self.robot.name}_on_{terrain.kind}"
+        return self._spec.compile()
+
+
+def robot_in(model: mujoco.MjModel) -> RobotSpec:
+    """The registered robot a compiled scene holds (by its actuator names)."""
+    names = {model.actuator(i).name for i in range(model.nu)}
+    for name in robots():
+        if _actuator_names(name) <= names:
+            return get_robot(name)
+    raise ValueError(f"no registered robot ({', '.join(robots())}) found in this model")
+
+
+@functools.lru_cache(maxsize=8)
+def _actuator_names(name: str) -> frozenset[str]:
+    m = mujoco.MjModel.from_xml_string(_robot_xml(get_robot(name).mjcf_path))
+    return frozenset(m.actuator(i).name for i in range(m.nu))
+
+
+def _base_pose(
+    terrain: Terrain, spec: RobotSpec, x: float, y: float, yaw: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(position (3,), rotation matrix (3, 3)) of the base resting on ``terrain`` at x, y, yaw."""
+    pts = np.asarray(spec.contact_points, dtype=np.float64)  # (K, 3) base frame
+    c, s = np.cos(yaw), np.sin(yaw)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    xy = (rz[:2, :2] @ pts[:, :2].T).T  # (K, 2) world offsets of the contacts at zero tilt
+    h = terrain.height_at(xy + np.array([x, y]))
+    # Least-squares plane z = h0 + gx dx + gy dy through the terrain under the contacts.
+    a = np.column_stack([np.ones(len(h)), xy])
+    h0, gx, gy = np.linalg.lstsq(a, h, rcond=None)[0]
+    normal = np.array([-gx, -gy, 1.0]) / np.sqrt(1.0 + gx * gx + gy * gy)
+    heading = rz[:, 0] - np.dot(rz[:, 0], normal) * normal
+    heading /= np.linalg.norm(heading)
+    rot = np.column_stack([heading, np.cross(normal, heading), normal])
+    pos = np.array([x, y, h0]) + normal * spec.rest_height
+    # Lift by the worst penetration of any contact point into the actual terrain.
+    world = pos + pts @ rot.T
+    pen = terrain.height_at(world[:, :2]) - world[:, 2]
+    pos[2] += max(0.0, float(pen.max())) + PLACEMENT_CLEARANCE
+    return pos, rot
+
+
+def initial_qpos(
+    model: mujoco.MjModel,
+    terrain: Terrain,
+    robot: str | RobotSpec,
+    x: ArrayLike,
+    y: ArrayLike,
+    yaw: ArrayLike,
+) -> NDArray[np.float64]:
+    """Generalised positions with ``robot`` resting on ``terrain`` at (x, y) facing ``yaw``.
+
+    x, y: metres, terrain frame; yaw: radians about z (0 = +x). Scalars give (nq,); arrays
+    (broadcast to N) give (N, nq). Joints take ``RobotSpec.default_joint_pos``.
+    """
+    spec = _spec_of(robot)
+    xs, ys, yaws = np.broadcast_arrays(
+        np.asarray(x, dtype=np.float64),
+        np.asarray(y, dtype=np.float64),
+        np.asarray(yaw, dtype=np.float64),
+    )
+    flat = np.column_stack([xs.ravel(), ys.ravel(), yaws.ravel()])
+    if not np.all(np.isfinite(flat)):
+        raise ValueError("x, y and yaw must be finite numbers")
+    inside = terrain.contains(flat[:, :2])
+    if not np.all(inside):
+        bad = flat[~inside][0, :2]
+        sx, sy = terrain.size
+        raise ValueError(
+            f"start ({bad[0]:g}, {bad[1]:g}) m is outside the terrain [0, {sx:g}] x [0, {sy:g}] m"
+        )
+    q0, _ = free_joint_addresses(model, spec.base_body)
+    njoint = len(spec.default_joint_pos)
+    out = np.zeros((len(flat), model.nq))
+    out[:] = model.qpos0
+    for i, (xi, yi, yawi) in enumerate(flat):
+        pos, rot = _base_pose(terrain, spec, xi, yi, yawi)
+        out[i, q0 : q0 + 3] = pos
+        out[i, q0 + 3 : q0 + 7] = quat_from_matrix(rot)
+    out[:, q0 + 7 : q0 + 7 + njoint] = spec.default_joint_pos
+    return out[0] if xs.ndim == 0 else out.reshape(*xs.shape, model.nq)
+
+
+def place_robot(
+    model: mujoco.MjModel,
+    data_or_qpos: mujoco.MjData | NDArray[np.float64],
+    terrain: Terrain,
+    x: float,
+    y: float,
+    yaw: float,
+    *,
+    robot: str | RobotSpec | None = None,
+) -> None:
+    """Put the robot of ``model`` at rest on ``terrain`` at (x, y, yaw), in place.
+
+    ``data_or_qpos``: an ``MjData`` (qpos set, qvel zeroed, ``mj_forward`` run) or an (nq,) array
+    (overwritten). ``robot`` defaults to the registered robot found in the model.
+    """
+    spec = robot_in(model) if robot is None else _spec_of(robot)
+    q = initial_qpos(model, terrain, spec, x, y, yaw)
+    if isinstance(data_or_qpos, mujoco.MjData):
+        data_or_qpos.qpos[:] = q
+        data_or_qpos.qvel[:] = 0.0
+        mujoco.mj_forward(model, data_or_qpos)
+    else:
+        data_or_qpos[:] = q
