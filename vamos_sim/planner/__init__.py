@@ -4,13 +4,31 @@ Public API::
 
     goal_prompt, encode_path, parse_paths, ParseResult   PaliGemma location tokens
     to_bin, from_bin, to_pixels, to_normalised           the binning convention
+    PinholeCamera, CameraMount, CameraRig, RobotPose     camera model and frames
+    pose_on_terrain, project, unproject_to_ground        world <-> pixels <-> heightfield
+    Affordance, rerank, RerankResult, densify            affordance re-ranking of candidates
+    vamos_sim.planner.metrics                            offline path metrics (mean/max L2,
+                                                         last point, Frechet, DTW)
 
 Nothing here imports ``transformers``: the PaliGemma adapter is imported on first use.
 """
 
+from vamos_sim.planner import metrics
+from vamos_sim.planner.camera import (
+    CameraMount,
+    CameraRig,
+    PinholeCamera,
+    RobotPose,
+    pose_on_terrain,
+    project,
+    rpy_matrix,
+    unproject_to_ground,
+)
+from vamos_sim.planner.rerank import Affordance, RerankResult, densify, rerank
 from vamos_sim.planner.tokens import (
     HALF_BIN,
     N_BINS,
+    DropReason,
     ParseResult,
     encode_path,
     from_bin,
@@ -25,13 +43,27 @@ from vamos_sim.planner.tokens import (
 __all__ = [
     "HALF_BIN",
     "N_BINS",
+    "Affordance",
+    "CameraMount",
+    "CameraRig",
+    "DropReason",
     "ParseResult",
+    "PinholeCamera",
+    "RerankResult",
+    "RobotPose",
+    "densify",
     "encode_path",
     "from_bin",
     "goal_prompt",
     "loc_token",
+    "metrics",
     "parse_paths",
+    "pose_on_terrain",
+    "project",
+    "rerank",
+    "rpy_matrix",
     "to_bin",
     "to_normalised",
     "to_pixels",
+    "unproject_to_ground",
 ]

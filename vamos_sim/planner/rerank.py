@@ -1,0 +1,192 @@
+"""Re-ranking planner candidates by affordance (section "Affordance Conditional Modulation").
+
+Each candidate world path is densified (the release samples 20 points a segment), every point is
+scored by the affordance F at the path's heading there, a path's score is its minimum ("a path is
+blocked if even one of its elements is blocked"), and one path is chosen greedily (argmax) or by
+sampling from ``softmax(F / beta)``.
+
+The affordance is anything with a ``score`` method (:class:`Affordance`); the trained MLP arrives
+with the affordance issue. ``elevation_map`` is passed to it unchanged: for now a
+:class:`vamos_sim.terrain.Terrain` in the world frame (the same frame as the candidate points);
+a local, robot-centred map type may replace it, and this module does not look inside it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+RELEASE_POINTS_PER_SEGMENT = 20
+"""Points sampled on each segment of a candidate by the released VAMOS re-ranker."""
+
+
+class Affordance(Protocol):
+    """F(M, x, y, a) -> [0, 1]: how likely the robot's controller is to traverse a point."""
+
+    def score(
+        self, elevation_map: Any, points: NDArray[np.float64], headings: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """elevation_map: the map (see module docstring). points: (N, 2) metres, world frame.
+        headings: (N,) radians, counter-clockwise from world +x. Returns (N,) in [0, 1]
+        (1 = traversable)."""
+        ...
+
+
+@dataclass(frozen=True)
+class RerankResult:
+    """Scores of every candidate and the one chosen. P = number of candidates."""
+
+    chosen: int
+    """Index of the chosen candidate."""
+    scores: NDArray[np.float64]
+    """(P,) path scores: the minimum affordance along each densified path."""
+    bound_index: NDArray[np.int64]
+    """(P,) index, into the densified path, of the point that bounds each score (first argmin)."""
+    bound_points: NDArray[np.float64]
+    """(P, 2) metres, world frame: those bounding points."""
+    probabilities: NDArray[np.float64] | None
+    """(P,) ``softmax(scores / beta)`` in softmax mode; None in greedy mode."""
+    dense_paths: list[NDArray[np.float64]]
+    """Per candidate, (M_i, 2) metres: the densified points that were scored."""
+    point_scores: list[NDArray[np.float64]]
+    """Per candidate, (M_i,) affordance of each densified point."""
+
+
+def densify(
+    path: ArrayLike, points_per_segment: int = RELEASE_POINTS_PER_SEGMENT
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Points along a polyline and the heading of the path at each.
+
+    path: (k, 2) metres. Each of the k - 1 segments contributes ``points_per_segment`` evenly
+    spaced points starting at its first vertex; the last vertex is appended, so
+    M = (k - 1) * points_per_segment + 1. Heading (radians, ``atan2(dy, dx)``) is that of the
+    segment a point lies on (the last vertex takes the last segment's); zero-length segments take
+    the heading of the nearest earlier segment with length, else the next; a path that never moves
+    has heading 0.
+    Returns (points (M, 2), headings (M,)).
+    """
+    p = np.asarray(path, dtype=np.float64)
+    n = int(points_per_segment)
+    k = len(p)
+    if k == 1:
+        return p.copy(), np.zeros(1)
+    seg = np.diff(p, axis=0)  # (k-1, 2)
+    moving = np.hypot(seg[:, 0], seg[:, 1]) > 0
+    heading = np.arctan2(seg[:, 1], seg[:, 0])
+    if not moving.any():
+        heading[:] = 0.0
+    else:
+        idx = np.where(moving, np.arange(k - 1), -1)
+        idx = np.maximum.accumulate(idx)  # forward fill from the last moving segment
+        first = int(np.argmax(moving))
+        idx[idx < 0] = first  # leading still segments take the first moving one
+        heading = heading[idx]
+    s = np.arange(n, dtype=np.float64) / n
+    pts = (p[:-1, None, :] + s[None, :, None] * seg[:, None, :]).reshape(-1, 2)
+    hd = np.repeat(heading, n)
+    return np.vstack([pts, p[-1:]]), np.append(hd, heading[-1])
+
+
+def softmax_probabilities(scores: ArrayLike, beta: float) -> NDArray[np.float64]:
+    """(P,) -> (P,) ``softmax(scores / beta)``, computed stably (max subtracted)."""
+    z = np.asarray(scores, dtype=np.float64) / beta
+    e = np.exp(z - z.max())
+    out: NDArray[np.float64] = e / e.sum()
+    return out
+
+
+def _check_candidates(candidates: Sequence[ArrayLike]) -> list[NDArray[np.float64]]:
+    if len(candidates) == 0:
+        raise ValueError(
+            "candidates is empty: rerank needs at least one (k, 2) world path; check that the "
+            "planner output parsed and projected onto the ground."
+        )
+    out = []
+    for i, c in enumerate(candidates):
+        a = np.asarray(c, dtype=np.float64)
+        if a.ndim != 2 or a.shape[1] not in (2, 3) or a.shape[0] == 0:
+            raise ValueError(
+                f"candidates[{i}] must have shape (k, 2) (or (k, 3), z ignored), got {a.shape}."
+            )
+        if not np.all(np.isfinite(a[:, :2])):
+            raise ValueError(
+                f"candidates[{i}] has non-finite points {a.tolist()}; drop invalid (unprojected "
+                "off-map or above-horizon) points or paths before re-ranking."
+            )
+        out.append(a[:, :2])
+    return out
+
+
+def rerank(
+    candidates: Sequence[ArrayLike],
+    affordance: Affordance,
+    elevation_map: Any,
+    *,
+    mode: Literal["greedy", "softmax"] = "greedy",
+    beta: float = 0.1,
+    rng: np.random.Generator | None = None,
+    points_per_segment: int = RELEASE_POINTS_PER_SEGMENT,
+) -> RerankResult:
+    """Score candidate world paths by affordance and choose one.
+
+    candidates: P paths, each (k_i, 2) metres, world frame (the frame of ``elevation_map``).
+    affordance: any :class:`Affordance`; it is called once, on all densified points together.
+    mode: ``"greedy"`` chooses the argmax (first on ties); ``"softmax"`` samples from
+    ``softmax(scores / beta)`` with ``rng``. beta: softmax temperature (> 0; the paper gives no
+    value, 0.1 here). rng: required in softmax mode (no global random state).
+    points_per_segment: densification (the release: 20).
+    """
+    paths = _check_candidates(candidates)
+    if mode not in ("greedy", "softmax"):
+        raise ValueError(f"mode must be 'greedy' or 'softmax', got {mode!r}.")
+    if int(points_per_segment) != points_per_segment or points_per_segment < 1:
+        raise ValueError(
+            f"points_per_segment must be a positive integer, got {points_per_segment!r}."
+        )
+    if mode == "softmax":
+        if not (math.isfinite(beta) and beta > 0):
+            raise ValueError(f"beta must be a positive temperature, got {beta!r}.")
+        if rng is None:
+            raise ValueError("softmax mode samples: pass rng=np.random.default_rng(seed).")
+
+    dense = [densify(p, points_per_segment) for p in paths]
+    sizes = [len(pts) for pts, _ in dense]
+    all_pts = np.concatenate([pts for pts, _ in dense])
+    all_hd = np.concatenate([hd for _, hd in dense])
+    f = np.asarray(affordance.score(elevation_map, all_pts, all_hd), dtype=np.float64)
+    if f.shape != (len(all_pts),):
+        raise ValueError(
+            f"affordance.score returned shape {f.shape} for {len(all_pts)} points; it must "
+            "return one score per point, shape (N,)."
+        )
+    if not np.all(np.isfinite(f)) or f.min() < 0.0 or f.max() > 1.0:
+        raise ValueError(
+            f"affordance.score must return finite values in [0, 1], got range "
+            f"[{np.nanmin(f)}, {np.nanmax(f)}]."
+        )
+    per_path = np.split(f, np.cumsum(sizes)[:-1])
+    bound_index = np.array([int(np.argmin(s)) for s in per_path], dtype=np.int64)
+    scores = np.array([s[i] for s, i in zip(per_path, bound_index, strict=True)])
+    bound_points = np.stack([d[0][i] for d, i in zip(dense, bound_index, strict=True)])
+
+    probabilities: NDArray[np.float64] | None = None
+    if mode == "greedy":
+        chosen = int(np.argmax(scores))
+    else:
+        assert rng is not None
+        probabilities = softmax_probabilities(scores, beta)
+        chosen = int(rng.choice(len(scores), p=probabilities))
+    return RerankResult(
+        chosen=chosen,
+        scores=scores,
+        bound_index=bound_index,
+        bound_points=bound_points,
+        probabilities=probabilities,
+        dense_paths=[d[0] for d in dense],
+        point_scores=per_path,
+    )
