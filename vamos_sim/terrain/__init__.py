@@ -6,19 +6,11 @@ Public API::
     generate(kind, seed=...)     one terrain from a registered generator
     kinds(), get_kind(name)      the registry
     StairsConfig, RampConfig,    generator configs (frozen; pass overrides to generate())
-    WfcConfig, MoundsConfig,
-    IrregularStairsConfig
+    MoundsConfig, IrregularStairsConfig
     add_hfield, to_mjspec        terrain -> MuJoCo heightfield (MjSpec)
-    to_mesh, export_mesh         terrain -> trimesh.Trimesh / .obj .ply .stl
-    save_preview,                PNG previews (hillshade + contours)
-    save_contact_sheet
-    generate_set, load_set,      terrain sets on disk (sharded, resumable, lazy)
-    regenerate, TerrainSetConfig
 """
 
-from vamos_sim.terrain._mesh import export_mesh, to_mesh
 from vamos_sim.terrain._mujoco import add_hfield, heights_from_model, hfield_layout, to_mjspec
-from vamos_sim.terrain._preview import save_contact_sheet, save_preview
 from vamos_sim.terrain._registry import (
     TerrainKind,
     generate,
@@ -27,8 +19,6 @@ from vamos_sim.terrain._registry import (
     make_config,
     register,
 )
-from vamos_sim.terrain._set_load import TerrainSet, load_set, read_manifest, regenerate
-from vamos_sim.terrain._sets import TerrainSetConfig, generate_set, terrain_seed
 from vamos_sim.terrain._terrain import Terrain
 
 # The generator modules register their kinds on import, so this order is the order of kinds():
@@ -36,7 +26,7 @@ from vamos_sim.terrain._terrain import Terrain
 # isort: off
 from vamos_sim.terrain._stairs_ramp import RampConfig, StairsConfig
 
-from vamos_sim.terrain._wfc import WfcConfig
+# (wfc: import vamos_sim.terrain._wfc here, between ramp and mounds)
 from vamos_sim.terrain._mounds import IrregularStairsConfig, MoundsConfig
 # isort: on
 
@@ -47,25 +37,13 @@ __all__ = [
     "StairsConfig",
     "Terrain",
     "TerrainKind",
-    "TerrainSet",
-    "TerrainSetConfig",
-    "WfcConfig",
     "add_hfield",
-    "export_mesh",
     "generate",
-    "generate_set",
     "get_kind",
     "heights_from_model",
     "hfield_layout",
     "kinds",
-    "load_set",
     "make_config",
-    "read_manifest",
-    "regenerate",
     "register",
-    "save_contact_sheet",
-    "save_preview",
-    "terrain_seed",
-    "to_mesh",
     "to_mjspec",
 ]
