@@ -8,9 +8,14 @@ Public API::
     StairsConfig, RampConfig,    generator configs (frozen; pass overrides to generate())
     MoundsConfig, IrregularStairsConfig
     add_hfield, to_mjspec        terrain -> MuJoCo heightfield (MjSpec)
+    to_mesh, export_mesh         terrain -> trimesh.Trimesh / .obj .ply .stl
+    save_preview,                PNG previews (hillshade + contours)
+    save_contact_sheet
 """
 
+from vamos_sim.terrain._mesh import export_mesh, to_mesh
 from vamos_sim.terrain._mujoco import add_hfield, heights_from_model, hfield_layout, to_mjspec
+from vamos_sim.terrain._preview import save_contact_sheet, save_preview
 from vamos_sim.terrain._registry import (
     TerrainKind,
     generate,
@@ -38,6 +43,7 @@ __all__ = [
     "Terrain",
     "TerrainKind",
     "add_hfield",
+    "export_mesh",
     "generate",
     "get_kind",
     "heights_from_model",
@@ -45,5 +51,8 @@ __all__ = [
     "kinds",
     "make_config",
     "register",
+    "save_contact_sheet",
+    "save_preview",
+    "to_mesh",
     "to_mjspec",
 ]
