@@ -1,0 +1,34 @@
+"""Rollouts -> labels -> data set.
+
+Public API::
+
+    label_rollouts(robot, terrain, starts, headings, *, seed, ...) -> RolloutLabels
+    label_states(model, spec, qpos, commands, *, config, ...)       the robot-agnostic core
+    LabelConfig, Cause, CAUSES, compute_labels, termination_flags   the labels, in one place
+"""
+
+from vamos_sim.data.labels import (
+    CAUSES,
+    Cause,
+    LabelConfig,
+    Labels,
+    compute_labels,
+    make_stop_fn,
+    roll_pitch,
+    termination_flags,
+)
+from vamos_sim.data.rollouts import RolloutLabels, label_rollouts, label_states
+
+__all__ = [
+    "CAUSES",
+    "Cause",
+    "LabelConfig",
+    "Labels",
+    "RolloutLabels",
+    "compute_labels",
+    "label_rollouts",
+    "label_states",
+    "make_stop_fn",
+    "roll_pitch",
+    "termination_flags",
+]

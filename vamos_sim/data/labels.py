@@ -1,0 +1,263 @@
+"""Rollout labels, in one place for every robot and backend (paper, appendix "Dataset Generation").
+
+Pure numpy on base trajectories sampled once per control step (``vamos_sim.sim.Trajectory``).
+Control step ``k`` (``k = 1 .. T``) is the state after ``k`` control intervals, at time
+``t_k = k * control_dt``; row 0 is the initial state, which never terminates.
+
+Terminations, checked at every control step:
+
+- **wall**: ``dot(v_robot, v_cmd) / |v_cmd| < tau`` (tau = 0.3 m/s), only once ``t_k >= 0.5 s``.
+  ``v_robot`` is the planar (x, y) base velocity in the world frame. The paper does not say how
+  the velocity is sampled; we average it over a short trailing window (``wall_window_s``, the base
+  displacement over the window divided by its duration) so that a legged gait's in-stride speed
+  dips do not read as a wall. ``wall_window_s = 0`` uses the instantaneous velocity.
+- **fall**: vertical base velocity ``< -1 m/s``, or ``|roll| > 45 deg`` or ``|pitch| > 45 deg``
+  (Z-Y-X Euler angles of the base orientation in the world frame).
+
+A rollout that reaches the horizon without terminating times out: that is a success. Reward is
+``-1`` on the terminating step and 0 otherwise, so the discounted return is
+``G = -gamma**(k - 1)`` for a termination at step ``k`` and ``0`` for a success; ``gamma`` is per
+control step. A rollout whose physics diverged (``valid`` False) is labelled ``"invalid"``: never
+success, never failure, return NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from enum import StrEnum
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vamos_sim.sim.engine import Trajectory
+
+
+class Cause(StrEnum):
+    """Why a rollout ended."""
+
+    TIMEOUT = "timeout"
+    """Reached the horizon without terminating: the success label."""
+    WALL = "wall"
+    """Progress along the command fell below ``wall_tau`` after the grace period."""
+    FALL = "fall"
+    """Fast downward motion, or roll or pitch beyond ``fall_tilt_deg``."""
+    INVALID = "invalid"
+    """The physics diverged (non-finite state or a MuJoCo instability warning): no label."""
+
+
+#: Every cause, in the order used by integer codes (``CAUSES.index(cause)``).
+CAUSES: tuple[str, ...] = tuple(c.value for c in Cause)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LabelConfig:
+    """Termination thresholds and return discount (defaults: the paper's values where stated)."""
+
+    wall_tau: float = 0.3
+    """Wall threshold tau on the velocity along the command, m/s (paper: 0.3)."""
+    wall_grace_s: float = 0.5
+    """The wall check starts once this many seconds have passed (paper: 0.5 s)."""
+    wall_window_s: float = 0.2
+    """Trailing window over which the planar velocity is averaged for the wall check, seconds
+    (0 = instantaneous). The paper does not state one; 0.2 s smooths gait oscillation."""
+    fall_vz: float = -1.0
+    """Fall when the vertical base velocity is below this, m/s (paper: -1)."""
+    fall_tilt_deg: float = 45.0
+    """Fall when |roll| or |pitch| exceeds this, degrees (paper: 45)."""
+    gamma: float = 0.99
+    """Discount per control step for the return (the paper does not state one)."""
+    horizon_s: float = 3.0
+    """Rollout length, seconds: a rollout alive at the horizon is a success. The paper only says
+    "a short horizon"; 3 s is a few robot lengths at the command speeds."""
+
+    def __post_init__(self) -> None:
+        checks = {
+            "wall_tau": math.isfinite(self.wall_tau),
+            "wall_grace_s": math.isfinite(self.wall_grace_s) and self.wall_grace_s >= 0,
+            "wall_window_s": math.isfinite(self.wall_window_s) and self.wall_window_s >= 0,
+            "fall_vz": math.isfinite(self.fall_vz),
+            "fall_tilt_deg": 0 < self.fall_tilt_deg <= 180,
+            "gamma": 0 < self.gamma <= 1,
+            "horizon_s": math.isfinite(self.horizon_s) and self.horizon_s > 0,
+        }
+        for name, ok in checks.items():
+            if not ok:
+                raise ValueError(
+                    f"LabelConfig.{name}={getattr(self, name)!r} is out of range (finite; "
+                    "grace/window >= 0; 0 < fall_tilt_deg <= 180; 0 < gamma <= 1; horizon_s > 0)."
+                )
+
+    def window_steps(self, control_dt: float) -> int:
+        """The wall-check velocity window in control steps (0 = instantaneous velocity)."""
+        return round(self.wall_window_s / control_dt)
+
+    def horizon_steps(self, control_dt: float) -> int:
+        """The horizon in control steps (at least 1)."""
+        return max(1, round(self.horizon_s / control_dt))
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Labels:
+    """Per-rollout labels. All arrays (N,)."""
+
+    success: NDArray[np.bool_]
+    """True iff the rollout is valid and timed out without terminating."""
+    valid: NDArray[np.bool_]
+    """False where the physics diverged."""
+    cause: NDArray[np.str_]
+    """One of ``CAUSES``: "timeout", "wall", "fall", "invalid"."""
+    terminate_step: NDArray[np.int64]
+    """Control step of the termination (1-based), -1 if none."""
+    returns: NDArray[np.float64]
+    """Discounted return: ``-gamma**(terminate_step - 1)``, 0 on success, NaN if invalid."""
+    duration_s: NDArray[np.float64]
+    """Seconds until termination, the horizon, or the last good state before divergence."""
+    end_step: NDArray[np.int64]
+    """Index of the last trajectory row that belongs to the rollout (termination, horizon, or
+    last valid state)."""
+
+
+def roll_pitch(quat: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(..., 4) unit quaternions (w, x, y, z), body -> world -> (roll, pitch), each (...) radians.
+
+    Z-Y-X (yaw-pitch-roll) Euler angles; pitch is in [-pi/2, pi/2].
+    """
+    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    return roll, pitch
+
+
+def _terminations(
+    *,
+    v_planar: NDArray[np.float64],
+    vz: NDArray[np.float64],
+    quat: NDArray[np.float64],
+    t: NDArray[np.float64],
+    commands: NDArray[np.float64],
+    cfg: LabelConfig,
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """Elementwise wall and fall tests; every argument broadcasts to one leading shape.
+
+    v_planar, commands: (..., 2) m/s world frame; vz, t: (...); quat: (..., 4). NaN -> False.
+    """
+    speed = np.linalg.norm(commands, axis=-1)
+    along = np.einsum("...i,...i->...", v_planar, commands) / speed
+    wall = (t >= cfg.wall_grace_s - 1e-9) & (along < cfg.wall_tau)
+    roll, pitch = roll_pitch(quat)
+    tilt = math.radians(cfg.fall_tilt_deg)
+    fall = (vz < cfg.fall_vz) | (np.abs(roll) > tilt) | (np.abs(pitch) > tilt)
+    return wall, fall
+
+
+def _planar_velocity(traj: Trajectory, steps: NDArray[np.int64], w: int) -> NDArray[np.float64]:
+    """(N, len(steps), 2) planar velocity at each step: windowed mean over ``w`` steps, or raw."""
+    if w == 0:
+        return traj.base_linvel[:, steps, :2]
+    prev = np.maximum(steps - w, 0)
+    span = (steps - prev) * traj.control_dt
+    disp = traj.base_pos[:, steps, :2] - traj.base_pos[:, prev, :2]
+    return disp / span[None, :, None]
+
+
+def termination_flags(
+    traj: Trajectory, commands: NDArray[np.float64], cfg: LabelConfig
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_]]:
+    """(wall, fall), each (N, T+1) bool: which control steps meet each termination condition.
+
+    commands: (N, 2) m/s world frame. Row 0 (the initial state) and rows past ``num_steps`` are
+    False.
+    """
+    n, t1 = traj.base_pos.shape[:2]
+    steps = np.arange(1, t1, dtype=np.int64)
+    v = _planar_velocity(traj, steps, cfg.window_steps(traj.control_dt))
+    wall, fall = _terminations(
+        v_planar=v,
+        vz=traj.base_linvel[:, 1:, 2],
+        quat=traj.base_quat[:, 1:],
+        t=np.asarray(steps[None, :] * traj.control_dt, dtype=np.float64),
+        commands=commands[:, None, :],
+        cfg=cfg,
+    )
+    inside = steps[None, :] <= traj.num_steps[:, None]
+    pad = np.zeros((n, 1), dtype=bool)
+    return np.hstack([pad, wall & inside]), np.hstack([pad, fall & inside])
+
+
+def make_stop_fn(
+    commands: NDArray[np.float64], cfg: LabelConfig
+) -> Callable[[int, NDArray[np.int64], Trajectory], NDArray[np.bool_]]:
+    """The engine's early-stop test for these labels: ``(k, rows, traj) -> (len(rows),) bool``.
+
+    Evaluates the same conditions as ``termination_flags`` at step ``k`` for the given rows only
+    (O(1) per step, so early stopping costs nothing against the physics).
+    """
+
+    def stop(k: int, rows: NDArray[np.int64], traj: Trajectory) -> NDArray[np.bool_]:
+        w = cfg.window_steps(traj.control_dt)
+        if w == 0:
+            v = traj.base_linvel[rows, k, :2]
+        else:
+            prev = max(k - w, 0)
+            span = (k - prev) * traj.control_dt
+            v = (traj.base_pos[rows, k, :2] - traj.base_pos[rows, prev, :2]) / span
+        wall, fall = _terminations(
+            v_planar=v,
+            vz=traj.base_linvel[rows, k, 2],
+            quat=traj.base_quat[rows, k],
+            t=np.full(len(rows), k * traj.control_dt),
+            commands=commands[rows],
+            cfg=cfg,
+        )
+        return np.asarray(wall | fall)
+
+    return stop
+
+
+def compute_labels(traj: Trajectory, commands: NDArray[np.float64], cfg: LabelConfig) -> Labels:
+    """Label every rollout of ``traj``; commands: (N, 2) m/s world frame (nonzero).
+
+    Fall wins over wall when both hold at the terminating step. Raises ``ValueError`` for a valid
+    rollout that ended before the horizon without meeting a termination (it was stopped by a
+    different rule than ``cfg``).
+    """
+    commands = np.asarray(commands, dtype=np.float64)
+    n, t1 = traj.base_pos.shape[:2]
+    horizon = t1 - 1
+    wall, fall = termination_flags(traj, commands, cfg)
+    term = wall | fall
+    has_term = term.any(axis=1)
+    k = np.where(has_term, np.argmax(term, axis=1), -1).astype(np.int64)
+    rows = np.arange(n)
+    fell = has_term & fall[rows, np.maximum(k, 0)]
+    valid = np.asarray(traj.valid, dtype=bool)
+    timed_out = valid & ~has_term & (traj.num_steps == horizon)
+    cut = valid & ~has_term & ~timed_out
+    if cut.any():
+        i = int(np.flatnonzero(cut)[0])
+        raise ValueError(
+            f"rollout {i} stopped at control step {int(traj.num_steps[i])} of {horizon} without "
+            "a termination under this LabelConfig; label with the config the engine stopped on."
+        )
+    cause = np.where(
+        ~valid,
+        Cause.INVALID.value,
+        np.where(fell, Cause.FALL.value, np.where(has_term, Cause.WALL.value, Cause.TIMEOUT.value)),
+    ).astype("<U7")
+    terminated = valid & has_term
+    terminate_step = np.where(terminated, k, -1).astype(np.int64)
+    end_step = np.where(terminated, k, traj.num_steps).astype(np.int64)
+    returns = np.where(valid, np.where(terminated, -(cfg.gamma ** (k - 1.0)), 0.0), np.nan).astype(
+        np.float64
+    )
+    return Labels(
+        success=timed_out,
+        valid=valid,
+        cause=cause,
+        terminate_step=terminate_step,
+        returns=returns,
+        duration_s=np.asarray(end_step * traj.control_dt, dtype=np.float64),
+        end_step=end_step,
+    )

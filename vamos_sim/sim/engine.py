@@ -1,0 +1,303 @@
+"""The batched rollout engine: simulation as a function of state, for any robot and backend.
+
+``simulate(model, initial_state, controller, commands, ...)`` steps N environments in parallel.
+Every ``controller.control_dt`` seconds the robot's ``BatchController`` is evaluated once on the
+whole batch (numpy), and the physics backend advances every still-running environment by
+``control_dt / model.opt.timestep`` sub-steps with that control held constant. The base pose and
+velocity are recorded once per control step; labels are computed from them afterwards
+(``vamos_sim.data.labels``), and an optional ``stop_fn`` lets the engine stop simulating an
+environment as soon as it has terminated, and return when all have.
+
+State vectors are MuJoCo's ``mjSTATE_FULLPHYSICS`` layout, ``(N, nstate)`` with
+``nstate = mj_stateSize(model, mjSTATE_FULLPHYSICS)``: ``[time, qpos, qvel, act, ...]``.
+
+Divergence: an environment is marked invalid (and no longer simulated) when its state becomes
+non-finite or absurdly large, or when MuJoCo raised a warning during its sub-steps (MuJoCo's
+``mjWARN_BADQACC`` / ``BADQPOS`` / ``BADQVEL`` reset the data, and ``mujoco.rollout`` freezes a
+trajectory at its first warning: either way the state's clock stops matching the sub-steps taken,
+which is what the native backend checks, per environment, deterministically).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Protocol
+
+import mujoco
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vamos_sim.robots.base import BatchController
+
+log = logging.getLogger(__name__)
+
+#: Backend names accepted by ``simulate`` and ``make_backend``.
+BACKENDS: tuple[str, ...] = ("native", "mjx")
+
+#: |qpos| or |qvel| entries beyond this mean the simulation blew up (MuJoCo's own limit is 1e10).
+MAX_ABS_STATE = 1e6
+
+
+class PhysicsBackend(Protocol):
+    """Advances a batch of full-physics states with constant controls. Context-managed."""
+
+    name: str
+    """Registry name (one of ``BACKENDS``)."""
+
+    def step(
+        self, states: NDArray[np.float64], ctrl: NDArray[np.float64], nsub: int
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """(n, nstate) states, (n, nu) controls held for ``nsub`` physics steps ->
+        ((n, nstate) new states, (n,) ok). ``ok`` is False where the physics diverged."""
+        ...
+
+    def close(self) -> None:
+        """Release threads and buffers."""
+        ...
+
+    def __enter__(self) -> PhysicsBackend: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Where things sit in a ``mjSTATE_FULLPHYSICS`` vector."""
+
+    nstate: int
+    """Length of the state vector."""
+    qpos: slice
+    """Generalised positions (nq,)."""
+    qvel: slice
+    """Generalised velocities (nv,)."""
+    act: slice
+    """Actuator activations (na,)."""
+
+    TIME = 0
+    """Index of the simulation time, seconds."""
+
+
+def state_layout(model: mujoco.MjModel) -> StateLayout:
+    """The ``mjSTATE_FULLPHYSICS`` layout of ``model``."""
+    nq, nv, na = model.nq, model.nv, model.na
+    return StateLayout(
+        nstate=mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS),
+        qpos=slice(1, 1 + nq),
+        qvel=slice(1 + nq, 1 + nq + nv),
+        act=slice(1 + nq + nv, 1 + nq + nv + na),
+    )
+
+
+def make_initial_state(
+    model: mujoco.MjModel, qpos: ArrayLike, qvel: ArrayLike | None = None
+) -> NDArray[np.float64]:
+    """(N, nq) positions [and (N, nv) velocities, default 0] -> (N, nstate) states at time 0.
+
+    Everything else (activations, mocap, user data) takes the model's defaults.
+    """
+    q = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+    if q.shape[1] != model.nq:
+        raise ValueError(f"qpos must be (N, nq={model.nq}), got shape {q.shape}.")
+    data = mujoco.MjData(model)
+    base = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(model, data, base, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    lay = state_layout(model)
+    states = np.tile(base, (len(q), 1))
+    states[:, StateLayout.TIME] = 0.0
+    states[:, lay.qpos] = q
+    if qvel is not None:
+        v = np.atleast_2d(np.asarray(qvel, dtype=np.float64))
+        if v.shape != (len(q), model.nv):
+            raise ValueError(f"qvel must be (N={len(q)}, nv={model.nv}), got shape {v.shape}.")
+        states[:, lay.qvel] = v
+    return states
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Trajectory:
+    """Base-body trajectories of N rollouts, one row per control step, world frame.
+
+    Row ``k`` is the state after ``k`` control intervals (row 0: the initial state). Rows after
+    ``num_steps[i]`` were not simulated and hold NaN.
+    """
+
+    control_dt: float
+    """Seconds between rows."""
+    base_pos: NDArray[np.float64]
+    """(N, T+1, 3) base body origin, metres."""
+    base_quat: NDArray[np.float64]
+    """(N, T+1, 4) base orientation (w, x, y, z), body -> world."""
+    base_linvel: NDArray[np.float64]
+    """(N, T+1, 3) linear velocity of the base origin, m/s (the free joint's qvel[0:3])."""
+    num_steps: NDArray[np.int64]
+    """(N,) control steps simulated (T unless stopped early or diverged)."""
+    valid: NDArray[np.bool_]
+    """(N,) False where the physics diverged; ``num_steps`` is then the last good row."""
+    final_state: NDArray[np.float64]
+    """(N, nstate) the state at row ``num_steps`` (last good state for invalid rollouts)."""
+    env_steps: int
+    """Physics steps actually simulated, summed over environments."""
+
+    @property
+    def horizon_steps(self) -> int:
+        """T, the number of control steps asked for."""
+        return int(self.base_pos.shape[1] - 1)
+
+
+StopFn = Callable[[int, NDArray[np.int64], Trajectory], NDArray[np.bool_]]
+"""``(k, rows (n,), trajectory so far) -> (n,) bool``: which of ``rows`` terminate at step k."""
+
+
+def default_num_threads(n_envs: int) -> int:
+    """``os.cpu_count()`` capped by the number of environments (at least 1)."""
+    return max(1, min(os.cpu_count() or 1, n_envs))
+
+
+def make_backend(
+    name: str, model: mujoco.MjModel, *, num_threads: int | None = None, max_batch: int
+) -> PhysicsBackend:
+    """Open backend ``name`` for ``model`` and batches of at most ``max_batch`` environments."""
+    if name == "native":
+        from vamos_sim.sim._native import NativeBackend
+
+        threads = default_num_threads(max_batch) if num_threads is None else num_threads
+        return NativeBackend(model, num_threads=threads, max_batch=max_batch)
+    if name == "mjx":
+        from vamos_sim.sim._mjx import MjxBackend
+
+        return MjxBackend(model, max_batch=max_batch)
+    raise ValueError(f"unknown backend {name!r}; valid backends: {', '.join(BACKENDS)}.")
+
+
+def substeps(model: mujoco.MjModel, control_dt: float) -> int:
+    """Physics steps per control interval; ``control_dt`` must be a multiple of the timestep."""
+    dt = float(model.opt.timestep)
+    nsub = round(control_dt / dt)
+    if nsub < 1 or not math.isclose(nsub * dt, control_dt, rel_tol=1e-6, abs_tol=1e-12):
+        raise ValueError(
+            f"controller control_dt={control_dt} s is not a positive multiple of the model "
+            f"timestep {dt} s; choose control_dt = k * timestep."
+        )
+    return nsub
+
+
+def simulate(
+    model: mujoco.MjModel,
+    initial_state: ArrayLike,
+    controller: BatchController,
+    commands: ArrayLike,
+    *,
+    horizon_s: float,
+    base_body: str,
+    backend: str | PhysicsBackend = "native",
+    num_threads: int | None = None,
+    stop_fn: StopFn | None = None,
+) -> Trajectory:
+    """Roll N environments out for ``horizon_s`` seconds with ``controller`` in the loop.
+
+    initial_state: (N, nstate) full-physics states (``make_initial_state``). commands: (N, 2)
+    planar velocity commands, m/s world frame, handed to ``controller.reset``. base_body: the
+    free-floating body whose pose is recorded. backend: a name in ``BACKENDS`` (opened and closed
+    here) or an open ``PhysicsBackend`` (reused, left open). num_threads: native threads (default
+    ``os.cpu_count()`` capped by N). stop_fn: per-step termination test; terminated environments
+    stop being simulated and the call returns early once none is left.
+    """
+    states = np.array(initial_state, dtype=np.float64, ndmin=2)
+    lay = state_layout(model)
+    if states.shape[1] != lay.nstate:
+        raise ValueError(
+            f"initial_state must be (N, nstate={lay.nstate}) mjSTATE_FULLPHYSICS vectors, "
+            f"got shape {states.shape}; build it with make_initial_state."
+        )
+    n = len(states)
+    cmd = np.asarray(commands, dtype=np.float64)
+    if cmd.shape != (n, 2):
+        raise ValueError(f"commands must be (N={n}, 2) m/s, got shape {cmd.shape}.")
+    control_dt = float(controller.control_dt)
+    nsub = substeps(model, control_dt)
+    horizon = max(1, round(horizon_s / control_dt))
+    qadr, vadr = _free_joint_addresses(model, base_body)
+
+    pos = np.full((n, horizon + 1, 3), np.nan)
+    quat = np.full((n, horizon + 1, 4), np.nan)
+    linvel = np.full((n, horizon + 1, 3), np.nan)
+    traj = Trajectory(
+        control_dt=control_dt,
+        base_pos=pos,
+        base_quat=quat,
+        base_linvel=linvel,
+        num_steps=np.zeros(n, dtype=np.int64),
+        valid=np.ones(n, dtype=bool),
+        final_state=states,
+        env_steps=0,
+    )
+
+    def record(rows: NDArray[np.int64], k: int) -> None:
+        q = states[rows, lay.qpos]
+        pos[rows, k] = q[:, qadr : qadr + 3]
+        quat[rows, k] = q[:, qadr + 3 : qadr + 7]
+        linvel[rows, k] = states[rows, lay.qvel][:, vadr : vadr + 3]
+
+    everyone = np.arange(n, dtype=np.int64)
+    record(everyone, 0)
+    active = np.ones(n, dtype=bool)
+    controller.reset(states[:, lay.qpos].copy(), cmd.copy())
+
+    own = isinstance(backend, str)
+    phys: PhysicsBackend = (
+        make_backend(backend, model, num_threads=num_threads, max_batch=n)
+        if isinstance(backend, str)
+        else backend
+    )
+    env_steps = 0
+    try:
+        for k in range(1, horizon + 1):
+            ctrl = np.asarray(
+                controller(
+                    states[:, lay.qpos].copy(), states[:, lay.qvel].copy(), (k - 1) * control_dt
+                ),
+                dtype=np.float64,
+            )
+            rows = np.flatnonzero(active)
+            bad_ctrl = ~np.all(np.isfinite(ctrl[rows]), axis=1)
+            new, ok = phys.step(states[rows], ctrl[rows], nsub)
+            env_steps += len(rows) * nsub
+            ok &= ~bad_ctrl
+            good, bad = rows[ok], rows[~ok]
+            states[good] = new[ok]
+            traj.num_steps[good] = k
+            record(good, k)
+            if len(bad):
+                traj.valid[bad] = False
+                active[bad] = False
+                log.debug("step %d: %d environment(s) diverged: %s", k, len(bad), bad[:8])
+            if stop_fn is not None and len(good):
+                active[good[stop_fn(k, good, traj)]] = False
+            if not active.any():
+                break
+    finally:
+        if own:
+            phys.close()
+    log.debug(
+        "simulated %d envs x %d control steps (%d physics steps, %d invalid)",
+        n,
+        horizon,
+        env_steps,
+        int((~traj.valid).sum()),
+    )
+    return replace(traj, env_steps=env_steps)
+
+
+def _free_joint_addresses(model: mujoco.MjModel, body: str) -> tuple[int, int]:
+    """(qpos address, dof address) of the free joint of ``body``."""
+    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+    if bid < 0:
+        raise ValueError(f"model has no body named {body!r}; pass the robot's base_body.")
+    for j in range(model.body_jntadr[bid], model.body_jntadr[bid] + model.body_jntnum[bid]):
+        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            return int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
+    raise ValueError(f"body {body!r} has no free joint; the engine needs a free-floating base.")
