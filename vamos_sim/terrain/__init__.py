@@ -6,7 +6,8 @@ Public API::
     generate(kind, seed=...)     one terrain from a registered generator
     kinds(), get_kind(name)      the registry
     StairsConfig, RampConfig,    generator configs (frozen; pass overrides to generate())
-    MoundsConfig, IrregularStairsConfig
+    WfcConfig, MoundsConfig,
+    IrregularStairsConfig
     add_hfield, to_mjspec        terrain -> MuJoCo heightfield (MjSpec)
     to_mesh, export_mesh         terrain -> trimesh.Trimesh / .obj .ply .stl
     save_preview,                PNG previews (hillshade + contours)
@@ -31,7 +32,7 @@ from vamos_sim.terrain._terrain import Terrain
 # isort: off
 from vamos_sim.terrain._stairs_ramp import RampConfig, StairsConfig
 
-# (wfc: import vamos_sim.terrain._wfc here, between ramp and mounds)
+from vamos_sim.terrain._wfc import WfcConfig
 from vamos_sim.terrain._mounds import IrregularStairsConfig, MoundsConfig
 # isort: on
 
@@ -42,6 +43,7 @@ __all__ = [
     "StairsConfig",
     "Terrain",
     "TerrainKind",
+    "WfcConfig",
     "add_hfield",
     "export_mesh",
     "generate",
