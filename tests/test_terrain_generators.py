@@ -20,7 +20,7 @@ from vamos_sim.terrain import (
     get_kind,
     make_config,
 )
-from vamos_sim.terrain._mounds import nearest_seed_heights, smooth, smooth_pass
+from vamos_sim.terrain._mounds import nearest_seed_heights, resample_bilinear, smooth, smooth_pass
 
 SEEDS = range(50)
 CELL = 0.05
@@ -193,6 +193,27 @@ def test_smooth_settles_to_a_fixed_point() -> None:
     assert np.abs(smooth_pass(h, 0.1) - h).max() <= 1e-4
     _, passes_cut, settled_cut = smooth(h0, threshold=0.1, max_passes=3, settle_tol=1e-4)
     assert (passes_cut, settled_cut) == (3, False)
+
+
+def test_smooth_is_repeated_smooth_pass() -> None:
+    rng = np.random.default_rng(4)
+    h0 = rng.uniform(1.0, 3.0, size=(9, 12))
+    for threshold in (0.0, 0.3, 1.0):
+        h, passes, _ = smooth(h0, threshold=threshold, max_passes=40, settle_tol=1e-6)
+        ref = h0
+        for _ in range(passes):
+            ref = smooth_pass(ref, threshold)
+        np.testing.assert_array_equal(h, ref)
+
+
+def test_resample_bilinear_matches_terrain_height_at() -> None:
+    rng = np.random.default_rng(6)
+    coarse = rng.uniform(1.0, 3.0, size=(8, 10))
+    fine = resample_bilinear(coarse, 0.25, (40, 50), 0.05)
+    xs, ys = (np.arange(50) + 0.5) * 0.05, (np.arange(40) + 0.5) * 0.05
+    pts = np.stack(np.meshgrid(xs, ys), axis=-1)  # (40, 50, 2) x, y
+    np.testing.assert_allclose(fine, Terrain(coarse, 0.25).height_at(pts), atol=1e-6)
+    np.testing.assert_array_equal(resample_bilinear(coarse, 0.25, (8, 10), 0.25), coarse)
 
 
 def test_nearest_seed_matches_brute_force() -> None:

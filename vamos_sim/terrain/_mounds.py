@@ -155,30 +155,68 @@ def smooth(
 
     heights: (rows, cols) metres. Returns ``(heights, passes, settled)``: the smoothed grid, the
     number of passes run (the settling pass included) and whether it settled.
+
+    Same arithmetic as :func:`smooth_pass`, with the neighbour max / min taken over eight shifted
+    views of reused padded buffers (about 1.5x faster than ``scipy.ndimage`` on 40 x 40 grids,
+    where per-call overhead dominates; the tests check the two agree bit for bit).
     """
-    h = np.asarray(heights, dtype=np.float64)
+    h = np.array(heights, dtype=np.float64)
+    rows, cols = h.shape
+    up = np.full((rows + 2, cols + 2), -np.inf)  # padding never wins a max ...
+    down = np.full((rows + 2, cols + 2), np.inf)  # ... nor a min: in-grid neighbours only
+    views = [
+        (slice(dr, dr + rows), slice(dc, dc + cols))
+        for dr in range(3)
+        for dc in range(3)
+        if (dr, dc) != (1, 1)
+    ]
+    hi, lo, mean = np.empty_like(h), np.empty_like(h), np.empty_like(h)
     for done in range(1, max_passes + 1):
-        nxt = smooth_pass(h, threshold)
-        change = float(np.max(np.abs(nxt - h)))
-        h = nxt
-        if change <= settle_tol:
+        up[1:-1, 1:-1] = h
+        down[1:-1, 1:-1] = h
+        np.maximum(up[views[0]], up[views[1]], out=hi)
+        np.minimum(down[views[0]], down[views[1]], out=lo)
+        for view in views[2:]:
+            np.maximum(hi, up[view], out=hi)
+            np.minimum(lo, down[view], out=lo)
+        rough = hi - lo > threshold
+        np.add(hi, lo, out=mean)
+        mean *= 0.5
+        moved = np.abs(mean[rough] - h[rough])
+        h = np.where(rough, mean, h)
+        if moved.size == 0 or float(moved.max()) <= settle_tol:
             return h, done, True
     return h, max_passes, False
 
 
-def _bilinear_weights(n_out: int, out_cell: float, n_in: int, in_cell: float) -> NDArray:
-    """(n_out, n_in) weights that sample a cell-centred 1-D grid at the output cell centres.
+def _bilinear_taps(
+    n_out: int, out_cell: float, n_in: int, in_cell: float
+) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """Where output cell centres fall on a cell-centred 1-D input grid: ``(i0, frac)``, (n_out,).
 
     Output centre ``(i + 0.5) * out_cell`` sits at fractional input index ``(i+0.5)*out/in - 0.5``,
-    clamped to the input range (the surface continues flat past the outer input centres).
+    clamped to the input range (the surface continues flat past the outer input centres); it
+    interpolates between inputs ``i0`` and ``i0 + 1`` with weight ``frac`` on the latter.
     """
     u = np.clip((np.arange(n_out) + 0.5) * (out_cell / in_cell) - 0.5, 0.0, n_in - 1.0)
     i0 = np.minimum(np.floor(u).astype(np.intp), n_in - 2)
-    frac = u - i0
-    w = np.zeros((n_out, n_in))
-    w[np.arange(n_out), i0] = 1.0 - frac
-    w[np.arange(n_out), i0 + 1] = frac
-    return w
+    return i0, u - i0
+
+
+def resample_bilinear(
+    grid: NDArray[np.float64], in_cell: float, shape: tuple[int, int], out_cell: float
+) -> NDArray[np.float64]:
+    """Sample a cell-centred ``grid`` (metres, ``in_cell`` cells) at the centres of a ``shape``
+    grid of ``out_cell`` cells with the same origin: separable bilinear, (rows, cols) float64.
+
+    Gathers and weighted sums only (no BLAS: a 200 x 40 matmul waiting on OpenBLAS threads on a
+    busy 2-core machine took ~17 ms against ~0.1 ms for this).
+    """
+    rows, cols = shape
+    r0, fr = _bilinear_taps(rows, out_cell, grid.shape[0], in_cell)
+    c0, fc = _bilinear_taps(cols, out_cell, grid.shape[1], in_cell)
+    along_y = grid[r0] * (1.0 - fr)[:, None] + grid[r0 + 1] * fr[:, None]
+    return along_y[:, c0] * (1.0 - fc)[None, :] + along_y[:, c0 + 1] * fc[None, :]
 
 
 def _mounds(cfg: MoundsConfig, rng: np.random.Generator) -> tuple[NDArray, dict[str, Any]]:
@@ -197,9 +235,7 @@ def _mounds(cfg: MoundsConfig, rng: np.random.Generator) -> tuple[NDArray, dict[
         settle_tol=float(cfg.settle_tol),
     )
     a = float(cfg.automaton_cell_size)
-    wy = _bilinear_weights(rows, float(cfg.cell_size), arows, a)
-    wx = _bilinear_weights(cols, float(cfg.cell_size), acols, a)
-    heights = wy @ coarse @ wx.T
+    heights = resample_bilinear(coarse, a, (rows, cols), float(cfg.cell_size))
     seed_xy = (seed_cells[:, ::-1] + 0.5) * a  # (col, row) -> (x, y) of the seed cell centres
     params: dict[str, Any] = {
         "n_seeds": int(cfg.n_seeds),
