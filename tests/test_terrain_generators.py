@@ -97,6 +97,15 @@ def test_stairs_and_ramp_directions_are_the_plus_x_terrain_turned(
         np.testing.assert_array_equal(gen(cfg_turned, np.random.default_rng(5)).heights, turn(ref))
 
 
+def test_longer_terrain_gets_a_longer_top_flat() -> None:
+    for kind in ("stairs", "ramp"):
+        t = generate(kind, seed=0, size_x=12.0, size_y=4.0)
+        assert t.shape == (80, 240) and t.size == pytest.approx((12.0, 4.0))
+        p = _profile(t)
+        assert np.count_nonzero(p == p[0]) * CELL == pytest.approx(2.0)
+        assert np.count_nonzero(p == p[-1]) * CELL == pytest.approx(4.0)
+
+
 # --- ramp ---------------------------------------------------------------------------------------
 
 

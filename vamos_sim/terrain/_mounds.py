@@ -117,8 +117,7 @@ class IrregularStairsConfig(MoundsConfig):
 
 def _automaton_shape(cfg: MoundsConfig) -> tuple[int, int]:
     """(rows, cols) of the automaton grid (validated: whole cells, at least 2 x 2)."""
-    shape = grid_shape(type(cfg).__name__, cfg.size_x, cfg.size_y, cfg.automaton_cell_size)
-    return shape
+    return grid_shape(type(cfg).__name__, cfg.size_x, cfg.size_y, cfg.automaton_cell_size)
 
 
 def nearest_seed_heights(

@@ -48,8 +48,9 @@ _DIRECTIONS: tuple[str, ...] = ("+x", "-x", "+y", "-y")
 MAX_STEP_RISE = 0.5
 #: Steepest ramp a config accepts, rise per metre (45 degrees; the paper draws up to 0.3).
 MAX_SLOPE = 1.0
-#: Largest |base_height| a config accepts, metres.
+#: Largest |base_height| and longest flat a config accepts, metres.
 MAX_BASE_HEIGHT = 1000.0
+MAX_LENGTH = 1000.0
 #: A centre this close to a step boundary (in units of the run) counts as past it.
 _BOUNDARY_EPS = 1e-9
 
@@ -84,7 +85,7 @@ class StairsConfig:
         name = type(self).__name__
         grid_shape(name, self.size_x, self.size_y, self.cell_size)
         check_direction(name, self.direction)
-        check_number(name, "flat_length", self.flat_length, 0.0, MAX_BASE_HEIGHT, "m")
+        check_number(name, "flat_length", self.flat_length, 0.0, MAX_LENGTH, "m")
         check_positive(name, "step_run", self.step_run, "m")
         check_positive(name, "stairs_length", self.stairs_length, "m")
         whole_count(name, "stairs_length", self.stairs_length, "step_run", self.step_run)
@@ -128,7 +129,7 @@ class RampConfig:
         name = type(self).__name__
         grid_shape(name, self.size_x, self.size_y, self.cell_size)
         check_direction(name, self.direction)
-        check_number(name, "flat_length", self.flat_length, 0.0, MAX_BASE_HEIGHT, "m")
+        check_number(name, "flat_length", self.flat_length, 0.0, MAX_LENGTH, "m")
         check_positive(name, "ramp_length", self.ramp_length, "m")
         check_range(name, "slope", self.slope, 0.0, MAX_SLOPE, "rise per metre")
         check_number(name, "base_height", self.base_height, -MAX_BASE_HEIGHT, MAX_BASE_HEIGHT, "m")
