@@ -13,7 +13,33 @@ import sys
 from collections.abc import Sequence
 
 # "command words" -> ("module", "ConfigClass", "run function", "one-line help")
-COMMANDS: dict[str, tuple[str, str, str, str]] = {}
+COMMANDS: dict[str, tuple[str, str, str, str]] = {
+    "demo": ("vamos_sim.demo", "DemoConfig", "run", "run the pipeline on a small default"),
+    "terrains generate": (
+        "vamos_sim.terrain._cli",
+        "GenerateArgs",
+        "run_generate",
+        "generate (or finish) a terrain set: --out DIR [--preset NAME --count N --seed S]",
+    ),
+    "terrains show": (
+        "vamos_sim.terrain._cli",
+        "ShowArgs",
+        "run_show",
+        "PNG preview of one terrain of a set: DIR --index I --out x.png",
+    ),
+    "terrains sheet": (
+        "vamos_sim.terrain._cli",
+        "SheetArgs",
+        "run_sheet",
+        "contact sheet of several terrains of a set: DIR --out sheet.png [--indices ...]",
+    ),
+    "terrains export": (
+        "vamos_sim.terrain._cli",
+        "ExportArgs",
+        "run_export",
+        "mesh of one terrain of a set: DIR --index I --out x.obj|.ply|.stl",
+    ),
+}
 
 
 def _usage() -> str:

@@ -12,6 +12,8 @@ Public API::
     to_mesh, export_mesh         terrain -> trimesh.Trimesh / .obj .ply .stl
     save_preview,                PNG previews (hillshade + contours)
     save_contact_sheet
+    generate_set, load_set,      terrain sets on disk (sharded, resumable, lazy)
+    regenerate, TerrainSetConfig
 """
 
 from vamos_sim.terrain._mesh import export_mesh, to_mesh
@@ -25,6 +27,8 @@ from vamos_sim.terrain._registry import (
     make_config,
     register,
 )
+from vamos_sim.terrain._set_load import TerrainSet, load_set, read_manifest, regenerate
+from vamos_sim.terrain._sets import TerrainSetConfig, generate_set, terrain_seed
 from vamos_sim.terrain._terrain import Terrain
 
 # The generator modules register their kinds on import, so this order is the order of kinds():
@@ -43,18 +47,25 @@ __all__ = [
     "StairsConfig",
     "Terrain",
     "TerrainKind",
+    "TerrainSet",
+    "TerrainSetConfig",
     "WfcConfig",
     "add_hfield",
     "export_mesh",
     "generate",
+    "generate_set",
     "get_kind",
     "heights_from_model",
     "hfield_layout",
     "kinds",
+    "load_set",
     "make_config",
+    "read_manifest",
+    "regenerate",
     "register",
     "save_contact_sheet",
     "save_preview",
+    "terrain_seed",
     "to_mesh",
     "to_mjspec",
 ]

@@ -1,0 +1,298 @@
+"""Terrain sets on disk: seeds, balance, shards, resume, refusal, lazy loading, CLI, demo."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+import trimesh
+
+from vamos_sim import cli
+from vamos_sim.terrain import (
+    TerrainSetConfig,
+    _sets,
+    generate,
+    generate_set,
+    kinds,
+    load_set,
+    read_manifest,
+    regenerate,
+    terrain_seed,
+)
+from vamos_sim.terrain._sets import load_preset, preset_config
+
+PAPER_KINDS = ("stairs", "ramp", "wfc", "mounds", "irregular_stairs")
+CONSOLE = Path(sys.executable).with_name("vamos-sim")
+
+
+def _cfg(out: Path, **kw: Any) -> TerrainSetConfig:
+    """A small, fast set: 0.1 m cells (100 x 100), 3 terrains a shard, in this process."""
+    base: dict[str, Any] = dict(
+        count=10, seed=7, kinds=PAPER_KINDS, cell_size=0.1, shard_size=3, workers=1,
+        progress=False,
+    )  # fmt: skip
+    base.update(kw)
+    return TerrainSetConfig(out=out, **base)
+
+
+def _shas(out: Path) -> dict[str, str]:
+    return {s["file"]: s["sha256"] for s in read_manifest(out)["shards"]}
+
+
+def _heights(out: Path) -> list[np.ndarray]:
+    return [t.heights for t in load_set(out)]
+
+
+def test_terrain_seed_is_a_seedsequence_child_and_distinct() -> None:
+    seeds = [terrain_seed(42, i) for i in range(1000)]
+    assert seeds[5] == int(
+        np.random.SeedSequence(42, spawn_key=(5,)).generate_state(1, np.uint32)[0]
+    )
+    assert len(set(seeds)) == 1000 and all(0 <= s < 2**32 for s in seeds)
+    assert terrain_seed(42, 5) == seeds[5] and terrain_seed(43, 5) != seeds[5]
+
+
+@pytest.mark.parametrize(("count", "expected"), [(10, [2, 2, 2, 2, 2]), (12, [3, 3, 2, 2, 2])])
+def test_kinds_are_equally_represented_in_order(
+    tmp_path: Path, count: int, expected: list[int]
+) -> None:
+    generate_set(_cfg(tmp_path, count=count))
+    got = Counter(t["kind"] for t in read_manifest(tmp_path)["terrains"])
+    assert [got[k] for k in PAPER_KINDS] == expected
+
+
+def test_set_round_trip_lazy_loading_and_regenerate(tmp_path: Path) -> None:
+    report = generate_set(_cfg(tmp_path))
+    assert (report.count, report.shards_built, report.shards_reused) == (10, 4, 0)
+    m = read_manifest(tmp_path)
+    assert m["complete"] and m["kinds"] == list(PAPER_KINDS) and m["cell_size"] == 0.1
+    assert [t["kind"] for t in m["terrains"]] == [PAPER_KINDS[i % 5] for i in range(10)]
+    assert Counter(t["kind"] for t in m["terrains"]) == {k: 2 for k in PAPER_KINDS}
+    assert [t["seed"] for t in m["terrains"]] == [terrain_seed(7, i) for i in range(10)]
+    assert [s["file"] for s in m["shards"]] == [f"shard_{k:05d}.npz" for k in range(4)]
+    assert m["terrains"][4]["shard"] == "shard_00001.npz"
+    assert m["terrains"][4]["shape"] == [100, 100]
+
+    s = load_set(tmp_path)
+    assert len(s) == 10 and s.shard_reads == 0  # nothing but the manifest read yet
+    t3 = s[3]
+    assert s.shard_reads == 1 and t3.kind == "mounds" and t3.seed == terrain_seed(7, 3)
+    assert t3.params == m["terrains"][3]["params"] and t3.params["n_seeds"] >= 1
+    s[4], s[5]  # same shard: cached
+    assert s.shard_reads == 1
+    assert s[-1].seed == s[9].seed and [t.seed for t in s[2:5]] == [
+        terrain_seed(7, i) for i in (2, 3, 4)
+    ]
+    with pytest.raises(IndexError, match="out of range for a set of 10"):
+        s[10]
+    fresh = load_set(tmp_path)
+    for i, t in enumerate(fresh):
+        # Each terrain alone, from its kind and seed, equals the stored one bit for bit.
+        alone = regenerate(m, i)
+        assert alone.kind == t.kind and alone.seed == t.seed
+        np.testing.assert_array_equal(alone.heights, t.heights)
+        direct = generate(m["terrains"][i]["kind"], seed=terrain_seed(7, i), cell_size=0.1)
+        assert direct.heights.tobytes() == t.heights.tobytes()
+    assert fresh.shard_reads == 4  # iterating in order reads each shard once
+    np.testing.assert_array_equal(regenerate(tmp_path, 9).heights, s[9].heights)
+
+
+def test_two_workers_give_byte_identical_shards(tmp_path: Path) -> None:
+    generate_set(_cfg(tmp_path / "one", workers=1, shard_size=2))
+    generate_set(_cfg(tmp_path / "two", workers=2, shard_size=2))
+    assert _shas(tmp_path / "one") == _shas(tmp_path / "two")
+    for a, b in zip(_heights(tmp_path / "one"), _heights(tmp_path / "two"), strict=True):
+        assert a.tobytes() == b.tobytes()
+    # Another set seed gives other terrains.
+    generate_set(_cfg(tmp_path / "other", seed=8))
+    assert not np.array_equal(_heights(tmp_path / "other")[0], _heights(tmp_path / "one")[0])
+
+
+def test_corrupt_and_missing_shards_are_rebuilt_alone(tmp_path: Path) -> None:
+    generate_set(_cfg(tmp_path))
+    before = _shas(tmp_path)
+    mtimes = {f: (tmp_path / f).stat().st_mtime_ns for f in before}
+    bad = tmp_path / "shard_00001.npz"
+    data = bytearray(bad.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    bad.write_bytes(bytes(data))
+    (tmp_path / "shard_00002.npz").unlink()
+    report = generate_set(_cfg(tmp_path))
+    assert (report.shards_built, report.shards_reused) == (2, 2)
+    assert _shas(tmp_path) == before  # rebuilt byte-identical
+    for f in ("shard_00000.npz", "shard_00003.npz"):
+        assert (tmp_path / f).stat().st_mtime_ns == mtimes[f]  # kept, not rewritten
+    # A shard whose bytes still decode but differ from the recorded digest is rebuilt too.
+    z = np.load(tmp_path / "shard_00000.npz")
+    members = {k: z[k] for k in z.files}
+    z.close()
+    np.savez(tmp_path / "shard_00000.npz", **members)  # same arrays, other zip bytes
+    assert generate_set(_cfg(tmp_path)).shards_built == 1 and _shas(tmp_path) == before
+
+
+def test_interrupted_run_resumes_to_the_uninterrupted_set(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    generate_set(_cfg(tmp_path / "clean"))
+    real = _sets._build_shard
+    calls = []
+
+    def dies_on_third(job: dict[str, Any]) -> dict[str, Any]:
+        calls.append(job["file"])
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(job)
+
+    monkeypatch.setattr(_sets, "_build_shard", dies_on_third)
+    with pytest.raises(KeyboardInterrupt):
+        generate_set(_cfg(tmp_path / "cut"))
+    monkeypatch.setattr(_sets, "_build_shard", real)
+    assert read_manifest(tmp_path / "cut")["complete"] is False
+    assert sorted(p.name for p in (tmp_path / "cut").glob("shard_*")) == calls[:2]
+    with pytest.raises(ValueError, match="incomplete"):
+        load_set(tmp_path / "cut")
+    report = generate_set(_cfg(tmp_path / "cut"))
+    assert (report.shards_built, report.shards_reused) == (2, 2)
+    assert _shas(tmp_path / "cut") == _shas(tmp_path / "clean")
+
+
+def test_killed_console_script_resumes_bit_identical(tmp_path: Path) -> None:
+    args = ["terrains", "generate", "--count", "40", "--seed", "5", "--kinds", "mounds",
+            "--cell-size", "0.1", "--shard-size", "2", "--workers", "1",
+            "--no-progress"]  # fmt: skip
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen([str(CONSOLE), *args, "--out", str(cut)], stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 60
+    while not (cut / "shard_00001.npz").exists() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGKILL)
+    assert proc.wait(timeout=30) == -signal.SIGKILL  # killed mid-run, not finished
+    assert read_manifest(cut)["complete"] is False
+    assert 2 <= len(list(cut.glob("shard_*.npz"))) < 20
+    assert cli.main([*args, "--out", str(cut)]) == 0
+    assert not list(cut.glob(".*tmp*"))
+    assert cli.main([*args, "--out", str(tmp_path / "clean")]) == 0
+    assert _shas(cut) == _shas(tmp_path / "clean")
+
+
+def test_out_with_other_settings_is_refused_unless_forced(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "set"
+    generate_set(_cfg(out, count=4))
+    with pytest.raises(ValueError, match=r"other settings \(count: 4 -> 5\).*--force"):
+        generate_set(_cfg(out, count=5))
+    with pytest.raises(ValueError, match=r"seed: 7 -> 8"):
+        generate_set(_cfg(out, count=4, seed=8))
+    assert len(load_set(out)) == 4  # untouched
+    generate_set(_cfg(out, count=5, force=True))
+    assert len(load_set(out)) == 5 and read_manifest(out)["settings"]["count"] == 5
+    # A shrunk set leaves no stale shard behind.
+    generate_set(_cfg(out, count=2, force=True))
+    assert sorted(p.name for p in out.glob("shard_*")) == ["shard_00000.npz"]
+
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "notes.txt").write_text("mine")
+    with pytest.raises(ValueError, match="not empty and holds no terrain-set manifest"):
+        generate_set(_cfg(foreign))
+    generate_set(_cfg(foreign, force=True))
+    assert (foreign / "notes.txt").read_text() == "mine" and len(load_set(foreign)) == 10
+
+    argv = ["terrains", "generate", "--out", str(out), "--count", "3", "--no-progress"]
+    assert cli.main(argv) == 2
+    assert "other settings" in capsys.readouterr().err
+
+
+def test_bad_input_errors_name_the_fix(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(ValueError, match="count must be a whole number >= 1"):
+        generate_set(_cfg(tmp_path, count=0))
+    with pytest.raises(ValueError, match="shard_size must be"):
+        generate_set(_cfg(tmp_path, shard_size=0))
+    with pytest.raises(ValueError, match=r"difficulty must be in \[0, 1\]"):
+        generate_set(_cfg(tmp_path, difficulty=1.5))
+    with pytest.raises(ValueError, match="more than once"):
+        generate_set(_cfg(tmp_path, kinds=("ramp", "ramp")))
+    gen = ["terrains", "generate", "--out", str(tmp_path / "x"), "--no-progress"]
+    assert cli.main([*gen, "--count", "0"]) == 2
+    assert "count must be a whole number >= 1 of terrains, got 0" in capsys.readouterr().err
+    assert cli.main([*gen, "--count", "3", "--kinds", "stairs", "stars"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown terrain kind 'stars'" in err and ", ".join(kinds()) in err
+    assert cli.main([*gen, "--preset", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown terrain-set preset 'nope'" in err and "paper_1000" in err and "demo" in err
+    assert cli.main(["terrains", "show", str(tmp_path / "none"), "--out", "a.png"]) == 2
+    assert "no terrain set" in capsys.readouterr().err
+    assert not (tmp_path / "x" / "manifest.json").exists()  # nothing written on bad input
+
+
+def test_presets() -> None:
+    paper = load_preset("paper_1000")
+    assert (paper["count"], paper["seed"], paper["cell_size"]) == (1000, 42, 0.05)
+    assert paper["kinds"] == PAPER_KINDS and set(PAPER_KINDS) <= set(kinds())
+    demo = preset_config("demo", out=Path("d"), count=4)
+    assert demo.count == 4 and demo.kinds == PAPER_KINDS and demo.out == Path("d")
+    # The CLI default preset is the paper's set.
+    from vamos_sim.terrain._cli import GenerateArgs, make_set_config
+
+    cfg = make_set_config(GenerateArgs(out=Path("o"), count=10))
+    assert (cfg.count, cfg.seed, cfg.kinds, cfg.shard_size) == (10, 42, PAPER_KINDS, 50)
+
+
+def test_cli_end_to_end_count_10(tmp_path: Path) -> None:
+    out = tmp_path / "set"
+    # Once through the installed console script, with the default 2 workers.
+    done = subprocess.run(
+        [str(CONSOLE), "terrains", "generate", "--count", "10", "--seed", "42", "--out", str(out)],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "10 terrains in" in done.stdout and "1 shards built" in done.stdout
+    s = load_set(out)
+    m = read_manifest(out)
+    assert len(s) == 10 and m["settings"]["seed"] == 42 and m["cell_size"] == 0.05
+    assert [t.kind for t in s] == [PAPER_KINDS[i % 5] for i in range(10)]
+    assert s[0].shape == (200, 200)
+    # Re-running the same command re-checks and builds nothing.
+    assert cli.main(["terrains", "generate", "--count", "10", "--seed", "42", "--out", str(out),
+                     "--no-progress"]) == 0  # fmt: skip
+    assert read_manifest(out)["shards"] == m["shards"]
+
+    png = tmp_path / "t3.png"
+    assert cli.main(["terrains", "show", str(out), "--index", "3", "--out", str(png)]) == 0
+    assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 20_000
+    sheet = tmp_path / "sheet.png"
+    assert cli.main(["terrains", "sheet", str(out), "--out", str(sheet), "--indices", "0", "2",
+                     "4", "6"]) == 0  # fmt: skip
+    assert sheet.read_bytes()[:4] == b"\x89PNG"
+    mesh_path = tmp_path / "t4.ply"
+    assert cli.main(["terrains", "export", str(out), "--index", "4", "--out", str(mesh_path)]) == 0
+    mesh = trimesh.load(mesh_path, process=False, force="mesh")
+    np.testing.assert_allclose(mesh.vertices[: 200 * 200, 2], s[4].heights.ravel())
+    assert mesh.is_watertight
+    assert cli.main(["terrains", "show", str(out), "--index", "10", "--out", str(png)]) == 2
+
+
+def test_demo_writes_a_set_previews_and_a_sheet(tmp_path: Path) -> None:
+    from vamos_sim.demo import DemoConfig, run
+
+    cfg = DemoConfig(out=tmp_path / "demo", workers=1, progress=False, count=3)
+    assert run(cfg) == 0
+    assert len(load_set(tmp_path / "demo" / "terrains")) == 3
+    previews = sorted((tmp_path / "demo" / "previews").glob("terrain_*.png"))
+    assert [p.name for p in previews] == [f"terrain_{i:04d}.png" for i in range(3)]
+    assert (tmp_path / "demo" / "terrains.png").read_bytes()[:4] == b"\x89PNG"
+    # Run again with other settings: the demo owns its folder and replaces the set.
+    assert run(DemoConfig(out=tmp_path / "demo", workers=1, progress=False, count=4)) == 0
+    assert json.loads((tmp_path / "demo" / "terrains" / "manifest.json").read_text())["count"] == 4
+    assert os.path.getsize(tmp_path / "demo" / "terrains.png") > 10_000

@@ -1,0 +1,391 @@
+"""Terrain sets on disk: many terrains of the registered kinds, sharded, resumable.
+
+A set directory holds ``manifest.json`` and shards ``shard_00000.npz``, ``shard_00001.npz``, ...
+(format in ``_shards.py``). Terrain ``i`` has kind ``kinds[i % len(kinds)]`` (so kinds are equally
+represented, to within one) and seed ``terrain_seed(set_seed, i)``, so any one terrain can be
+regenerated alone (``regenerate``). Shards are written atomically and are independent; a re-run
+with the same settings checks the shards already there and builds only the missing or broken ones.
+Reading back is ``load_set`` (``_set_load.py``).
+
+Manifest fields: ``format``, ``format_version``, ``package_version``, ``complete``, ``settings``
+(what defines the set: count, seed, kinds, cell_size, difficulty, shard_size, package_version),
+``config`` (the whole ``TerrainSetConfig``), ``kinds``, ``count``, ``cell_size`` (metres, shared by
+every terrain; null if they differ), ``overrides`` (the generator overrides every terrain got),
+``shards`` (``[{file, start, stop, sha256}]``) and ``terrains`` (``[{index, kind, seed, shard,
+shape, cell_size, params}]``; params, shape and sha256 are filled in when the set completes).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import multiprocessing
+import time
+from collections.abc import Iterator
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from vamos_sim.terrain import _shards
+from vamos_sim.terrain._registry import generate, make_config
+from vamos_sim.terrain._registry import kinds as registered_kinds
+
+log = logging.getLogger(__name__)
+
+MANIFEST = "manifest.json"
+MANIFEST_FORMAT = "vamos-sim terrain set"
+MANIFEST_VERSION = 1
+#: Keys a preset file may set (the set's definition; execution options come from the caller).
+PRESET_KEYS = ("count", "seed", "kinds", "cell_size", "difficulty", "shard_size")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TerrainSetConfig:
+    """What terrain set to make, where, and how."""
+
+    out: Path
+    """Directory of the set; created if missing."""
+    count: int = 1000
+    """Number of terrains (>= 1). Paper: 1000."""
+    seed: int = 42
+    """Set seed (>= 0). Terrain i's seed is derived from (seed, i) by ``terrain_seed``."""
+    kinds: tuple[str, ...] | None = None
+    """Kinds in order; terrain i has kind ``kinds[i % len(kinds)]``. None: every registered kind
+    (the paper's five: stairs, ramp, wfc, mounds, irregular_stairs)."""
+    cell_size: float | None = None
+    """Cell edge in metres given to every generator; None: each kind's default (paper: 0.05 m)."""
+    difficulty: float | None = None
+    """Difficulty in [0, 1] for every terrain; None: the paper's parameter ranges."""
+    shard_size: int = 50
+    """Terrains per shard file (>= 1)."""
+    workers: int = 2
+    """Worker processes (>= 1); 1 builds in this process."""
+    force: bool = False
+    """Replace a set in ``out`` made with other settings (or write into a non-empty folder that
+    holds no set). Without it such an ``out`` is refused."""
+    progress: bool = True
+    """Show a progress bar (tqdm, on stderr)."""
+
+
+@dataclass(frozen=True)
+class GenerateReport:
+    """What ``generate_set`` did."""
+
+    out: Path
+    """The set directory."""
+    count: int
+    """Terrains in the set."""
+    shards_built: int
+    """Shards generated and written by this call."""
+    shards_reused: int
+    """Shards already on disk, checked and kept."""
+    seconds: float
+    """Wall time of the call."""
+
+
+def terrain_seed(set_seed: int, index: int) -> int:
+    """The seed of terrain ``index`` in a set seeded ``set_seed``: a uint32 from SeedSequence."""
+    ss = np.random.SeedSequence(entropy=int(set_seed), spawn_key=(int(index),))
+    return int(ss.generate_state(1, np.uint32)[0])
+
+
+def _overrides(cfg: TerrainSetConfig) -> dict[str, Any]:
+    return {} if cfg.cell_size is None else {"cell_size": float(cfg.cell_size)}
+
+
+def validate_config(cfg: TerrainSetConfig) -> tuple[str, ...]:
+    """Check ``cfg``; return its kinds. Errors name the bad field, its value and the fix."""
+    if isinstance(cfg.count, bool) or not isinstance(cfg.count, int) or cfg.count < 1:
+        raise ValueError(f"count must be a whole number >= 1 of terrains, got {cfg.count!r}")
+    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
+        raise ValueError(f"seed must be a whole number >= 0, got {cfg.seed!r}")
+    for name in ("shard_size", "workers"):
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise ValueError(f"{name} must be a whole number >= 1, got {v!r}")
+    if cfg.cell_size is not None and not (np.isfinite(cfg.cell_size) and cfg.cell_size > 0):
+        raise ValueError(f"cell_size must be a positive number of metres, got {cfg.cell_size!r}")
+    if cfg.difficulty is not None and not 0.0 <= float(cfg.difficulty) <= 1.0:
+        raise ValueError(f"difficulty must be in [0, 1], got {cfg.difficulty!r}")
+    kinds = registered_kinds() if cfg.kinds is None else tuple(cfg.kinds)
+    if not kinds:
+        raise ValueError("a terrain set needs at least one kind; no kinds were given or registered")
+    dupes = sorted({k for k in kinds if kinds.count(k) > 1})
+    if dupes:
+        raise ValueError(f"kinds must be distinct, got {dupes} more than once in {list(kinds)}")
+    for kind in kinds:  # unknown kinds and overrides fail here, listing what is valid
+        make_config(kind, difficulty=cfg.difficulty, **_overrides(cfg))
+    return kinds
+
+
+def _settings(cfg: TerrainSetConfig, kinds: tuple[str, ...]) -> dict[str, Any]:
+    from vamos_sim import __version__
+
+    return {
+        "count": cfg.count,
+        "seed": cfg.seed,
+        "kinds": list(kinds),
+        "cell_size": cfg.cell_size,
+        "difficulty": cfg.difficulty,
+        "shard_size": cfg.shard_size,
+        "package_version": __version__,
+    }
+
+
+def _plan(cfg: TerrainSetConfig, kinds: tuple[str, ...]) -> list[dict[str, Any]]:
+    """One ``{index, kind, seed, shard}`` record per terrain."""
+    return [
+        {
+            "index": i,
+            "kind": kinds[i % len(kinds)],
+            "seed": terrain_seed(cfg.seed, i),
+            "shard": f"shard_{i // cfg.shard_size:05d}.npz",
+        }
+        for i in range(cfg.count)
+    ]
+
+
+def _manifest(
+    cfg: TerrainSetConfig,
+    kinds: tuple[str, ...],
+    terrains: list[dict[str, Any]],
+    shards: list[dict[str, Any]],
+    complete: bool,
+) -> dict[str, Any]:
+    from vamos_sim import __version__
+
+    sizes = {t.get("cell_size") for t in terrains}
+    return {
+        "format": MANIFEST_FORMAT,
+        "format_version": MANIFEST_VERSION,
+        "package_version": __version__,
+        "complete": complete,
+        "settings": _settings(cfg, kinds),
+        "config": _shards.json_safe(dataclasses.asdict(cfg)),
+        "kinds": list(kinds),
+        "count": cfg.count,
+        "cell_size": sizes.pop() if len(sizes) == 1 else cfg.cell_size,
+        "difficulty": cfg.difficulty,
+        "overrides": _overrides(cfg),
+        "shards": shards,
+        "terrains": terrains,
+    }
+
+
+def _read_manifest_or_none(path: Path) -> dict[str, Any] | None:
+    try:
+        m = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return m if isinstance(m, dict) and m.get("format") == MANIFEST_FORMAT else None
+
+
+def _prepare_out(cfg: TerrainSetConfig, settings: dict[str, Any]) -> list[dict[str, Any]]:
+    """Refuse an ``out`` that holds something else (unless ``force``); clear it for a new set.
+
+    Returns the shard entries (with sha256) an earlier run of the same set recorded.
+    """
+    out = cfg.out
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {str(out)!r} is a file, not a directory; choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in [*out.glob(".shard_*.npz.tmp-*"), *out.glob(f".{MANIFEST}.tmp-*")]:
+        stale.unlink()  # left by an interrupted run; never renamed, so never part of the set
+    manifest_path = out / MANIFEST
+    old = _read_manifest_or_none(manifest_path)
+    if old is not None and old.get("settings") == settings:
+        return list(old.get("shards", []))  # same set: resume / re-check
+    if old is not None:
+        before = old.get("settings") or {}
+        diff = ", ".join(
+            f"{k}: {before.get(k)!r} -> {v!r}" for k, v in settings.items() if before.get(k) != v
+        )
+        if not cfg.force:
+            raise ValueError(
+                f"--out {str(out)!r} holds a terrain set made with other settings ({diff}); "
+                "choose another --out, or pass --force to replace it"
+            )
+        log.warning("replacing the terrain set in %s (%s)", out, diff)
+    elif any(out.iterdir()):
+        if not cfg.force:
+            raise ValueError(
+                f"--out {str(out)!r} is not empty and holds no terrain-set manifest; "
+                "choose an empty or new --out, or pass --force to write the set into it"
+            )
+        log.warning("writing a terrain set into the non-empty folder %s (--force)", out)
+    for old_file in [*out.glob("shard_*.npz"), manifest_path]:
+        old_file.unlink(missing_ok=True)
+    return []
+
+
+def _build_shard(job: dict[str, Any]) -> dict[str, Any]:
+    """Check the shard ``job["file"]`` in ``job["out"]``; (re)build it unless it is good.
+
+    Module-level and fed plain data, so it runs in spawned worker processes. Returns
+    ``{file, records, sha256, built}``.
+    """
+    path = Path(job["out"]) / job["file"]
+    expected: list[dict[str, Any]] = job["terrains"]
+    problem, records = _shards.check_shard(path, expected, job["sha256"])
+    if problem is None:
+        sha = job["sha256"] or _shards.file_sha256(path)
+        return {"file": job["file"], "records": records, "sha256": sha, "built": False}
+    if problem != "missing":
+        log.warning("rebuilding shard %s: %s", path, problem)
+    pairs = []
+    for e in expected:
+        t = generate(e["kind"], seed=e["seed"], difficulty=job["difficulty"], **job["overrides"])
+        if t.kind != e["kind"]:
+            t = dataclasses.replace(t, kind=e["kind"])
+        pairs.append((e["index"], t))
+    sha, records = _shards.write_shard(path, pairs)
+    for r, (_, t) in zip(records, pairs, strict=True):
+        r["shape"] = list(t.shape)
+    return {"file": job["file"], "records": records, "sha256": sha, "built": True}
+
+
+def _run_jobs(jobs: list[dict[str, Any]], workers: int) -> Iterator[dict[str, Any]]:
+    """Results of ``_build_shard`` over ``jobs``, in completion order."""
+    if workers == 1 or len(jobs) <= 1:
+        for job in jobs:
+            yield _build_shard(job)
+        return
+    ctx = multiprocessing.get_context("spawn")  # no fork of a parent's threads or locks
+    ex = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx)
+    try:
+        futures: list[Future[dict[str, Any]]] = [ex.submit(_build_shard, j) for j in jobs]
+        for fut in as_completed(futures):
+            yield fut.result()
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
+    """Generate (or finish, or re-check) the terrain set ``cfg`` describes in ``cfg.out``.
+
+    Refuses an ``out`` holding a set with other settings, or a non-empty folder with no set,
+    unless ``cfg.force``. Shards already there are checked (every member decompressed, records as
+    planned, sha256 as an earlier run recorded) and kept; missing or broken ones are built, in
+    ``cfg.workers`` processes. The manifest is written first (``complete: false``) and again,
+    complete, at the end.
+    """
+    t0 = time.perf_counter()
+    kinds = validate_config(cfg)
+    settings = _settings(cfg, kinds)
+    known = _prepare_out(cfg, settings)
+    plan = _plan(cfg, kinds)
+    manifest_path = cfg.out / MANIFEST
+    # Keep the digests an earlier run recorded, so a second interruption still checks against them.
+    _shards.write_json(manifest_path, _manifest(cfg, kinds, plan, known, complete=False))
+    known_sha = {s["file"]: s["sha256"] for s in known}
+
+    files = sorted({p["shard"] for p in plan})
+    by_file: dict[str, list[dict[str, Any]]] = {f: [] for f in files}
+    for p in plan:
+        by_file[p["shard"]].append({k: p[k] for k in ("index", "kind", "seed")})
+    jobs = [
+        {
+            "out": str(cfg.out),
+            "file": f,
+            "sha256": known_sha.get(f),
+            "terrains": by_file[f],
+            "difficulty": cfg.difficulty,
+            "overrides": _overrides(cfg),
+        }
+        for f in files
+    ]
+    results: dict[str, dict[str, Any]] = {}
+    bar = tqdm(total=cfg.count, unit="terrain", desc="terrains", disable=not cfg.progress)
+    try:
+        for res in _run_jobs(jobs, cfg.workers):
+            results[res["file"]] = res
+            bar.update(len(res["records"]))
+    finally:
+        bar.close()
+
+    built = sum(1 for r in results.values() if r["built"])
+    terrains, shards = [], []
+    for f in files:
+        recs = {r["index"]: r for r in results[f]["records"]}
+        idx = [e["index"] for e in by_file[f]]
+        shards.append(
+            {"file": f, "start": idx[0], "stop": idx[-1] + 1, "sha256": results[f]["sha256"]}
+        )
+        for e in by_file[f]:
+            r = recs[e["index"]]
+            terrains.append(
+                {
+                    **e,
+                    "shard": f,
+                    "shape": r["shape"],
+                    "cell_size": r["cell_size"],
+                    "params": r["params"],
+                }
+            )
+    _shards.write_json(manifest_path, _manifest(cfg, kinds, terrains, shards, complete=True))
+    seconds = time.perf_counter() - t0
+    log.info(
+        "terrain set %s: %d terrains, %d shards built, %d reused, %.1f s",
+        cfg.out,
+        cfg.count,
+        built,
+        len(files) - built,
+        seconds,
+    )
+    return GenerateReport(
+        out=cfg.out,
+        count=cfg.count,
+        shards_built=built,
+        shards_reused=len(files) - built,
+        seconds=seconds,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Presets: JSON files in the top-level ``terrains/`` folder.
+
+
+def preset_dirs() -> list[Path]:
+    """Where presets are looked up: ``./terrains`` then the source checkout's ``terrains/``."""
+    dirs = [Path.cwd() / "terrains", Path(__file__).resolve().parents[2] / "terrains"]
+    unique: list[Path] = []
+    for d in dirs:
+        if d.resolve() not in [u.resolve() for u in unique]:
+            unique.append(d)
+    return unique
+
+
+def preset_names() -> list[str]:
+    """Names of the presets found in ``preset_dirs()``."""
+    return sorted({p.stem for d in preset_dirs() if d.is_dir() for p in d.glob("*.json")})
+
+
+def load_preset(name: str) -> dict[str, Any]:
+    """The settings of preset ``name`` (a name in ``terrains/`` or a path to a .json file)."""
+    candidates = [Path(name)] if name.endswith(".json") else []
+    candidates += [d / f"{name}.json" for d in preset_dirs()]
+    path = next((c for c in candidates if c.is_file()), None)
+    if path is None:
+        raise ValueError(
+            f"unknown terrain-set preset {name!r}; known presets: "
+            f"{', '.join(preset_names()) or '(none found)'} (looked in "
+            f"{', '.join(str(d) for d in preset_dirs())}), or give a path to a .json file"
+        )
+    data = json.loads(path.read_text(encoding="utf-8"))
+    data.pop("description", None)
+    unknown = sorted(set(data) - set(PRESET_KEYS))
+    if unknown:
+        raise ValueError(f"preset {str(path)!r} has unknown keys {unknown}; valid: {PRESET_KEYS}")
+    if data.get("kinds") is not None:
+        data["kinds"] = tuple(data["kinds"])
+    return data
+
+
+def preset_config(name: str, *, out: Path, **overrides: Any) -> TerrainSetConfig:
+    """A ``TerrainSetConfig`` from preset ``name``; keyword ``overrides`` (config fields) win."""
+    return TerrainSetConfig(out=Path(out), **{**load_preset(name), **overrides})

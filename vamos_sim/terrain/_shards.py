@@ -1,0 +1,164 @@
+"""On-disk pieces of a terrain set: shard files and the manifest, written atomically.
+
+A shard is an ``.npz`` (a zip of ``.npy`` members) holding a run of consecutive terrains:
+``heights_IIIIII`` (rows, cols) float32 metres for each global index ``IIIIII``, and ``meta``, the
+UTF-8 JSON ``{"format_version", "terrains": [{index, kind, seed, cell_size, params}, ...]}`` as a
+uint8 array (so ``np.load(..., allow_pickle=False)`` reads it). Members carry a fixed timestamp,
+so the same terrains always give byte-identical shards (and the same sha256).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import zipfile
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vamos_sim.terrain._terrain import Terrain
+
+SHARD_FORMAT_VERSION = 1
+#: zlib level: 1 writes smooth-mound shards ~2x faster than the default 6, ~3% larger.
+_COMPRESS_LEVEL = 1
+_EPOCH = (1980, 1, 1, 0, 0, 0)
+# A ZipInfo passed to ZipFile.open carries its own level: ``_compresslevel`` up to Python 3.12,
+# ``compress_level`` from 3.13.
+_LEVEL_ATTR = (
+    "compress_level" if "compress_level" in zipfile.ZipInfo.__slots__ else "_compresslevel"
+)
+
+
+def heights_key(index: int) -> str:
+    """The shard member name of terrain ``index``."""
+    return f"heights_{index:06d}"
+
+
+def json_safe(value: Any) -> Any:
+    """``value`` with numpy scalars/arrays and tuples turned into plain JSON types."""
+
+    def default(o: Any) -> Any:
+        if isinstance(o, np.generic):
+            return o.item()
+        if isinstance(o, np.ndarray):
+            return o.tolist()
+        if isinstance(o, Path):
+            return str(o)
+        raise TypeError(f"{type(o).__name__} is not JSON-serialisable: {o!r}")
+
+    return json.loads(json.dumps(value, default=default))
+
+
+def _fsync_replace(tmp: Path, path: Path) -> None:
+    fd = os.open(tmp, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+    os.replace(tmp, path)
+
+
+def tmp_name(path: Path) -> Path:
+    """A temporary sibling of ``path`` (hidden, unique per process), renamed onto ``path``."""
+    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
+
+
+def write_json(path: Path, obj: Any) -> None:
+    """Write ``obj`` as indented JSON to ``path`` atomically (temporary file, fsync, rename)."""
+    tmp = tmp_name(path)
+    tmp.write_text(json.dumps(obj, indent=1) + "\n", encoding="utf-8")
+    _fsync_replace(tmp, path)
+
+
+def write_shard(
+    path: Path, terrains: Sequence[tuple[int, Terrain]]
+) -> tuple[str, list[dict[str, Any]]]:
+    """Write ``(index, terrain)`` pairs to the shard ``path`` atomically.
+
+    Returns ``(sha256 of the file, the meta records written)``.
+    """
+    meta: dict[str, Any] = {
+        "format_version": SHARD_FORMAT_VERSION,
+        "terrains": [
+            {
+                "index": int(i),
+                "kind": t.kind,
+                "seed": t.seed,
+                "cell_size": t.cell_size,
+                "params": json_safe(t.params),
+            }
+            for i, t in terrains
+        ],
+    }
+    members: dict[str, NDArray[Any]] = {
+        heights_key(i): np.ascontiguousarray(t.heights, dtype=np.float32) for i, t in terrains
+    }
+    members["meta"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
+    tmp = tmp_name(path)
+    with zipfile.ZipFile(tmp, "w", allowZip64=True) as zf:
+        for name, arr in members.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_EPOCH)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            setattr(info, _LEVEL_ATTR, _COMPRESS_LEVEL)
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, arr, allow_pickle=False)
+    digest = file_sha256(tmp)
+    _fsync_replace(tmp, path)
+    return digest, meta["terrains"]
+
+
+def file_sha256(path: Path) -> str:
+    """Hex sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_shard(path: Path) -> tuple[list[dict[str, Any]], dict[int, NDArray[np.float32]]]:
+    """All of a shard: ``(meta records, {index: heights})``. Corruption raises (zip CRC, format)."""
+    with np.load(path, allow_pickle=False) as npz:
+        meta = json.loads(npz["meta"].tobytes().decode("utf-8"))
+        if meta.get("format_version") != SHARD_FORMAT_VERSION:
+            raise ValueError(
+                f"{path}: shard format {meta.get('format_version')!r}, "
+                f"expected {SHARD_FORMAT_VERSION}"
+            )
+        records: list[dict[str, Any]] = meta["terrains"]
+        arrays = {int(r["index"]): np.asarray(npz[heights_key(int(r["index"]))]) for r in records}
+    return records, arrays
+
+
+def check_shard(
+    path: Path, expected: Sequence[Mapping[str, Any]], sha256: str | None = None
+) -> tuple[str | None, list[dict[str, Any]]]:
+    """Whether the shard at ``path`` is good: ``(None, its records)``, or ``(why not, [])``.
+
+    ``expected``: ``{index, kind, seed}`` for each terrain the shard must hold, in order.
+    ``sha256``: the file's digest recorded by an earlier run, if any; it must match. The whole
+    shard is decompressed (which checks every member's CRC) and every height grid must be 2-D,
+    float32 and finite. The records returned carry each grid's ``shape``.
+    """
+    if not path.exists():
+        return "missing", []
+    if sha256 is not None and file_sha256(path) != sha256:
+        return "its sha256 differs from the one the manifest recorded", []
+    try:
+        records, arrays = read_shard(path)
+    except Exception as e:  # any decode failure means "rebuild it"; the reason is logged
+        return f"unreadable ({type(e).__name__}: {e})", []
+    got = [(r["index"], r["kind"], r["seed"]) for r in records]
+    want = [(e["index"], e["kind"], e["seed"]) for e in expected]
+    if got != want:
+        return "it holds other terrains than the manifest plans", []
+    for r in records:
+        h = arrays[r["index"]]
+        if h.ndim != 2 or h.dtype != np.float32 or not np.all(np.isfinite(h)):
+            return f"terrain {r['index']} has a bad height grid ({h.dtype}, shape {h.shape})", []
+        r["shape"] = list(h.shape)
+    return None, records
