@@ -44,7 +44,7 @@ def main() -> None:
         t2 = time.perf_counter()
         rng = np.random.default_rng(seed)
         levels = draw_levels(cfg, rng)
-        tiles, _ = solve(tuple(cfg.grid_shape), compat, border, weights, rng)  # type: ignore[arg-type]
+        tiles, _ = solve(cfg.grid_shape, compat, border, weights, rng)
         t3 = time.perf_counter()
         render(cfg, tiles, levels, rng)
         t4 = time.perf_counter()

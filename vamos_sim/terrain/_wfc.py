@@ -356,8 +356,9 @@ def generate_wfc(cfg: WfcConfig, rng: np.random.Generator) -> Terrain:
     """
     compat, border = rules(cfg.n_levels)
     levels = draw_levels(cfg, rng)
+    rows, cols = cfg.grid_shape
     tiles, stats = solve(
-        tuple(cfg.grid_shape),  # type: ignore[arg-type]
+        (rows, cols),
         compat,
         border,
         tile_weights(cfg),
