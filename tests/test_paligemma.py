@@ -63,6 +63,15 @@ def _teach(model: Any, processor: Any, target: str, *, steps: int, lr: float) ->
     return float(loss.detach())
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _one_thread() -> Any:
+    """A toy model gains nothing from threads, and they stall when the cores are shared."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 @pytest.fixture(scope="module")
 def tiny_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return write_tiny_paligemma(tmp_path_factory.mktemp("tiny"))
@@ -287,6 +296,49 @@ def test_lora_adapter_is_applied(taught_dir: Path, lora_dirs: dict[str, Path], m
         lb, lf, lt = (p.model(**inputs).logits for p in (base, fresh, tuned))
     torch.testing.assert_close(lf, lb, rtol=1e-5, atol=1e-5)
     assert (lt - lb).abs().max() > 1.0
+
+
+def _rewrite_adapter(src: Path, dst: Path, rename: list[tuple[str, str]]) -> Path:
+    from safetensors.torch import load_file, save_file
+
+    shutil.copytree(src, dst)
+    weights = load_file(src / "adapter_model.safetensors")
+    renamed = {}
+    for key, value in weights.items():
+        for old, new in rename:
+            key = key.replace(old, new)
+        renamed[key] = value
+    save_file(renamed, dst / "adapter_model.safetensors")
+    return dst
+
+
+def test_adapter_in_transformers4_layout_loads(
+    taught_dir: Path, lora_dirs: dict[str, Path], tmp_path: Path
+) -> None:
+    # Adapters trained under transformers 4 (as the paper's was) name modules the old way:
+    # language_model.model.layers, vision_tower.vision_model.encoder.
+    old = _rewrite_adapter(
+        lora_dirs["b"],
+        tmp_path / "old_layout",
+        [
+            ("base_model.model.model.language_model.", "base_model.model.language_model.model."),
+            ("base_model.model.model.vision_tower.", "base_model.model.vision_tower.vision_model."),
+        ],
+    )
+    new = PaliGemmaPlanner.from_pretrained(taught_dir, adapter_dir=lora_dirs["b"])
+    legacy = PaliGemmaPlanner.from_pretrained(taught_dir, adapter_dir=old)
+    inputs = new.processor(images=_image(), text="<image>Navigate", return_tensors="pt")
+    inputs.pop("labels")
+    with torch.inference_mode():
+        torch.testing.assert_close(legacy.model(**inputs).logits, new.model(**inputs).logits)
+
+
+def test_adapter_that_does_not_fit_is_refused(
+    taught_dir: Path, lora_dirs: dict[str, Path], tmp_path: Path
+) -> None:
+    wrong = _rewrite_adapter(lora_dirs["b"], tmp_path / "wrong", [("layers.0.", "layers.7.")])
+    with pytest.raises(ValueError, match="does not fit the checkpoint"):
+        PaliGemmaPlanner.from_pretrained(taught_dir, adapter_dir=wrong)
 
 
 # --- bad input --------------------------------------------------------------------------------

@@ -312,7 +312,18 @@ class PaliGemmaPlanner:
         )
         if adapter is not None:
             peft = _import_vlm("peft")
-            model = peft.PeftModel.from_pretrained(model, adapter, is_trainable=False)
+            try:
+                # "error": an adapter whose keys do not match would otherwise load half-applied,
+                # with only a warning. Adapters saved under transformers 4 (other module paths)
+                # are renamed by peft's transformers-5 conversion and load fine.
+                model = peft.PeftModel.from_pretrained(
+                    model, adapter, is_trainable=False, strict_adapter_check="error"
+                )
+            except RuntimeError as exc:
+                raise ValueError(
+                    f"LoRA adapter {str(adapter)!r} does not fit the checkpoint {str(ckpt)!r}: "
+                    f"{str(exc)[:400]}; use the adapter trained on this base model."
+                ) from exc
             if merge_adapter:
                 model = model.merge_and_unload()
             logger.info("loaded LoRA adapter %s (merged=%s)", adapter, merge_adapter)
