@@ -308,6 +308,11 @@ def test_rendered_heights_obey_the_rules_on_200_seeds() -> None:
                 if other.kind == "stairs" and other.direction == tile.direction:
                     top = top + rises[other.level]
                 assert np.allclose(theirs[walk], top[walk], atol=TOL), (seed, i, j)
+            if tile.kind == "ramp" and d == tile.direction and other.kind == "flat":
+                # The plane reaches the top level on the edge: half a cell past the last centre.
+                half_cell = (levels[tile.level + 1] - levels[tile.level]) / 2.0 * 0.025
+                assert np.allclose(theirs, levels[tile.level + 1], atol=TOL)
+                assert np.allclose(mine + half_cell, theirs, atol=TOL), (seed, i, j)
 
 
 def test_tiles_render_as_their_kind_on_200_seeds() -> None:
