@@ -386,7 +386,10 @@ def test_mismatched_processor_is_refused(tiny: PaliGemmaPlanner, tiny_dir: Path)
 
 def test_import_does_not_load_transformers() -> None:
     code = (
-        "import sys, vamos_sim.planner, vamos_sim.planner.paligemma; "
+        "import sys, vamos_sim.planner as p; "
+        "assert 'vamos_sim.planner.paligemma' not in sys.modules; "
+        "from vamos_sim.planner.paligemma import PaliGemmaPlanner; "
+        "assert p.PaliGemmaPlanner is PaliGemmaPlanner and p.TEMPERATURE_PRESETS['obstacle'] == 1; "
         "assert 'transformers' not in sys.modules and 'peft' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)

@@ -10,8 +10,13 @@ Public API::
     vamos_sim.planner.metrics                            offline path metrics (mean/max L2,
                                                          last point, Frechet, DTW)
 
+    PaliGemmaPlanner, PlanResult, TEMPERATURE_PRESETS    PaliGemma 2 adapter (``[vlm]`` extra),
+                                                         from vamos_sim.planner.paligemma
+
 Nothing here imports ``transformers``: the PaliGemma adapter is imported on first use.
 """
+
+from typing import Any
 
 from vamos_sim.planner import metrics
 from vamos_sim.planner.camera import (
@@ -67,3 +72,14 @@ __all__ = [
     "to_pixels",
     "unproject_to_ground",
 ]
+
+_LAZY = {"PaliGemmaPlanner", "PlanResult", "TEMPERATURE_PRESETS"}
+
+
+def __getattr__(name: str) -> Any:
+    """The PaliGemma adapter's names, imported on first use (it loads transformers lazily too)."""
+    if name in _LAZY:
+        from vamos_sim.planner import paligemma
+
+        return getattr(paligemma, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
