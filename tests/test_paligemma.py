@@ -247,6 +247,17 @@ def test_goal_units_and_preference(tiny: PaliGemmaPlanner) -> None:
     assert pref.prompt == "Navigate to x=<loc0768>, y=<loc0256>.Stay on the right of the people."
 
 
+def test_bfloat16_weights_on_the_cpu(tiny_dir: Path) -> None:
+    # The paper serves in bfloat16; the pixel values must follow the weights' dtype.
+    planner = PaliGemmaPlanner.from_pretrained(tiny_dir, dtype="bfloat16")
+    assert {p.dtype for p in planner.model.parameters()} == {torch.bfloat16}
+    r = planner.plan(_image(), GOAL_PX, num_samples=2, temperature=1.0, max_new_tokens=6, seed=0)
+    assert r.num_samples == 2 and all(len(t) > 0 for t in r.texts)
+    for bad in ("int8", "float99", 3):
+        with pytest.raises(ValueError, match="dtype"):
+            PaliGemmaPlanner.from_pretrained(tiny_dir, dtype=bad)  # type: ignore[arg-type]
+
+
 def test_tiny_checkpoint_is_reproducible(tiny_dir: Path, tmp_path: Path) -> None:
     from safetensors.torch import load_file
 
