@@ -381,8 +381,9 @@ class PaliGemmaPlanner:
         pixels of ``image`` (``goal_units="pixel"``) or normalised (x, y) in [0, 1]. preference:
         optional instruction appended to the prompt. temperature: > 0, or a preset name of
         :data:`TEMPERATURE_PRESETS`. seed: an int makes the samples reproducible (torch's
-        generators are seeded inside a forked RNG state, so the caller's state is untouched);
-        None samples from the global generator.
+        generators are seeded inside a forked RNG state, so the caller's state is untouched):
+        the same (model, image, goal, seed, num_samples, device) gives the same texts, since the
+        K samples are drawn as one batch; None samples from the global generator.
         Malformed model output is not an error: it is reported in ``PlanResult.parses``.
         """
         import torch
