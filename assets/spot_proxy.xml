@@ -8,7 +8,7 @@
 -->
 <mujoco model="spot_proxy">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.005" integrator="implicitfast"/>
+  <option timestep="0.005" integrator="implicitfast" cone="elliptic" impratio="10"/>
 
   <default>
     <default class="spot">
@@ -16,7 +16,7 @@
             rgba="0.95 0.75 0.2 1"/>
       <!-- armature: reflected rotor inertia of a geared leg motor (estimate) -->
       <joint type="hinge" armature="0.02" damping="0.5" frictionloss="0.1"/>
-      <position kp="250" kv="8" inheritrange="1"/>
+      <position kp="400" kv="10" inheritrange="1"/>
       <default class="hx">
         <joint axis="1 0 0" range="-0.785 0.785" actuatorfrcrange="-45 45"/>
         <position forcerange="-45 45"/>
@@ -49,9 +49,9 @@
   <worldbody>
     <body name="base" pos="0 0 0.55" childclass="spot">
       <freejoint name="root"/>
-      <!-- torso: 0.90 x 0.24 x 0.18 m collision box (the legs span the rest of the 1.1 x 0.5 m
+      <!-- torso: 1.00 x 0.24 x 0.18 m collision box (the legs span the rest of the 1.1 x 0.5 m
            footprint); 20 kg incl. battery and compute -->
-      <geom name="torso" type="box" size="0.45 0.12 0.09" mass="20.0"/>
+      <geom name="torso" type="box" size="0.50 0.12 0.09" mass="20.0"/>
       <site name="imu" pos="0 0 0"/>
 
       <body name="fl_hip" pos="0.29785 0.055 0">

@@ -19,6 +19,7 @@ from vamos_sim.robots.hound import (
 )
 from vamos_sim.robots.spot import (
     SPOT_JOINTS,
+    SPOT_REST_POSE,
     SPOT_STAND_POSE,
     DefaultPosePD,
     LocomotionPolicy,
@@ -31,6 +32,7 @@ __all__ = [
     "HOUND_DRIVE",
     "HOUND_STEER",
     "SPOT_JOINTS",
+    "SPOT_REST_POSE",
     "SPOT_STAND_POSE",
     "BatchController",
     "DefaultPosePD",

@@ -6,7 +6,7 @@ from pathlib import Path
 
 from vamos_sim.robots.base import RobotSpec
 from vamos_sim.robots.hound import make_hound_controller
-from vamos_sim.robots.spot import SPOT_STAND_POSE, make_spot_controller
+from vamos_sim.robots.spot import SPOT_REST_POSE, make_spot_controller, spot_leg_ik
 
 #: The robots' MJCF files live in the repository's ``assets/`` folder.
 ASSETS = Path(__file__).resolve().parents[2] / "assets"
@@ -17,15 +17,18 @@ _ROBOTS: dict[str, RobotSpec] = {
         mjcf_path=ASSETS / "spot_proxy.xml",
         base_body="base",
         command_speed=0.5,
-        rest_height=0.509,
+        rest_height=0.518,
         make_controller=make_spot_controller,
-        default_joint_pos=SPOT_STAND_POSE,
+        default_joint_pos=SPOT_REST_POSE,
+        # Foot-sphere bottoms at SPOT_REST_POSE with a level base (the settled base pitches
+        # about 0.1 deg nose-down).
         contact_points=(
-            (0.286, 0.166, -0.509),
-            (0.286, -0.166, -0.509),
-            (-0.309, 0.166, -0.509),
-            (-0.309, -0.166, -0.509),
+            (0.3045, 0.1731, -0.5207),
+            (0.3045, -0.1731, -0.5207),
+            (-0.2968, 0.1750, -0.5195),
+            (-0.2968, -0.1750, -0.5195),
         ),
+        fit_legs=spot_leg_ik,
     ),
     "hound": RobotSpec(
         name="hound",

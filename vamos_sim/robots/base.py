@@ -64,3 +64,9 @@ class RobotSpec:
     contact_points: tuple[tuple[float, float, float], ...]
     """The lowest points of the feet / wheels in the base frame when resting on flat ground,
     metres (z = -rest_height): what ``vamos_sim.sim.initial_qpos`` sets onto the terrain."""
+    fit_legs: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
+    """Legged robots: ``(K,) extensions -> joint positions`` (like ``default_joint_pos``) that
+    move each contact point down along the base z axis by its extension, metres (negative =
+    up), so that every foot reaches uneven ground (the base itself is tilted to the plane fitted
+    through the terrain under the contact points). ``None``: the joints keep
+    ``default_joint_pos`` (wheeled robots; their suspension settles the rest)."""

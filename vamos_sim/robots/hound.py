@@ -185,7 +185,9 @@ class PurePursuitController:
         to_goal = np.linalg.norm(goal - p, axis=1)
         left = np.maximum(self.remaining(), 0.0)
         v_cmd = np.minimum(v, np.sqrt(2.0 * self.config.decel * left))
-        stop = (to_goal < self.config.goal_tolerance) | (left <= 1e-9)
+        # Near the end of the path (not merely passing over its end point, as on a loop).
+        tol = self.config.goal_tolerance
+        stop = (left <= tol) | ((to_goal < tol) & (left <= ld + tol))
         v_cmd = np.where(stop, 0.0, v_cmd)
         kappa = np.where(stop, 0.0, kappa)
         return kappa, v_cmd

@@ -26,6 +26,55 @@ SPOT_JOINTS: tuple[str, ...] = tuple(
 )
 #: Nominal standing pose (rad) in ``SPOT_JOINTS`` order.
 SPOT_STAND_POSE: tuple[float, ...] = (0.0, 0.8, -1.5) * 4
+#: Where the joints settle (rad, ``SPOT_JOINTS`` order) when ``DefaultPosePD`` holds
+#: ``SPOT_STAND_POSE`` on flat ground under the robot's weight (measured; the knees give about
+#: 0.045 rad to the position-actuator stiffness). Episodes start here, so nothing jumps at t = 0.
+SPOT_REST_POSE: tuple[float, ...] = (
+    *(0.015, 0.787, -1.544),
+    *(-0.015, 0.787, -1.544),
+    *(0.019, 0.800, -1.547),
+    *(-0.019, 0.800, -1.547),
+)
+
+
+#: Hip-flexion axis -> knee, and knee -> foot-sphere centre, metres (``assets/spot_proxy.xml``).
+THIGH_LENGTH = 0.33
+SHANK_LENGTH = 0.35
+
+
+def _foot_xz(hy: NDArray[np.float64], kn: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Sagittal-plane foot centre relative to the hip-flexion axis, (..., 2) (x, z) metres."""
+    a, b = hy, hy + kn
+    return np.stack(
+        [
+            -THIGH_LENGTH * np.sin(a) - SHANK_LENGTH * np.sin(b),
+            -THIGH_LENGTH * np.cos(a) - SHANK_LENGTH * np.cos(b),
+        ],
+        axis=-1,
+    )
+
+
+def spot_leg_ik(extension: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Joint positions that move each foot straight down by ``extension`` from the rest pose.
+
+    extension: (4,) metres, legs in FL, FR, HL, HR order (negative = foot raised). Each leg is
+    solved in its sagittal plane as a two-link chain, keeping the foot's fore-aft position and the
+    abduction angle of ``SPOT_REST_POSE``; the reach is clipped to what the leg can do.
+    Returns (12,) rad in ``SPOT_JOINTS`` order.
+    """
+    rest = np.asarray(SPOT_REST_POSE).reshape(4, 3)
+    foot = _foot_xz(rest[:, 1], rest[:, 2])
+    fx = foot[:, 0]
+    fz = foot[:, 1] - np.asarray(extension, dtype=np.float64)
+    l1, l2 = THIGH_LENGTH, SHANK_LENGTH
+    reach = np.clip(np.hypot(fx, fz), 0.25, 0.97 * (l1 + l2))
+    cos_kn = np.clip((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
+    kn = -np.arccos(cos_kn)
+    phi = np.arctan2(-fx, -fz)  # direction of the foot from straight down, toward -x positive
+    hy = phi - np.arctan2(l2 * np.sin(kn), l1 + l2 * np.cos(kn))
+    out = rest.copy()
+    out[:, 1], out[:, 2] = hy, kn
+    return out.ravel()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -53,8 +102,10 @@ class LocomotionState:
 class LocomotionPolicy(Protocol):
     """Body-frame velocity command -> joint position targets, batched."""
 
-    control_dt: float
-    """Seconds between policy evaluations (a multiple of the model timestep)."""
+    @property
+    def control_dt(self) -> float:
+        """Seconds between policy evaluations (a multiple of the model timestep)."""
+        ...
 
     def reset(self, num_envs: int) -> None:
         """Clear any per-episode memory (last action, history) for ``num_envs`` new episodes."""

@@ -6,10 +6,11 @@ the terrain to it with ``vamos_sim.terrain.add_hfield``. World frame = terrain f
 ``SceneBuilder`` keeps one spec per robot and only swaps the heightfield between terrains, which
 is the cheap path when many terrains are built for the same robot.
 
-Placement: ``initial_qpos`` fits a plane to the terrain under the robot's feet / wheels (its
-``RobotSpec.contact_points``), tilts the base to that plane at the requested yaw, sets the base so
-that the contact points sit on the plane, and then lifts it by the largest remaining penetration
-(terrain that is not a plane, e.g. a step under one foot), so nothing starts inside the ground.
+Placement: ``initial_qpos`` reads the terrain under the robot's feet / wheels (its
+``RobotSpec.contact_points``) and tilts the base to the plane fitted through it; a legged robot
+then stretches or folds each leg onto the ground under it (``RobotSpec.fit_legs``). Finally the
+base is moved up or down so that the deepest contact just touches the terrain (a step
+under one wheel, say): nothing starts inside the ground.
 """
 
 from __future__ import annotations
@@ -103,28 +104,44 @@ def _actuator_names(name: str) -> frozenset[str]:
     return frozenset(m.actuator(i).name for i in range(m.nu))
 
 
-def _base_pose(
+def _pose_on_terrain(
     terrain: Terrain, spec: RobotSpec, x: float, y: float, yaw: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """(position (3,), rotation matrix (3, 3)) of the base resting on ``terrain`` at x, y, yaw."""
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """(base position (3,), base rotation (3, 3), joint positions) at rest at x, y, yaw.
+
+    The base is tilted to the least-squares plane through the terrain under the contact points
+    at the requested yaw. A legged robot (``spec.fit_legs``) then stretches or folds each leg
+    onto the terrain under it (steps, non-planar ground).
+    """
     pts = np.asarray(spec.contact_points, dtype=np.float64)  # (K, 3) base frame
     c, s = np.cos(yaw), np.sin(yaw)
     rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     xy = (rz[:2, :2] @ pts[:, :2].T).T  # (K, 2) world offsets of the contacts at zero tilt
     h = terrain.height_at(xy + np.array([x, y]))
-    # Least-squares plane z = h0 + gx dx + gy dy through the terrain under the contacts.
     a = np.column_stack([np.ones(len(h)), xy])
     h0, gx, gy = np.linalg.lstsq(a, h, rcond=None)[0]
     normal = np.array([-gx, -gy, 1.0]) / np.sqrt(1.0 + gx * gx + gy * gy)
     heading = rz[:, 0] - np.dot(rz[:, 0], normal) * normal
     heading /= np.linalg.norm(heading)
     rot = np.column_stack([heading, np.cross(normal, heading), normal])
-    pos = np.array([x, y, h0]) + normal * spec.rest_height
-    # Lift by the worst penetration of any contact point into the actual terrain.
-    world = pos + pts @ rot.T
-    pen = terrain.height_at(world[:, :2]) - world[:, 2]
-    pos[2] += max(0.0, float(pen.max())) + PLACEMENT_CLEARANCE
-    return pos, rot
+    pos = np.array([x, y, h0]) - normal * float(np.mean(pts[:, 2]))
+    joints = np.asarray(spec.default_joint_pos, dtype=np.float64)
+    if spec.fit_legs is not None:
+        feet = pos + pts @ rot.T
+        gap = feet[:, 2] - terrain.height_at(feet[:, :2])
+        joints = np.asarray(spec.fit_legs(gap), dtype=np.float64)
+    return pos, rot, joints
+
+
+def _sphere_colliders(model: mujoco.MjModel) -> NDArray[np.intp]:
+    """Indices of the robot's sphere collision geoms (feet, wheels)."""
+    g = np.arange(model.ngeom)
+    keep = (
+        (model.geom_bodyid > 0)
+        & (model.geom_contype > 0)
+        & (model.geom_type == mujoco.mjtGeom.mjGEOM_SPHERE)
+    )
+    return g[keep]
 
 
 def initial_qpos(
@@ -138,7 +155,8 @@ def initial_qpos(
     """Generalised positions with ``robot`` resting on ``terrain`` at (x, y) facing ``yaw``.
 
     x, y: metres, terrain frame; yaw: radians about z (0 = +x). Scalars give (nq,); arrays
-    (broadcast to N) give (N, nq). Joints take ``RobotSpec.default_joint_pos``.
+    (broadcast to a common shape S) give (*S, nq). The feet / wheels end up touching the terrain
+    (``PLACEMENT_CLEARANCE`` above the highest point under any of them), never inside it.
     """
     spec = _spec_of(robot)
     xs, ys, yaws = np.broadcast_arrays(
@@ -158,13 +176,22 @@ def initial_qpos(
         )
     q0, _ = free_joint_addresses(model, spec.base_body)
     njoint = len(spec.default_joint_pos)
+    spheres = _sphere_colliders(model)
+    radius = model.geom_size[spheres, 0]
+    data = mujoco.MjData(model)
     out = np.zeros((len(flat), model.nq))
     out[:] = model.qpos0
     for i, (xi, yi, yawi) in enumerate(flat):
-        pos, rot = _base_pose(terrain, spec, xi, yi, yawi)
+        pos, rot, joints = _pose_on_terrain(terrain, spec, xi, yi, yawi)
         out[i, q0 : q0 + 3] = pos
         out[i, q0 + 3 : q0 + 7] = quat_from_matrix(rot)
-    out[:, q0 + 7 : q0 + 7 + njoint] = spec.default_joint_pos
+        out[i, q0 + 7 : q0 + 7 + njoint] = joints
+        # Lift by the worst penetration of any foot / wheel into the actual terrain.
+        data.qpos[:] = out[i]
+        mujoco.mj_kinematics(model, data)
+        bottom = data.geom_xpos[spheres]
+        pen = terrain.height_at(bottom[:, :2]) - (bottom[:, 2] - radius)
+        out[i, q0 + 2] += float(pen.max()) + PLACEMENT_CLEARANCE
     return out[0] if xs.ndim == 0 else out.reshape(*xs.shape, model.nq)
 
 
