@@ -39,6 +39,12 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run_export",
         "mesh of one terrain of a set: DIR --index I --out x.obj|.ply|.stl",
     ),
+    "vlm-data": (
+        "vamos_sim.planner.vlm_data",
+        "VlmDataConfig",
+        "run",
+        "hindsight path labels (image, prompt, target) for fine-tuning the planner: --out DIR",
+    ),
 }
 
 

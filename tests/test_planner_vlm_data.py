@@ -1,0 +1,102 @@
+"""vlm-data end to end: records, the 50/50 mix, images where OpenGL works, reproducibility."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+from scipy import ndimage
+
+from vamos_sim.cli import main
+from vamos_sim.planner import parse_paths
+from vamos_sim.planner.camera import CameraMount, CameraRig, PinholeCamera, RobotPose
+from vamos_sim.planner.labels import HindsightConfig
+from vamos_sim.planner.render import open_renderer
+from vamos_sim.planner.vlm_data import VlmDataConfig, run, tangent_yaw
+from vamos_sim.terrain import Terrain
+
+SMALL = HindsightConfig(short_horizon_s=3.0, long_horizon_s=6.0, stride_s=1.0)
+
+
+def _records(out: Path) -> list[dict]:
+    return [json.loads(s) for s in (out / "data.jsonl").read_text().splitlines()]
+
+
+def test_unicycle_set_is_mixed_and_reproducible(tmp_path: Path) -> None:
+    cfg = VlmDataConfig(
+        out=tmp_path / "a", source="unicycle", terrains=2, trajectories_per_terrain=4,
+        images=False, labels=SMALL, seed=3,
+    )  # fmt: skip
+    assert run(cfg) == 0
+    recs = _records(cfg.out)
+    manifest = json.loads((cfg.out / "manifest.json").read_text())
+    assert manifest["records"] == len(recs) > 0
+    assert manifest["short"] == manifest["long"] == len(recs) // 2
+    assert manifest["images"].startswith("not requested")
+    for rec in recs:
+        assert rec["image"] is None
+        parsed = parse_paths(rec["target"])
+        assert parsed.dropped == [] and parsed.paths[0].shape == (5, 2)
+        toks = re.findall(r"<loc\d{4}>", rec["target"])
+        assert rec["prompt"] == f"Navigate to x={toks[-2]}, y={toks[-1]}"  # goal = last point
+    run(VlmDataConfig(**{**cfg.__dict__, "out": tmp_path / "b"}))
+    assert (tmp_path / "a" / "data.jsonl").read_bytes() == (
+        tmp_path / "b" / "data.jsonl"
+    ).read_bytes()
+
+
+def test_rollout_set_through_the_cli(tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    argv = ["vlm-data", "--out", str(out), "--terrains", "1", "--trajectories-per-terrain", "3",
+            "--terrain-kinds", "ramp", "--labels.short-horizon-s", "3", "--labels.long-horizon-s",
+            "6", "--labels.stride-s", "1"]  # fmt: skip
+    assert main(argv) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    recs = _records(out)
+    assert manifest["source"] == "rollouts" and manifest["robot"] == "hound"
+    assert manifest["records"] == len(recs)
+    if manifest["images"].startswith("mujoco offscreen"):
+        from PIL import Image
+
+        for rec in recs:
+            with Image.open(out / rec["image"]) as im:
+                assert im.size == (224, 224) and im.mode == "RGB"
+    else:  # no OpenGL here: no image is made up
+        assert manifest["images"].startswith("unavailable")
+        assert all(rec["image"] is None for rec in recs)
+
+
+def test_render_agrees_with_the_pinhole_model() -> None:
+    terrain = Terrain(heights=np.zeros((100, 100), np.float32), cell_size=0.1)
+    rig = CameraRig(
+        camera=PinholeCamera.from_fov(width=224, height=224, fovy_deg=70.0),
+        mount=CameraMount(position=(0.3, 0.0, 0.5), pitch=math.radians(10.0), roll=0.3),
+    )
+    pose = RobotPose(x=1.0, y=5.0, z=0.0, yaw=0.5)
+    markers = np.array([[4.0, 5.0, 0.8], [3.5, 5.8, 0.5], [6.0, 6.0, 1.0]])
+    renderer, why = open_renderer(terrain, rig, markers=markers)
+    if renderer is None:
+        assert "no offscreen OpenGL backend" in why
+        return
+    with renderer:
+        img = renderer.render(pose)
+    assert img.shape == (224, 224, 3) and img.dtype == np.uint8
+    red = (img[:, :, 0] > 150) & (img[:, :, 1] < 80) & (img[:, :, 2] < 80)
+    lab, n = ndimage.label(red)
+    # pixel (row i, col j) covers [j, j+1) x [i, i+1): its centre is (j + 0.5, i + 0.5)
+    seen = np.array(ndimage.center_of_mass(red, lab, range(1, n + 1)))[:, ::-1] + 0.5
+    uv, _ = rig.project(markers, pose)
+    uv = uv[rig.camera.in_image(uv)]
+    assert n == len(uv) == 3
+    dist = np.linalg.norm(seen[:, None] - uv[None], axis=2).min(axis=0)
+    assert dist.max() < 0.75, dist
+
+
+def test_tangent_yaw() -> None:
+    xy = np.column_stack([np.arange(10.0), np.zeros(10)])
+    np.testing.assert_allclose(tangent_yaw(xy, 1.0), 0.0)
+    still = np.zeros((5, 2))
+    np.testing.assert_allclose(tangent_yaw(still, 0.7), 0.7)

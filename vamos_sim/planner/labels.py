@@ -1,0 +1,291 @@
+"""Hindsight path labels for fine-tuning the planner (appendix "Dataset Preparation and Mixtures").
+
+From a trajectory the robot actually travelled, every anchor time t gives one training pair: the
+image seen from the pose at t, and the path the robot then took over a horizon H, as the robot's
+footprints *on the ground* projected into that image (paper: "we use poses of the robot on the
+ground for all training data"), subsampled uniformly in time to k = 5 points:
+``w^j = footprint(t + j H / k)``, j = 1..k (the current footprint, under the camera, is not one of
+them). The prompt is :func:`~vamos_sim.planner.tokens.goal_prompt` of the last point and the
+target is :func:`~vamos_sim.planner.tokens.encode_path` of the k points.
+
+Filtering, as the paper describes it:
+
+- curvature ``c = sum_j |w^{j+1} - w^j| / |w^k - w^1|`` over the k label points, measured on the
+  ground in metres by default (``curvature_space="pixel"``: in normalised image units);
+- within each horizon's pool, rank by c (highest first), drop the top ``drop_top_fraction``
+  (3 %, ``floor(0.03 N)`` labels: "odometry noise"), then keep the top n of the rest;
+- short and long horizons mixed 50/50: each pool keeps at most ``keep_top_n // 2`` and both are
+  cut to the smaller pool's size, so the mix is exactly half and half.
+
+A label is rejected (and counted) when a point is behind the camera or outside the image
+(location tokens cover only the image), when the path barely moves (``|w^k - w^1|`` below
+``min_displacement_m``, where c is undefined), or when the trajectory ends before t + H.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections import Counter
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from vamos_sim.planner.camera import CameraRig, RobotPose, pose_on_terrain
+from vamos_sim.planner.tokens import encode_path, goal_prompt, to_normalised
+from vamos_sim.terrain import Terrain
+
+Horizon = Literal["short", "long"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class HindsightConfig:
+    """How trajectories become labels. Horizons are not given by the paper; these suit ~1 m/s."""
+
+    k: int = 5
+    """Points per path label (paper: 5)."""
+    short_horizon_s: float = 4.0
+    """Short horizon H, seconds."""
+    long_horizon_s: float = 8.0
+    """Long horizon H, seconds."""
+    stride_s: float = 0.5
+    """Seconds between anchor times along a trajectory."""
+    drop_top_fraction: float = 0.03
+    """Fraction of each pool with the highest curvature dropped as odometry noise (paper: 3 %)."""
+    keep_top_n: int | None = None
+    """Total labels kept after the 50/50 mix, highest curvature first (paper: n per data set);
+    None keeps every label the mix allows."""
+    min_displacement_m: float = 0.3
+    """Smallest |w^k - w^1|, metres, for a label (curvature is undefined for a still robot)."""
+    curvature_space: Literal["world", "pixel"] = "world"
+    """Measure curvature on the ground (metres) or in the image (normalised units)."""
+    tilt: bool = True
+    """Camera pose pitches and rolls with the terrain under the robot (else level)."""
+
+    def __post_init__(self) -> None:
+        if self.k < 2:
+            raise ValueError(f"k must be >= 2 points, got {self.k!r}.")
+        for name in ("short_horizon_s", "long_horizon_s", "stride_s"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number of seconds, got {v!r}.")
+        if not 0.0 <= self.drop_top_fraction < 1.0:
+            raise ValueError(
+                f"drop_top_fraction must be in [0, 1), got {self.drop_top_fraction!r}."
+            )
+        if self.keep_top_n is not None and self.keep_top_n < 2:
+            raise ValueError(
+                f"keep_top_n must be >= 2 (half short, half long) or None, got {self.keep_top_n!r}."
+            )
+
+    def horizon_s(self, which: Horizon) -> float:
+        """The horizon length of ``"short"`` or ``"long"``, seconds."""
+        return self.short_horizon_s if which == "short" else self.long_horizon_s
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class PathLabel:
+    """One hindsight label: the path the robot took from ``time_s``, seen from its pose then."""
+
+    trajectory: int
+    """Index of the source trajectory."""
+    time_s: float
+    """Anchor time, seconds (the image is taken from the pose at this time)."""
+    horizon: Horizon
+    """Which horizon pool this label belongs to."""
+    horizon_s: float
+    """Horizon H, seconds."""
+    pose: RobotPose
+    """Robot pose at the anchor, world frame."""
+    ground: NDArray[np.float64]
+    """(k, 3) footprints at t + j H / k, metres, world frame."""
+    pixels: NDArray[np.float64]
+    """(k, 2) their pixels (u, v) in the anchor image."""
+    normalised: NDArray[np.float64]
+    """(k, 2) the same in normalised image coordinates, in [0, 1]."""
+    curvature: float
+    """Path length / straight-line distance of the k points (see ``curvature_space``)."""
+
+    @property
+    def prompt(self) -> str:
+        """The goal prompt: the last point of the path."""
+        x, y = self.normalised[-1]
+        return goal_prompt(float(x), float(y))
+
+    @property
+    def target(self) -> str:
+        """The target token string, x then y per point."""
+        return encode_path(self.normalised)
+
+    def record(self, image: str | None) -> dict[str, Any]:
+        """The JSONL record: image file (relative to the data set, or None), prompt, target and
+        the geometry behind them."""
+        p = self.pose
+        return {
+            "image": image,
+            "prompt": self.prompt,
+            "target": self.target,
+            "trajectory": self.trajectory,
+            "time_s": round(self.time_s, 6),
+            "horizon": self.horizon,
+            "horizon_s": self.horizon_s,
+            "curvature": round(self.curvature, 6),
+            "pose": [round(v, 6) for v in (p.x, p.y, p.z, p.yaw, p.pitch, p.roll)],
+            "pixels": np.round(self.pixels, 3).tolist(),
+            "ground": np.round(self.ground, 4).tolist(),
+        }
+
+
+def curvature(points: ArrayLike) -> NDArray[np.float64]:
+    """(..., k, D) -> (...): ``sum |w^{j+1} - w^j| / |w^k - w^1|`` (>= 1; inf for a closed or
+    still path)."""
+    p = np.asarray(points, dtype=np.float64)
+    length = np.linalg.norm(np.diff(p, axis=-2), axis=-1).sum(axis=-1)
+    chord = np.linalg.norm(p[..., -1, :] - p[..., 0, :], axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c = np.where(chord > 0, length / np.where(chord > 0, chord, 1.0), np.inf)
+    return np.asarray(c, dtype=np.float64)
+
+
+def select_by_curvature(
+    curvatures: ArrayLike, *, drop_top_fraction: float = 0.03, keep_top_n: int | None = None
+) -> NDArray[np.int64]:
+    """Indices kept from a pool: rank by curvature (highest first; ties keep input order), drop
+    the first ``floor(drop_top_fraction * N)``, keep the next ``keep_top_n`` (None: all)."""
+    c = np.asarray(curvatures, dtype=np.float64)
+    order = np.argsort(-c, kind="stable")
+    n_drop = math.floor(drop_top_fraction * len(c) + 1e-9)
+    kept = order[n_drop:]
+    if keep_top_n is not None:
+        kept = kept[:keep_top_n]
+    return kept.astype(np.int64)
+
+
+def _check_trajectory(
+    times: ArrayLike, poses: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    t = np.asarray(times, dtype=np.float64)
+    p = np.asarray(poses, dtype=np.float64)
+    if t.ndim != 1 or len(t) < 2:
+        raise ValueError(f"times must be (T,) seconds with T >= 2, got shape {t.shape}.")
+    if p.shape not in ((len(t), 3), (len(t), 4)):
+        raise ValueError(
+            f"poses must be (T={len(t)}, 3) x, y, yaw or (T, 4) x, y, yaw, z; got {p.shape}."
+        )
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p))):
+        raise ValueError("times and poses must be finite; cut the trajectory at the first NaN.")
+    if np.any(np.diff(t) <= 0):
+        i = int(np.flatnonzero(np.diff(t) <= 0)[0])
+        raise ValueError(f"times must increase strictly; times[{i + 1}] = {t[i + 1]} <= {t[i]}.")
+    return t, p
+
+
+def hindsight_labels(
+    times: ArrayLike,
+    poses: ArrayLike,
+    rig: CameraRig,
+    terrain: Terrain,
+    *,
+    horizon: Horizon,
+    config: HindsightConfig,
+    trajectory: int = 0,
+) -> tuple[list[PathLabel], Counter[str]]:
+    """Every label of one trajectory for one horizon, before curvature filtering.
+
+    times: (T,) seconds, strictly increasing. poses: (T, 3) ``x, y, yaw`` (metres, radians; the
+    footprint is on the terrain surface) or (T, 4) ``x, y, yaw, z``. Returns the labels and a
+    count of rejections by reason (``behind_camera``, ``outside_image``, ``stationary``).
+    """
+    t, p = _check_trajectory(times, poses)
+    h = config.horizon_s(horizon)
+    k = config.k
+    rejected: Counter[str] = Counter()
+    labels: list[PathLabel] = []
+    z = p[:, 3] if p.shape[1] == 4 else terrain.height_at(p[:, :2])
+    yaw = np.unwrap(p[:, 2])
+    anchors = np.arange(t[0], t[-1] - h + 1e-9, config.stride_s)
+    for ta in anchors:
+        xa, ya, yawa = (float(np.interp(ta, t, v)) for v in (p[:, 0], p[:, 1], yaw))
+        pose = pose_on_terrain(terrain, xa, ya, yawa, tilt=config.tilt)
+        if p.shape[1] == 4:
+            pose = RobotPose(
+                x=xa, y=ya, z=float(np.interp(ta, t, z)), yaw=yawa, pitch=pose.pitch, roll=pose.roll
+            )
+        tj = ta + h * np.arange(1, k + 1) / k
+        ground = np.column_stack([np.interp(tj, t, v) for v in (p[:, 0], p[:, 1], z)])
+        if np.linalg.norm(ground[-1, :2] - ground[0, :2]) < config.min_displacement_m:
+            rejected["stationary"] += 1
+            continue
+        uv, front = rig.project(ground, pose)
+        if not front.all():
+            rejected["behind_camera"] += 1
+            continue
+        if not rig.camera.in_image(uv).all():
+            rejected["outside_image"] += 1
+            continue
+        norm = np.clip(to_normalised(uv, rig.camera.width, rig.camera.height), 0.0, 1.0)
+        c = curvature(ground[:, :2] if config.curvature_space == "world" else norm)
+        labels.append(
+            PathLabel(
+                trajectory=trajectory,
+                time_s=float(ta),
+                horizon=horizon,
+                horizon_s=h,
+                pose=pose,
+                ground=ground,
+                pixels=uv,
+                normalised=norm,
+                curvature=float(c),
+            )
+        )
+    return labels, rejected
+
+
+def mix_horizons(
+    short: Sequence[PathLabel], long: Sequence[PathLabel], config: HindsightConfig
+) -> list[PathLabel]:
+    """Curvature-filter each pool, then keep equally many of each (highest curvature first).
+
+    Returns the kept labels sorted by (trajectory, time, horizon).
+    """
+    half = None if config.keep_top_n is None else config.keep_top_n // 2
+    pools = []
+    for pool in (short, long):
+        idx = select_by_curvature(
+            [lab.curvature for lab in pool],
+            drop_top_fraction=config.drop_top_fraction,
+            keep_top_n=half,
+        )
+        pools.append([pool[i] for i in idx])
+    m = min(len(pools[0]), len(pools[1]))
+    kept = pools[0][:m] + pools[1][:m]
+    return sorted(kept, key=lambda lab: (lab.trajectory, lab.time_s, lab.horizon))
+
+
+def write_jsonl(path: str | os.PathLike[str], records: Iterable[dict[str, Any]]) -> int:
+    """Write records, one JSON object a line, atomically (temporary file, then ``os.replace``).
+
+    Returns the number of records written.
+    """
+    dest = Path(path)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    n = 0
+    fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            for rec in records:
+                f.write(json.dumps(rec, sort_keys=False) + "\n")
+                n += 1
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, dest)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return n
