@@ -351,8 +351,8 @@ def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
 
 
 def preset_dirs() -> list[Path]:
-    """Where presets are looked up: ``./terrains`` then the source checkout's ``terrains/``."""
-    dirs = [Path.cwd() / "terrains", Path(__file__).resolve().parents[2] / "terrains"]
+    """Where presets are looked up: the source checkout's ``terrains/``, then ``./terrains``."""
+    dirs = [Path(__file__).resolve().parents[2] / "terrains", Path.cwd() / "terrains"]
     unique: list[Path] = []
     for d in dirs:
         if d.resolve() not in [u.resolve() for u in unique]:
