@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from vamos_sim.planner.camera import (
     CameraMount,
@@ -157,3 +159,47 @@ def test_horizon_and_off_map_are_invalid() -> None:
     # A camera below the surface sees nothing.
     sunk = RobotPose(x=6.0, y=6.0, z=-2.0, yaw=0.0)
     assert not RIG.unproject_to_ground([[112, 200]], t, sunk)[1].any()
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    pitch_deg=st.floats(5.0, 45.0),
+    yaw=st.floats(-math.pi, math.pi),
+    height=st.floats(0.2, 1.5),
+)
+def test_round_trip_property_on_smooth_hills(
+    seed: int, pitch_deg: float, yaw: float, height: float
+) -> None:
+    """Any valid ground hit lies on the surface, projects back to its pixel, and no point of the
+    ray before it is (by more than 1 cm) under the ground."""
+    rng = np.random.default_rng(seed)
+    xs = (np.arange(N) + 0.5) * CELL
+    gx, gy = np.meshgrid(xs, xs)
+    h = sum(
+        rng.uniform(0.1, 0.6) * np.sin(gx * rng.uniform(0.3, 1.5) + rng.uniform(0, 6))
+        * np.cos(gy * rng.uniform(0.3, 1.5) + rng.uniform(0, 6))
+        for _ in range(3)
+    )  # fmt: skip
+    terrain = Terrain(heights=h.astype(np.float32), cell_size=CELL)
+    rig = CameraRig(
+        camera=RIG.camera,
+        mount=CameraMount(position=(0.3, 0.0, height), pitch=math.radians(pitch_deg)),
+    )
+    pose = pose_on_terrain(terrain, 6.0, 6.0, yaw)
+    uv0 = np.column_stack([rng.uniform(0, 224, 64), rng.uniform(0, 224, 64)])
+    pts, ok = rig.unproject_to_ground(uv0, terrain, pose)
+    assert np.isnan(pts[~ok]).all()
+    if not ok.any():
+        return
+    p = pts[ok]
+    np.testing.assert_allclose(p[:, 2], terrain.height_at(p[:, :2]), atol=1e-6)
+    assert terrain.contains(p[:, :2]).all()
+    uv, front = rig.project(p, pose)
+    assert front.all()
+    np.testing.assert_allclose(uv, uv0[ok], atol=1e-6)
+    origin, _ = rig.rays(uv0[ok], pose)
+    s = np.linspace(0.0, 1.0, 400)[:, None, None]
+    along = origin + s * (p - origin)  # (400, n, 3) from the camera to the hit
+    gap = along[..., 2] - terrain.height_at(along[..., :2])
+    assert gap.min() > -0.01
