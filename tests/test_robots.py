@@ -271,3 +271,37 @@ def test_hound_reset_rejects_zero_command() -> None:
 def test_yaw_of_hand_worked() -> None:
     half = np.array([[np.cos(0.3), 0, 0, np.sin(0.3)], [1.0, 0, 0, 0]])
     np.testing.assert_allclose(yaw_of(half), [0.6, 0.0])
+
+
+def _profile(kind: str, value: float) -> Terrain:
+    """12 m x 3 m, 0.05 m cells: flat to x = 5 m, then a step of ``value`` m or a ramp of grade
+    ``value`` rising over 4 m."""
+    xs = (np.arange(240) + 0.5) * 0.05
+    if kind == "step":
+        h = np.where(xs >= 5.0, value, 0.0)
+    else:
+        h = np.clip((xs - 5.0) * value, 0.0, 4.0 * value)
+    return Terrain(np.tile(h, (60, 1)).astype(np.float32), 0.05)
+
+
+@pytest.mark.parametrize(
+    ("kind", "value", "passes"),
+    [("step", 0.15, False), ("step", 0.6, False), ("ramp", 0.15, True), ("ramp", 0.3, True)],
+)
+def test_hound_stopped_by_step_climbs_ramp(kind: str, value: float, passes: bool) -> None:
+    """Straight-line mode at the data-collection speed from 1.5 m before the feature: a 0.15 m
+    step (or a wall) stops the car at the bumper; a ramp of grade 0.15 (or 0.3) is climbed."""
+    spec = get_robot("hound")
+    t = _profile(kind, value)
+    m = build_scene(t, "hound")
+    q0 = initial_qpos(m, t, "hound", [3.5], [1.5], [0.0])
+    ctrl = spec.make_controller(m)
+    ctrl.reset(q0, np.array([[spec.command_speed, 0.0]]))
+    times, qs, vs = drive(m, ctrl, q0, 8.0)
+    progress = vs[times >= 0.5, 0, 0] / spec.command_speed  # the wall-termination ratio
+    if passes:
+        assert progress.min() > 0.3
+        assert qs[-1, 0, 0] > 10.0 and qs[-1, 0, 2] > 4 * value
+    else:
+        assert progress.min() < 0.3
+        assert qs[-1, 0, 0] < 5.0  # stopped at the foot of the step

@@ -63,8 +63,9 @@ class SceneBuilder:
     """Builds scenes of one robot on many terrains, reusing one ``MjSpec``.
 
     When the new terrain has the grid shape of the previous one, only the hfield data, size and
-    geom position are replaced before recompiling (measured: about half the cost of a fresh
-    build); otherwise the spec is rebuilt.
+    geom position are replaced before recompiling; otherwise the spec is rebuilt. Measured on a
+    200 x 200 hfield: 2.2 ms per scene against 2.7-3.0 ms for ``build_scene`` (which is already
+    cheap: the robot's MJCF text is read once and cached).
     """
 
     def __init__(self, robot: str | RobotSpec) -> None:
