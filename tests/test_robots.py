@@ -15,6 +15,7 @@ from vamos_sim.robots import (
     SpotController,
     get_robot,
     robots,
+    spot_leg_ik,
 )
 from vamos_sim.robots._frames import rotate_inverse, yaw_of
 from vamos_sim.sim import build_scene, initial_qpos
@@ -305,3 +306,35 @@ def test_hound_stopped_by_step_climbs_ramp(kind: str, value: float, passes: bool
     else:
         assert progress.min() < 0.3
         assert qs[-1, 0, 0] < 5.0  # stopped at the foot of the step
+
+
+def test_spot_leg_ik_moves_feet_straight_down() -> None:
+    """Oracle: MuJoCo forward kinematics of the IK joints puts each foot ``extension`` lower."""
+    m = _alone("spot")
+    d = mujoco.MjData(m)
+    feet = [m.geom(f"{leg}_foot").id for leg in ("fl", "fr", "hl", "hr")]
+
+    def foot_positions(joints: np.ndarray) -> np.ndarray:
+        d.qpos[:7] = [0, 0, 0, 1, 0, 0, 0]
+        d.qpos[7:] = joints
+        mujoco.mj_kinematics(m, d)
+        return d.geom_xpos[feet].copy()
+
+    rest = foot_positions(np.asarray(SPOT_REST_POSE))
+    ext = np.array([0.12, -0.1, 0.05, -0.15])
+    moved = foot_positions(spot_leg_ik(ext))
+    np.testing.assert_allclose(moved[:, 2], rest[:, 2] - ext, atol=2e-3)
+    np.testing.assert_allclose(moved[:, 0], rest[:, 0], atol=1e-6)
+    np.testing.assert_allclose(spot_leg_ik(np.zeros(4)), SPOT_REST_POSE, atol=1e-12)
+
+
+def test_hound_rollout_is_reproducible() -> None:
+    t = _flat()
+    m = build_scene(t, "hound")
+    q0 = initial_qpos(m, t, "hound", [3.0, 5.0], [3.0, 6.0], [0.3, -1.0])
+    runs = []
+    for _ in range(2):
+        ctrl = PurePursuitController(m)
+        ctrl.reset(q0, np.array([[1.0, 0.2], [0.0, -1.5]]))
+        runs.append(drive(m, ctrl, q0, 1.0)[1])
+    np.testing.assert_array_equal(runs[0], runs[1])

@@ -25,6 +25,7 @@ from vamos_sim.robots.spot import (
     LocomotionPolicy,
     LocomotionState,
     SpotController,
+    spot_leg_ik,
 )
 
 __all__ = [
@@ -44,4 +45,5 @@ __all__ = [
     "SpotController",
     "get_robot",
     "robots",
+    "spot_leg_ik",
 ]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -30,8 +31,6 @@ def wrap_angle(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 def quat_from_matrix(rot: NDArray[np.float64]) -> NDArray[np.float64]:
     """(3, 3) rotation matrix -> (4,) unit quaternion (w, x, y, z) with w >= 0."""
-    import mujoco  # local: keeps this module importable without touching MuJoCo state
-
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot, dtype=np.float64).ravel())
     return q if q[0] >= 0 else -q

@@ -218,6 +218,9 @@ class SpotController:
         return ctrl
 
 
-def make_spot_controller(model: mujoco.MjModel) -> SpotController:
-    """The registry's default Spot controller: ``DefaultPosePD`` (until a learned policy ships)."""
-    return SpotController(model, DefaultPosePD())
+def make_spot_controller(
+    model: mujoco.MjModel, policy: LocomotionPolicy | None = None
+) -> SpotController:
+    """The registry's Spot controller around ``policy`` (default ``DefaultPosePD``: the robot
+    stands still; a learned velocity-tracking policy replaces it once one ships)."""
+    return SpotController(model, DefaultPosePD() if policy is None else policy)
