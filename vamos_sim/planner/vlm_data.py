@@ -204,6 +204,14 @@ def unicycle_trajectories(
     return out
 
 
+_NOTES = {
+    "rollouts": "the robot's own controller in MuJoCo (vamos_sim.data.label_rollouts), straight "
+    "lines along random headings; yaw from the path tangent, footprint z from the terrain",
+    "unicycle": "kinematic unicycle integrated over the heightfield without physics (may climb "
+    "anything); for curvature diversity, not traversability",
+}
+
+
 def _image_name(lab: PathLabel, terrain: int) -> str:
     return f"images/t{terrain:03d}_r{lab.trajectory:04d}_{round(lab.time_s * 1000):07d}ms.png"
 
@@ -261,6 +269,7 @@ def run(cfg: VlmDataConfig) -> int:
         "trajectories": len(trajectories),
         "source": cfg.source,
         "robot": cfg.robot if cfg.source == "rollouts" else None,
+        "trajectory_note": _NOTES[cfg.source],
         "images": image_status,
         "camera": dataclasses.asdict(rig.camera) | {"mount": dataclasses.asdict(rig.mount)},
         "config": json.loads(json.dumps(dataclasses.asdict(cfg), default=str)),
