@@ -149,3 +149,27 @@ def test_robot_in_rejects_foreign_model() -> None:
     m = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
     with pytest.raises(ValueError, match="no registered robot"):
         robot_in(m)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_placement_on_random_rough_terrain(name: str, seed: int) -> None:
+    """Property over random bumpy terrains: batched placement equals one-at-a-time placement,
+    and every start has its deepest foot / wheel just above the surface, none inside."""
+    rng = np.random.default_rng(seed)
+    coarse = rng.uniform(0.0, 0.3, size=(9, 9))
+    fine = np.kron(coarse, np.ones((10, 10)))[:80, :80]  # 0.5 m plateaus: steps up to 0.3 m
+    t = Terrain(fine.astype(np.float32), 0.05)
+    m = build_scene(t, name)
+    n = 6
+    xs, ys, yaws = rng.uniform(1, 3, n), rng.uniform(1, 3, n), rng.uniform(-np.pi, np.pi, n)
+    batch = initial_qpos(m, t, name, xs, ys, yaws)
+    for i in range(n):
+        np.testing.assert_allclose(batch[i], initial_qpos(m, t, name, xs[i], ys[i], yaws[i]))
+    d = mujoco.MjData(m)
+    for q in batch:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        bottoms = _contacts_bottom(m, d)
+        gap = bottoms[:, 2] - t.height_at(bottoms[:, :2])
+        assert gap.min() == pytest.approx(0.002, abs=1e-6)

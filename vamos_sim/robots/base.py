@@ -65,7 +65,8 @@ class RobotSpec:
     """The lowest points of the feet / wheels in the base frame when resting on flat ground,
     metres (z = -rest_height): what ``vamos_sim.sim.initial_qpos`` sets onto the terrain."""
     fit_legs: Callable[[NDArray[np.float64]], NDArray[np.float64]] | None = None
-    """Legged robots: ``(K,) extensions -> joint positions`` (like ``default_joint_pos``) that
+    """Legged robots: ``(N, K) extensions -> (N, J) joint positions`` (J =
+    ``len(default_joint_pos)``, same order) that
     move each contact point down along the base z axis by its extension, metres (negative =
     up), so that every foot reaches uneven ground (the base itself is tilted to the plane fitted
     through the terrain under the contact points). ``None``: the joints keep

@@ -57,24 +57,25 @@ def _foot_xz(hy: NDArray[np.float64], kn: NDArray[np.float64]) -> NDArray[np.flo
 def spot_leg_ik(extension: NDArray[np.float64]) -> NDArray[np.float64]:
     """Joint positions that move each foot straight down by ``extension`` from the rest pose.
 
-    extension: (4,) metres, legs in FL, FR, HL, HR order (negative = foot raised). Each leg is
-    solved in its sagittal plane as a two-link chain, keeping the foot's fore-aft position and the
-    abduction angle of ``SPOT_REST_POSE``; the reach is clipped to what the leg can do.
-    Returns (12,) rad in ``SPOT_JOINTS`` order.
+    extension: (..., 4) metres, legs in FL, FR, HL, HR order (negative = foot raised), down
+    along the base z axis. Each leg is solved in its sagittal plane as a two-link chain, keeping
+    the foot's fore-aft position and the abduction angle of ``SPOT_REST_POSE``; the reach is
+    clipped to what the leg can do. Returns (..., 12) rad in ``SPOT_JOINTS`` order.
     """
+    ext = np.asarray(extension, dtype=np.float64)
     rest = np.asarray(SPOT_REST_POSE).reshape(4, 3)
     foot = _foot_xz(rest[:, 1], rest[:, 2])
-    fx = foot[:, 0]
-    fz = foot[:, 1] - np.asarray(extension, dtype=np.float64)
+    fx = np.broadcast_to(foot[:, 0], ext.shape)
+    fz = foot[:, 1] - ext
     l1, l2 = THIGH_LENGTH, SHANK_LENGTH
     reach = np.clip(np.hypot(fx, fz), 0.25, 0.97 * (l1 + l2))
     cos_kn = np.clip((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
     kn = -np.arccos(cos_kn)
     phi = np.arctan2(-fx, -fz)  # direction of the foot from straight down, toward -x positive
     hy = phi - np.arctan2(l2 * np.sin(kn), l1 + l2 * np.cos(kn))
-    out = rest.copy()
-    out[:, 1], out[:, 2] = hy, kn
-    return out.ravel()
+    out = np.broadcast_to(rest, (*ext.shape, 3)).copy()
+    out[..., 1], out[..., 2] = hy, kn
+    return out.reshape(*ext.shape[:-1], 12)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -105,33 +105,46 @@ def _actuator_names(name: str) -> frozenset[str]:
     return frozenset(m.actuator(i).name for i in range(m.nu))
 
 
-def _pose_on_terrain(
-    terrain: Terrain, spec: RobotSpec, x: float, y: float, yaw: float
+def _poses_on_terrain(
+    terrain: Terrain, spec: RobotSpec, starts: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """(base position (3,), base rotation (3, 3), joint positions) at rest at x, y, yaw.
+    """(base positions (N, 3), base rotations (N, 3, 3), joint positions (N, J)) at rest.
 
-    The base is tilted to the least-squares plane through the terrain under the contact points
-    at the requested yaw. A legged robot (``spec.fit_legs``) then stretches or folds each leg
-    onto the terrain under it (steps, non-planar ground).
+    starts: (N, 3) rows of (x, y, yaw). The base is tilted to the least-squares plane through
+    the terrain under the contact points at the requested yaw. A legged robot
+    (``spec.fit_legs``) then stretches or folds each leg onto the terrain under it.
     """
     pts = np.asarray(spec.contact_points, dtype=np.float64)  # (K, 3) base frame
-    c, s = np.cos(yaw), np.sin(yaw)
-    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    xy = (rz[:2, :2] @ pts[:, :2].T).T  # (K, 2) world offsets of the contacts at zero tilt
-    h = terrain.height_at(xy + np.array([x, y]))
-    a = np.column_stack([np.ones(len(h)), xy])
-    h0, gx, gy = np.linalg.lstsq(a, h, rcond=None)[0]
-    normal = np.array([-gx, -gy, 1.0]) / np.sqrt(1.0 + gx * gx + gy * gy)
-    heading = rz[:, 0] - np.dot(rz[:, 0], normal) * normal
-    heading /= np.linalg.norm(heading)
-    rot = np.column_stack([heading, np.cross(normal, heading), normal])
-    pos = np.array([x, y, h0]) - normal * float(np.mean(pts[:, 2]))
-    joints = np.asarray(spec.default_joint_pos, dtype=np.float64)
+    c, s = np.cos(starts[:, 2]), np.sin(starts[:, 2])
+    # (N, K, 2) world offsets of the contacts at zero tilt.
+    off = np.stack(
+        [
+            c[:, None] * pts[:, 0] - s[:, None] * pts[:, 1],
+            s[:, None] * pts[:, 0] + c[:, None] * pts[:, 1],
+        ],
+        axis=-1,
+    )
+    h = terrain.height_at(off + starts[:, None, :2])  # (N, K)
+    a = np.concatenate([np.ones((*off.shape[:2], 1)), off], axis=-1)  # (N, K, 3)
+    ata = np.einsum("nki,nkj->nij", a, a)
+    atb = np.einsum("nki,nk->ni", a, h)
+    h0, gx, gy = np.linalg.solve(ata, atb[..., None])[..., 0].T
+    normal = np.stack([-gx, -gy, np.ones_like(gx)], axis=1)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    ahead = np.stack([c, s, np.zeros_like(c)], axis=1)
+    heading = ahead - np.sum(ahead * normal, axis=1, keepdims=True) * normal
+    heading /= np.linalg.norm(heading, axis=1, keepdims=True)
+    rot = np.stack([heading, np.cross(normal, heading), normal], axis=2)  # columns
+    base = np.column_stack([starts[:, :2], h0]) - normal * float(np.mean(pts[:, 2]))
+    joints = np.broadcast_to(
+        np.asarray(spec.default_joint_pos, dtype=np.float64),
+        (len(starts), len(spec.default_joint_pos)),
+    ).copy()
     if spec.fit_legs is not None:
-        feet = pos + pts @ rot.T
-        gap = feet[:, 2] - terrain.height_at(feet[:, :2])
+        feet = base[:, None, :] + np.einsum("nij,kj->nki", rot, pts)  # (N, K, 3)
+        gap = feet[..., 2] - terrain.height_at(feet[..., :2])
         joints = np.asarray(spec.fit_legs(gap), dtype=np.float64)
-    return pos, rot, joints
+    return base, rot, joints
 
 
 def _sphere_colliders(model: mujoco.MjModel) -> NDArray[np.intp]:
@@ -157,7 +170,7 @@ def initial_qpos(
 
     x, y: metres, terrain frame; yaw: radians about z (0 = +x). Scalars give (nq,); arrays
     (broadcast to a common shape S) give (*S, nq). The feet / wheels end up touching the terrain
-    (``PLACEMENT_CLEARANCE`` above the highest point under any of them), never inside it.
+    (the deepest one ``PLACEMENT_CLEARANCE`` above it), never inside it.
     """
     spec = _spec_of(robot)
     xs, ys, yaws = np.broadcast_arrays(
@@ -177,22 +190,23 @@ def initial_qpos(
         )
     q0, _ = free_joint_addresses(model, spec.base_body)
     njoint = len(spec.default_joint_pos)
-    spheres = _sphere_colliders(model)
-    radius = model.geom_size[spheres, 0]
-    data = mujoco.MjData(model)
+    base, rot, joints = _poses_on_terrain(terrain, spec, flat)
     out = np.zeros((len(flat), model.nq))
     out[:] = model.qpos0
-    for i, (xi, yi, yawi) in enumerate(flat):
-        pos, rot, joints = _pose_on_terrain(terrain, spec, xi, yi, yawi)
-        out[i, q0 : q0 + 3] = pos
-        out[i, q0 + 3 : q0 + 7] = quat_from_matrix(rot)
-        out[i, q0 + 7 : q0 + 7 + njoint] = joints
-        # Lift by the worst penetration of any foot / wheel into the actual terrain.
+    out[:, q0 : q0 + 3] = base
+    out[:, q0 + 7 : q0 + 7 + njoint] = joints
+    spheres = _sphere_colliders(model)
+    bottoms = np.empty((len(flat), len(spheres), 3))
+    data = mujoco.MjData(model)
+    for i in range(len(flat)):
+        out[i, q0 + 3 : q0 + 7] = quat_from_matrix(rot[i])
         data.qpos[:] = out[i]
         mujoco.mj_kinematics(model, data)
-        bottom = data.geom_xpos[spheres]
-        pen = terrain.height_at(bottom[:, :2]) - (bottom[:, 2] - radius)
-        out[i, q0 + 2] += float(pen.max()) + PLACEMENT_CLEARANCE
+        bottoms[i] = data.geom_xpos[spheres]
+    bottoms[..., 2] -= model.geom_size[spheres, 0]
+    # Move each base so that its deepest foot / wheel just clears the actual terrain.
+    pen = terrain.height_at(bottoms[..., :2]) - bottoms[..., 2]
+    out[:, q0 + 2] += pen.max(axis=1) + PLACEMENT_CLEARANCE
     return out[0] if xs.ndim == 0 else out.reshape(*xs.shape, model.nq)
 
 
