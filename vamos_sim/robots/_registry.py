@@ -16,7 +16,8 @@ _ROBOTS: dict[str, RobotSpec] = {
         name="spot",
         mjcf_path=ASSETS / "spot_proxy.xml",
         base_body="base",
-        command_speed=0.5,
+        # The paper's Spot data: "a uniformly random unit vector as our velocity target".
+        command_speed=1.0,
         rest_height=0.518,
         make_controller=make_spot_controller,
         default_joint_pos=SPOT_REST_POSE,
@@ -34,6 +35,7 @@ _ROBOTS: dict[str, RobotSpec] = {
         name="hound",
         mjcf_path=ASSETS / "hound.xml",
         base_body="base",
+        # Not given by the paper; a walking pace for a 1/10-scale car (HOUND itself is far faster).
         command_speed=1.0,
         rest_height=0.10,
         make_controller=make_hound_controller,
