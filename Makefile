@@ -32,6 +32,7 @@ format: install
 
 bench: install
 	$(PY) scripts/bench_terrain.py
+	$(PY) scripts/bench_engine.py
 
 clean:
 	rm -rf demo_out .pytest_cache .mypy_cache .ruff_cache
