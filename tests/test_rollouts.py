@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _testbot import PuckController, flat, puck_qpos, puck_scene, ramp, step_up
+from _testbot import UNSTABLE_XML, PuckController, flat, puck_qpos, puck_scene, ramp, step_up
 
 from vamos_sim.data import CAUSES, LabelConfig, RolloutLabels, label_rollouts, label_states
 from vamos_sim.robots import RobotSpec, get_robot
@@ -57,6 +57,17 @@ def test_puck_labels_follow_the_physics() -> None:
     # the same start driving away from the step (-x) runs off the terrain's edge at x = 0: a fall
     back = _puck(step_up(0.15, at_x=1.5), [[1.0, 2.0]], [np.pi])
     assert back.cause[0] == "fall"
+
+
+def test_diverged_rollouts_are_labelled_invalid_end_to_end() -> None:
+    ter = flat(4.0)
+    model = puck_scene(ter, xml=UNSTABLE_XML)
+    s, h = np.array([[1.0, 1.0], [2.0, 2.0]]), np.zeros(2)
+    cmd = np.column_stack([np.cos(h), np.sin(h)])
+    lab = label_states(model, PUCK, puck_qpos(model, ter, s, h), cmd, config=LabelConfig())
+    assert (lab.cause == "invalid").all() and not lab.valid.any() and not lab.success.any()
+    assert np.isnan(lab.returns).all() and np.isnan(lab.terminate_time_s).all()
+    assert (lab.path_len == 1).all()  # only the start is a good state
 
 
 def test_early_stopping_gives_the_labels_of_a_full_rollout() -> None:
@@ -125,6 +136,15 @@ def test_a_06_m_wall_stops_hound() -> None:
     assert (lab.cause == "wall").all()
     ends = lab.path[np.arange(2), lab.path_len - 1]
     assert (ends[:, 0] < 2.0).all()
+
+
+def test_hound_falls_off_a_05_m_drop_but_not_off_a_01_m_one() -> None:
+    drop = _hound(step_up(-0.5, at_x=2.0, size=5.0))
+    assert (drop.cause == "fall").all()
+    ends = drop.path[np.arange(2), drop.path_len - 1]
+    assert (np.abs(ends[:, 0] - 2.0) < 0.3).all()  # terminated at the edge, not later
+    small = _hound(step_up(-0.1, at_x=2.0, size=5.0))
+    assert (small.cause == "timeout").all()
 
 
 def test_hound_threads_and_seeds_are_reproducible() -> None:
