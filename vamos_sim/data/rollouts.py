@@ -194,7 +194,7 @@ def label_states(
     if headings is None:
         headings = np.arctan2(commands[:, 1], commands[:, 0])
     terminated = lab.terminate_step >= 0
-    log.info(
+    log.debug(
         "%s: %d rollouts, %d success, %d wall, %d fall, %d invalid",
         spec.name,
         n,
