@@ -205,6 +205,9 @@ def simulate(
     here) or an open ``PhysicsBackend`` (reused, left open). num_threads: native threads (default
     ``os.cpu_count()`` capped by N). stop_fn: per-step termination test; terminated environments
     stop being simulated and the call returns early once none is left.
+
+    The controller is always called on all N rows (its per-environment state stays aligned);
+    rows of stopped or diverged environments hold their last state and their controls are unused.
     """
     states = np.array(initial_state, dtype=np.float64, ndmin=2)
     lay = state_layout(model)
