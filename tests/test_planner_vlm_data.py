@@ -50,7 +50,8 @@ def test_unicycle_set_is_mixed_and_reproducible(tmp_path: Path) -> None:
 
 def test_rollout_set_through_the_cli(tmp_path: Path) -> None:
     out = tmp_path / "r"
-    argv = ["vlm-data", "--out", str(out), "--terrains", "1", "--trajectories-per-terrain", "3",
+    argv = ["vlm-data", "--out", str(out), "--source", "rollouts", "--terrains", "1",
+            "--trajectories-per-terrain", "3",
             "--terrain-kinds", "ramp", "--labels.short-horizon-s", "3", "--labels.long-horizon-s",
             "6", "--labels.stride-s", "1"]  # fmt: skip
     assert main(argv) == 0
@@ -92,7 +93,7 @@ def test_render_agrees_with_the_pinhole_model() -> None:
     uv = uv[rig.camera.in_image(uv)]
     assert n == len(uv) == 3
     dist = np.linalg.norm(seen[:, None] - uv[None], axis=2).min(axis=0)
-    assert dist.max() < 0.75, dist
+    assert dist.max() < 0.3, dist  # measured ~0.15 px (EGL, llvmpipe)
 
 
 def test_tangent_yaw() -> None:

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import logging
 import os
+import tempfile
 from types import TracebackType
 from typing import Any
 
@@ -181,6 +182,14 @@ def save_png(path: str | os.PathLike[str], image: NDArray[np.uint8]) -> None:
     """Write an RGB uint8 image as PNG, atomically (temporary file, then ``os.replace``)."""
     from PIL import Image  # pillow: a dependency of matplotlib, so always installed
 
-    tmp = f"{os.fspath(path)}.tmp"
-    Image.fromarray(image).save(tmp, format="PNG")
-    os.replace(tmp, path)
+    dest = os.fspath(path)
+    fd, tmp = tempfile.mkstemp(
+        dir=os.path.dirname(dest) or ".", prefix=f".{os.path.basename(dest)}.", suffix=".tmp"
+    )
+    try:
+        with os.fdopen(fd, "wb") as f:
+            Image.fromarray(image).save(f, format="PNG")
+        os.replace(tmp, dest)
+    except BaseException:
+        os.unlink(tmp)
+        raise

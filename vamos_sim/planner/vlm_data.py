@@ -1,40 +1,55 @@
 """``vamos-sim vlm-data``: a planner fine-tuning set of hindsight path labels from simulation.
 
-Pipeline: terrains from the registry -> trajectories -> hindsight labels (short and long
-horizons, :mod:`vamos_sim.planner.labels`) -> curvature filter and 50/50 mix -> one camera image
-per anchor pose (MuJoCo offscreen, :mod:`vamos_sim.planner.render`) -> ``data.jsonl`` and
-``manifest.json``.
+Pipeline: terrains from the registry -> trajectories (:mod:`vamos_sim.planner.trajectories`) ->
+hindsight labels (short and long horizons, :mod:`vamos_sim.planner.labels`) -> curvature filter
+and 50/50 mix -> one camera image per anchor pose (MuJoCo offscreen,
+:mod:`vamos_sim.planner.render`) -> ``data.jsonl`` and ``manifest.json``.
 
-Trajectory sources (``source``):
+Trajectory sources (``source``): ``"pursuit"`` (default; Hound's pure-pursuit controller on
+random smooth curved paths, MuJoCo physics), ``"rollouts"`` (the robot's controller on straight
+lines, MuJoCo physics; Hound or Spot) and ``"unicycle"`` (kinematic, **no physics**: curved
+paths that may climb walls). The manifest says which, in words (``trajectory_note``).
 
-- ``"rollouts"``: the robot's own controller in MuJoCo through
-  :func:`vamos_sim.data.label_rollouts` (Hound and Spot drive/walk straight lines along a
-  random heading, as the paper's affordance data does). The rollout paths carry (x, y) only: the
-  yaw at each time is taken from the path tangent, and the footprint z from the terrain.
-  Straight lines have curvature ~1, so the curvature ranking mostly sorts small deviations.
-- ``"unicycle"``: a kinematic unicycle (constant speed, yaw rate redrawn uniformly every second)
-  integrated over the heightfield without physics: it goes anywhere, including up walls; it
-  exists to give curved paths for the curvature ranking, not traversable ones.
+Images are what the robot's camera sees: a first-person view rendered from the camera's pose
+(:meth:`CameraRig.world_from_optical` of the anchor pose, the same rig that projects the label
+points), showing the terrain (the robot's own body is not drawn; a forward camera on its front
+does not see it). Where no offscreen OpenGL backend works, records carry ``"image": null`` and
+the manifest says why; no image is ever faked. Each record carries the camera pose it was
+rendered from (``camera_world_from_optical``, 4 x 4) and the manifest the intrinsics, the mount
+and the frame conventions.
 
-Images show the terrain only (the robot is not drawn). Where no offscreen OpenGL backend works,
-records are written with ``"image": null`` and the manifest says why; no image is ever faked.
-Output layout: ``OUT/data.jsonl``, ``OUT/manifest.json``, ``OUT/images/*.png``. Re-running
-overwrites the set (it is small; there is no resume).
+Output layout and resume (``OUT`` = ``--out``)::
+
+    OUT/settings.json              the options the set was made with (written first)
+    OUT/trajectories/terrain_NNNN.npz   one shard per terrain: its travelled trajectories
+    OUT/images/*.png               one image per kept anchor pose
+    OUT/data.jsonl, OUT/manifest.json   written last; manifest "complete": true
+
+Every file is written atomically (temporary file, then ``os.replace``), so an interrupted run
+leaves only whole files. Re-running the same command resumes: trajectory shards and images that
+exist are reused (the simulation and rendering are the costly parts), the rest is made, and the
+result is byte-identical to an uninterrupted run (every terrain has its own random stream,
+``default_rng([seed, index])``). An ``OUT`` made with other settings, or holding files that are
+not a vlm-data set, is refused unless ``--force``, which deletes only this command's own files
+there before starting again.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import io
+import itertools
 import json
 import logging
 import math
+import os
+import tempfile
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 from vamos_sim.planner.camera import CameraMount, CameraRig, PinholeCamera
 from vamos_sim.planner.labels import (
@@ -44,9 +59,25 @@ from vamos_sim.planner.labels import (
     mix_horizons,
     write_jsonl,
 )
+from vamos_sim.planner.trajectories import (
+    Trajectory,
+    pursuit_trajectories,
+    rollout_trajectories,
+    tangent_yaw,
+    unicycle_trajectories,
+)
 from vamos_sim.terrain import Terrain, generate, kinds
 
+__all__ = ["VlmDataConfig", "run", "tangent_yaw"]
+
 log = logging.getLogger(__name__)
+
+SHARD_FORMAT = 1
+"""Version of the trajectory shard layout (stored in each shard and in settings.json)."""
+
+_TRAJ_DIR = "trajectories"
+_IMAGE_DIR = "images"
+_OWN_FILES = ("settings.json", "data.jsonl", "manifest.json")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,11 +85,15 @@ class VlmDataConfig:
     """Options of ``vamos-sim vlm-data``."""
 
     out: Path
-    """Output directory (created; an existing set there is overwritten)."""
-    source: Literal["rollouts", "unicycle"] = "rollouts"
-    """Where trajectories come from: the robot's controller in MuJoCo, or a kinematic unicycle."""
+    """Output directory (created). Re-running with the same options resumes an unfinished set."""
+    force: bool = False
+    """Accept an ``out`` made with other options: delete this command's files there and start
+    again (with the same options a run resumes, force or not)."""
+    source: Literal["pursuit", "rollouts", "unicycle"] = "pursuit"
+    """Trajectories: Hound pure pursuit on random curved paths (physics), the robot's controller
+    on straight lines (physics), or a kinematic unicycle (no physics)."""
     robot: Literal["hound", "spot"] = "hound"
-    """Robot whose rollouts are labelled (``source="rollouts"``)."""
+    """Robot whose rollouts are labelled (``source="rollouts"``; ``"pursuit"`` is Hound's)."""
     terrain_kinds: tuple[str, ...] = ()
     """Terrain kinds, cycled over the terrains; empty = every registered kind."""
     terrains: int = 2
@@ -66,7 +101,7 @@ class VlmDataConfig:
     trajectories_per_terrain: int = 8
     """Trajectories per terrain."""
     seed: int = 0
-    """Seed of terrains, starts, headings and unicycle turns."""
+    """Seed of terrains, starts, headings and paths."""
     image_width: int = 224
     """Image width, pixels (paper: PaliGemma 2 at 224 x 224)."""
     image_height: int = 224
@@ -83,6 +118,10 @@ class VlmDataConfig:
     """Render camera images (MuJoCo offscreen); False writes records without images."""
     labels: HindsightConfig = field(default_factory=HindsightConfig)
     """Horizons, k, curvature filter and mix."""
+    extra_horizon_s: float = 4.0
+    """Trajectories run this many seconds past the long horizon (more anchors per trajectory)."""
+    pursuit_max_curvature: float = 0.4
+    """Largest path curvature of the pursuit source, 1/m (turning radius >= 2.5 m at 0.4)."""
     unicycle_speed_mps: float = 1.0
     """Unicycle forward speed, m/s."""
     unicycle_max_yaw_rate: float = 0.6
@@ -95,6 +134,13 @@ class VlmDataConfig:
         unknown = sorted(set(self.terrain_kinds) - set(kinds()))
         if unknown:
             raise ValueError(f"unknown terrain kinds {unknown}; known: {', '.join(kinds())}.")
+        if self.source == "pursuit" and self.robot != "hound":
+            raise ValueError(
+                f"source='pursuit' drives Hound's pure-pursuit controller, got robot="
+                f"{self.robot!r}; use --source rollouts for {self.robot} (straight lines)."
+            )
+        if not (math.isfinite(self.extra_horizon_s) and self.extra_horizon_s >= 0):
+            raise ValueError(f"extra_horizon_s must be >= 0 s, got {self.extra_horizon_s!r}.")
 
     def rig(self) -> CameraRig:
         """The camera rig these options describe."""
@@ -108,126 +154,161 @@ class VlmDataConfig:
             ),
         )
 
-
-@dataclass(frozen=True, kw_only=True, eq=False)
-class Trajectory:
-    """One travelled path: (T,) times, seconds, and (T, 3) poses x, y, yaw (world frame)."""
-
-    terrain: int
-    times: NDArray[np.float64]
-    poses: NDArray[np.float64]
-
-
-def tangent_yaw(
-    xy: NDArray[np.float64], initial_yaw: float, *, window: int = 5, min_step: float = 1e-3
-) -> NDArray[np.float64]:
-    """(T, 2) path -> (T,) yaw from the displacement over ``window`` rows either side; where the
-    robot moved less than ``min_step`` metres, the previous yaw (the first: ``initial_yaw``)."""
-    n = len(xy)
-    lo = np.maximum(np.arange(n) - window, 0)
-    hi = np.minimum(np.arange(n) + window, n - 1)
-    d = xy[hi] - xy[lo]
-    yaw = np.arctan2(d[:, 1], d[:, 0])
-    moved = np.hypot(d[:, 0], d[:, 1]) >= min_step
-    out = np.empty(n)
-    last = initial_yaw
-    for i in range(n):  # forward fill; T is a few hundred
-        last = float(yaw[i]) if moved[i] else last
-        out[i] = last
-    return np.unwrap(out)
-
-
-def _starts(
-    terrain: Terrain, n: int, rng: np.random.Generator, margin: float = 1.0
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Uniform starts ``margin`` metres inside the map, headed within 45 deg of the map centre
-    (so that most paths stay on the map for a long horizon)."""
-    sx, sy = terrain.size
-    m = min(margin, 0.25 * sx, 0.25 * sy)
-    starts = np.column_stack([rng.uniform(m, sx - m, n), rng.uniform(m, sy - m, n)])
-    to_centre = np.arctan2(0.5 * sy - starts[:, 1], 0.5 * sx - starts[:, 0])
-    return starts, to_centre + rng.uniform(-math.pi / 4, math.pi / 4, n)
-
-
-def rollout_trajectories(
-    cfg: VlmDataConfig, terrain: Terrain, index: int, rng: np.random.Generator
-) -> list[Trajectory]:
-    """Trajectories of the robot's own controller (``source="rollouts"``)."""
-    from vamos_sim.data import label_rollouts
-
-    starts, headings = _starts(terrain, cfg.trajectories_per_terrain, rng)
-    horizon = cfg.labels.long_horizon_s + 4.0
-    lab = label_rollouts(
-        cfg.robot, terrain, starts, headings, seed=int(rng.integers(2**31)), horizon_s=horizon
-    )
-    out = []
-    for i in range(len(lab)):
-        n = int(lab.path_len[i])
-        if not lab.valid[i] or n < 2:
-            continue
-        xy = lab.path[i, :n]
-        yaw = tangent_yaw(xy, float(lab.headings[i]))
-        times = np.arange(n, dtype=np.float64) * lab.control_dt
-        out.append(Trajectory(terrain=index, times=times, poses=np.column_stack([xy, yaw])))
-    return out
-
-
-def unicycle_trajectories(
-    cfg: VlmDataConfig, terrain: Terrain, index: int, rng: np.random.Generator, dt: float = 0.05
-) -> list[Trajectory]:
-    """Kinematic unicycle paths over the terrain, cut where they leave it (no physics)."""
-    starts, headings = _starts(terrain, cfg.trajectories_per_terrain, rng)
-    steps = math.ceil((cfg.labels.long_horizon_s + 4.0) / dt)
-    per_turn = max(1, round(1.0 / dt))
-    out = []
-    for (x0, y0), h0 in zip(starts, headings, strict=True):
-        rates = rng.uniform(-cfg.unicycle_max_yaw_rate, cfg.unicycle_max_yaw_rate, steps)
-        rates = np.repeat(rates[::per_turn], per_turn)[:steps]
-        yaw = h0 + np.concatenate([[0.0], np.cumsum(rates[:-1] * dt)])
-        v = cfg.unicycle_speed_mps * dt
-        xy = np.column_stack(
-            [
-                x0 + np.concatenate([[0.0], np.cumsum(v * np.cos(yaw[:-1]))]),
-                y0 + np.concatenate([[0.0], np.cumsum(v * np.sin(yaw[:-1]))]),
-            ]
-        )
-        inside = terrain.contains(xy)
-        n = int(np.argmin(inside)) if not inside.all() else len(xy)
-        if n >= 2:
-            out.append(
-                Trajectory(
-                    terrain=index,
-                    times=np.arange(n, dtype=np.float64) * dt,
-                    poses=np.column_stack([xy[:n], yaw[:n]]),
-                )
-            )
-    return out
+    def settings(self) -> dict[str, Any]:
+        """The options that define the set (all but ``out`` and ``force``), JSON-ready."""
+        d = dataclasses.asdict(self)
+        del d["out"], d["force"]
+        d["shard_format"] = SHARD_FORMAT
+        out: dict[str, Any] = json.loads(json.dumps(d, default=str))
+        return out
 
 
 _NOTES = {
-    "rollouts": "the robot's own controller in MuJoCo (vamos_sim.data.label_rollouts), straight "
-    "lines along random headings; yaw from the path tangent, footprint z from the terrain",
-    "unicycle": "kinematic unicycle integrated over the heightfield without physics (may climb "
-    "anything); for curvature diversity, not traversability",
+    "pursuit": "physics: Hound's pure-pursuit controller (vamos_sim.robots.PurePursuitController"
+    ".reset_path) following random smooth curved waypoint paths in MuJoCo (vamos_sim.sim."
+    "simulate); poses are the simulated base (x, y) and yaw, footprint z from the terrain",
+    "rollouts": "physics: the robot's own controller in MuJoCo (vamos_sim.data.label_rollouts), "
+    "straight lines along random headings; yaw from the path tangent, footprint z from the "
+    "terrain",
+    "unicycle": "NOT physical: kinematic unicycle integrated over the heightfield without physics "
+    "(may climb anything); for curvature diversity, not traversability",
 }
 
 
+def _terrain(cfg: VlmDataConfig, i: int) -> Terrain:
+    kind_list = cfg.terrain_kinds or kinds()
+    return generate(kind_list[i % len(kind_list)], seed=cfg.seed * 10_000 + i)
+
+
+def _make_trajectories(cfg: VlmDataConfig, terrain: Terrain, i: int) -> list[Trajectory]:
+    """Terrain i's trajectories, from its own random stream (so shards are independent)."""
+    rng = np.random.default_rng([cfg.seed, i])
+    n = cfg.trajectories_per_terrain
+    horizon = cfg.labels.long_horizon_s + cfg.extra_horizon_s
+    if cfg.source == "pursuit":
+        return pursuit_trajectories(
+            terrain, i, n, horizon, rng, max_curvature=cfg.pursuit_max_curvature
+        )
+    if cfg.source == "rollouts":
+        return rollout_trajectories(cfg.robot, terrain, i, n, horizon, rng)
+    return unicycle_trajectories(
+        terrain,
+        i,
+        n,
+        horizon,
+        rng,
+        speed_mps=cfg.unicycle_speed_mps,
+        max_yaw_rate=cfg.unicycle_max_yaw_rate,
+    )
+
+
+def _atomic_bytes(dest: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, dest)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _save_shard(path: Path, terrain: Terrain, trajs: list[Trajectory]) -> None:
+    buf = io.BytesIO()
+    lengths = np.array([len(t.times) for t in trajs], dtype=np.int64)
+    np.savez(
+        buf,
+        format=np.int64(SHARD_FORMAT),
+        kind=np.str_(terrain.kind),
+        seed=np.int64(-1 if terrain.seed is None else terrain.seed),
+        lengths=lengths,
+        times=np.concatenate([t.times for t in trajs]) if trajs else np.zeros(0),
+        poses=np.concatenate([t.poses for t in trajs]) if trajs else np.zeros((0, 3)),
+    )
+    _atomic_bytes(path, buf.getvalue())
+
+
+def _load_shard(path: Path, terrain: Terrain, index: int) -> list[Trajectory]:
+    with np.load(path) as z:
+        if int(z["format"]) != SHARD_FORMAT or str(z["kind"]) != terrain.kind:
+            raise ValueError(
+                f"{path} was made for another terrain or format ({z['kind']!s}, format "
+                f"{int(z['format'])}); rerun with --force to start the set again."
+            )
+        bounds = np.concatenate([[0], np.cumsum(z["lengths"])])
+        times, poses = z["times"], z["poses"]
+    return [
+        Trajectory(terrain=index, times=times[a:b], poses=poses[a:b])
+        for a, b in itertools.pairwise(bounds)
+    ]
+
+
+def _prepare_out(cfg: VlmDataConfig) -> None:
+    """Check ``cfg.out`` holds nothing or a set with the same settings (or clean it with
+    ``force``), remove stale temporary files, and write ``settings.json``."""
+    out = cfg.out
+    settings = cfg.settings()
+    path = out / "settings.json"
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; give a directory.")
+    if out.is_dir() and any(out.iterdir()):
+        old = json.loads(path.read_text()) if path.exists() else None
+        if old != settings and not cfg.force:
+            if old is None:
+                why = "holds files but no settings.json (not a vlm-data set)"
+            else:
+                diff = sorted(
+                    k for k in settings.keys() | old.keys() if settings.get(k) != old.get(k)
+                )
+                why = f"was made with other settings (differ: {', '.join(diff)})"
+            raise ValueError(
+                f"--out {out} {why}; use another directory, the same options to resume, or "
+                "--force to delete this command's files there and start again."
+            )
+        if old != settings:  # force: delete our own files only
+            for name in _OWN_FILES:
+                (out / name).unlink(missing_ok=True)
+            for sub, pattern in ((_TRAJ_DIR, "terrain_*.npz"), (_IMAGE_DIR, "*.png")):
+                for p in (out / sub).glob(pattern):
+                    p.unlink()
+            log.info("--force: removed the previous set in %s", out)
+    for sub in (_TRAJ_DIR, _IMAGE_DIR):
+        (out / sub).mkdir(parents=True, exist_ok=True)
+        for p in (out / sub).glob(".*.tmp"):  # left by a run killed mid-write
+            p.unlink()
+    if not path.exists():
+        _atomic_bytes(path, (json.dumps(settings, indent=2) + "\n").encode())
+
+
 def _image_name(lab: PathLabel, terrain: int) -> str:
-    return f"images/t{terrain:03d}_r{lab.trajectory:04d}_{round(lab.time_s * 1000):07d}ms.png"
+    return f"{_IMAGE_DIR}/t{terrain:03d}_r{lab.trajectory:04d}_{round(lab.time_s * 1000):07d}ms.png"
 
 
 def run(cfg: VlmDataConfig) -> int:
-    """Build the data set in ``cfg.out``; returns 0 (the CLI exit status)."""
+    """Build (or resume) the data set in ``cfg.out``; returns 0 (the CLI exit status)."""
+    _prepare_out(cfg)
     rig = cfg.rig()
-    kind_list = cfg.terrain_kinds or kinds()
-    rng = np.random.default_rng(cfg.seed)
     terrains: list[Terrain] = []
     trajectories: list[Trajectory] = []
+    reused = 0
     for i in range(cfg.terrains):
-        terrain = generate(kind_list[i % len(kind_list)], seed=cfg.seed * 10_000 + i)
+        terrain = _terrain(cfg, i)
         terrains.append(terrain)
-        make = rollout_trajectories if cfg.source == "rollouts" else unicycle_trajectories
-        trajectories += make(cfg, terrain, i, rng)
+        shard = cfg.out / _TRAJ_DIR / f"terrain_{i:04d}.npz"
+        if shard.exists():
+            trajectories += _load_shard(shard, terrain, i)
+            reused += 1
+            continue
+        made = _make_trajectories(cfg, terrain, i)
+        _save_shard(shard, terrain, made)
+        trajectories += made
+        log.info(
+            "terrain %d/%d (%s): %d trajectories", i + 1, cfg.terrains, terrain.kind, len(made)
+        )
+    if reused:
+        log.info("resumed: reused %d of %d trajectory shards", reused, cfg.terrains)
     pools: dict[str, list[PathLabel]] = {"short": [], "long": []}
     rejected: Counter[str] = Counter()
     for j, tr in enumerate(trajectories):
@@ -244,7 +325,6 @@ def run(cfg: VlmDataConfig) -> int:
             pools[horizon] += labels
             rejected.update({f"{horizon}/{k}": v for k, v in rej.items()})
     kept = mix_horizons(pools["short"], pools["long"], cfg.labels)
-    cfg.out.mkdir(parents=True, exist_ok=True)
     image_status = "not requested (images=False)"
     names: dict[tuple[int, float], str | None] = {}
     if cfg.images and kept:
@@ -253,6 +333,10 @@ def run(cfg: VlmDataConfig) -> int:
     for lab in kept:
         t_idx = trajectories[lab.trajectory].terrain
         rec = lab.record(names.get((lab.trajectory, lab.time_s)))
+        rot, t = rig.world_from_optical(lab.pose)
+        pose4 = np.eye(4)
+        pose4[:3, :3], pose4[:3, 3] = rot, t
+        rec["camera_world_from_optical"] = np.round(pose4, 6).tolist()
         rec["terrain"] = {
             "index": t_idx,
             "kind": terrains[t_idx].kind,
@@ -261,6 +345,7 @@ def run(cfg: VlmDataConfig) -> int:
         records.append(rec)
     n = write_jsonl(cfg.out / "data.jsonl", records)
     manifest = {
+        "complete": True,
         "records": n,
         "short": sum(lab.horizon == "short" for lab in kept),
         "long": sum(lab.horizon == "long" for lab in kept),
@@ -268,17 +353,33 @@ def run(cfg: VlmDataConfig) -> int:
         "rejected": dict(sorted(rejected.items())),
         "trajectories": len(trajectories),
         "source": cfg.source,
-        "robot": cfg.robot if cfg.source == "rollouts" else None,
+        "physics": cfg.source != "unicycle",
+        "robot": cfg.robot if cfg.source != "unicycle" else None,
         "trajectory_note": _NOTES[cfg.source],
         "images": image_status,
-        "camera": dataclasses.asdict(rig.camera) | {"mount": dataclasses.asdict(rig.mount)},
-        "config": json.loads(json.dumps(dataclasses.asdict(cfg), default=str)),
+        "camera": _camera_manifest(rig),
+        "settings": cfg.settings(),
     }
-    tmp = cfg.out / "manifest.json.tmp"
-    tmp.write_text(json.dumps(manifest, indent=2) + "\n")
-    tmp.replace(cfg.out / "manifest.json")
+    _atomic_bytes(cfg.out / "manifest.json", (json.dumps(manifest, indent=2) + "\n").encode())
     log.info("wrote %d records (%s) to %s; images: %s", n, cfg.source, cfg.out, image_status)
     return 0
+
+
+def _camera_manifest(rig: CameraRig) -> dict[str, Any]:
+    """Intrinsics, extrinsics and frame conventions of the rig, for the manifest."""
+    c = rig.camera
+    r_ro = rig.mount.robot_from_optical()
+    t_ro = np.eye(4)
+    t_ro[:3, :3], t_ro[:3, 3] = r_ro, rig.mount.position
+    return dataclasses.asdict(c) | {
+        "K": [[c.fx, 0.0, c.cx], [0.0, c.fy, c.cy], [0.0, 0.0, 1.0]],
+        "mount": dataclasses.asdict(rig.mount),
+        "robot_from_optical": np.round(t_ro, 9).tolist(),
+        "frames": "pixels (u, v): (0, 0) top-left corner, u right, v down, "
+        "u = fx X/Z + cx, v = fy Y/Z + cy; optical frame x right, y down, z forward; robot "
+        "frame x forward, y left, z up, origin at the footprint; world = terrain frame; record "
+        "camera_world_from_optical maps optical-frame points to the world (4 x 4)",
+    }
 
 
 def _render_images(
@@ -289,25 +390,32 @@ def _render_images(
     kept: list[PathLabel],
     names: dict[tuple[int, float], str | None],
 ) -> str:
-    """Render one image per anchor pose into ``cfg.out/images``; fills ``names``; returns the
+    """Render the missing images of the kept anchor poses into ``cfg.out/images`` (existing
+    files are whole, thanks to atomic writes, and reused); fills ``names``; returns the
     manifest's image status."""
     from vamos_sim.planner.render import open_renderer, save_png
 
-    (cfg.out / "images").mkdir(exist_ok=True)
-    status = ""
+    status = "mujoco offscreen"  # the same words whether images were rendered now or reused
+    reused = 0
     for t_idx, terrain in enumerate(terrains):
-        mine = [lab for lab in kept if trajectories[lab.trajectory].terrain == t_idx]
-        if not mine:
+        mine: dict[tuple[int, float], str] = {}
+        for lab in kept:
+            if trajectories[lab.trajectory].terrain == t_idx:
+                mine.setdefault((lab.trajectory, lab.time_s), _image_name(lab, t_idx))
+        todo = {key: name for key, name in mine.items() if not (cfg.out / name).exists()}
+        reused += len(mine) - len(todo)
+        names.update({key: name for key, name in mine.items() if key not in todo})
+        if not todo:
             continue
-        renderer, status = open_renderer(terrain, rig)
+        poses = {(lab.trajectory, lab.time_s): lab.pose for lab in kept}
+        renderer, why = open_renderer(terrain, rig)
         if renderer is None:
-            return f"unavailable: {status}"
+            return f"unavailable: {why}"
+        log.info("terrain %d: rendering %d images, %s", t_idx, len(todo), why)
         with renderer:
-            for lab in mine:
-                key = (lab.trajectory, lab.time_s)
-                if key in names:
-                    continue
-                name = _image_name(lab, t_idx)
-                save_png(cfg.out / name, renderer.render(lab.pose))
+            for key, name in todo.items():
+                save_png(cfg.out / name, renderer.render(poses[key]))
                 names[key] = name
+    if reused:
+        log.info("resumed: reused %d images", reused)
     return status
