@@ -18,6 +18,7 @@ from vamos_sim.terrain import (
     save_preview,
     to_mesh,
 )
+from vamos_sim.terrain._preview import cast_shadows, relief_rgb
 
 
 def _random_terrain(seed: int, rows: int = 7, cols: int = 9, cell: float = 0.25) -> Terrain:
@@ -144,3 +145,76 @@ def test_contact_sheet_layout_and_errors(tmp_path: Path) -> None:
         save_contact_sheet(ts[:2], tmp_path / "e.png", labels=["x"])
     with pytest.raises(ValueError, match=r"ending in \.png"):
         save_preview(ts[0], tmp_path / "x.jpg")
+
+
+# --------------------------------------------------------------------- hillshade and shadows
+
+
+def test_cast_shadow_of_a_wall_is_its_height_over_tan_altitude() -> None:
+    h = np.zeros((10, 60))
+    h[:, 20] = 1.0  # a 1 m wall, one 0.05 m cell thick, at x = 1.0 m
+    # Sun from the west (azimuth 270), 45 degrees up: 1 m of shadow east of the wall, i.e. the
+    # centres 0.05 .. 0.95 m past it (the one exactly 1 m away just sees the sun).
+    west = cast_shadows(h, 0.05, azdeg=270.0, altdeg=45.0)
+    assert np.all(west[:, 21:40]) and not west[:, :21].any() and not west[:, 40:].any()
+    # At 30 degrees the shadow is 1 / tan(30) = 1.73 m long: 34 centres.
+    low = cast_shadows(h, 0.05, azdeg=270.0, altdeg=30.0)
+    assert low[0].sum() == 34 and np.all(low[:, 21:55])
+    # Sun from the north (+y = rows up, azimuth 0): a wall along x at row 20 shades the 19
+    # rows south of it (y decreasing), nothing north.
+    north = cast_shadows(h.T, 0.05, azdeg=0.0, altdeg=45.0)
+    assert np.all(north[1:20]) and not north[0].any() and not north[20:].any()
+    flat = cast_shadows(np.ones((5, 5)), 0.05)
+    assert not flat.any()
+
+
+def test_cast_shadow_matches_brute_force_ray_marching() -> None:
+    rng = np.random.default_rng(3)
+    h = rng.uniform(0.0, 0.4, (12, 14))
+    az, alt, cell = 45.0, 30.0, 0.1
+    got = cast_shadows(h, cell, azdeg=az, altdeg=alt)
+    ux, uy = np.sin(np.radians(az)), np.cos(np.radians(az))
+    want = np.zeros_like(got)
+    for r in range(12):
+        for c in range(14):
+            for k in range(1, 40):  # whole-cell steps towards the sun, rounded to cells
+                rr, cc = r + round(k * uy), c + round(k * ux)
+                if not (0 <= rr < 12 and 0 <= cc < 14):
+                    break
+                rise = np.hypot(rr - r, cc - c) * cell * np.tan(np.radians(alt))
+                if h[rr, cc] - rise > h[r, c] + 1e-9:
+                    want[r, c] = True
+    np.testing.assert_array_equal(got, want)
+
+
+def test_relief_shading_level_ground_neutral_slopes_and_shadows_shaded() -> None:
+    from matplotlib import colormaps
+    from matplotlib.colors import Normalize
+
+    # A 0.3 m box on flat ground, and a ridge: west face up to the crest, east face down.
+    h = np.zeros((60, 60))
+    h[20:30, 20:30] = 0.3
+    x = (np.arange(60) + 0.5) * 0.05
+    ridge = np.broadcast_to(0.5 - np.abs(x - 1.5) * 0.3, (60, 60))
+    box, hill = Terrain(h, 0.05), Terrain(ridge.copy(), 0.05)
+    norm = Normalize(0.0, 0.3)
+    rgb = relief_rgb(box, norm=norm, azdeg=45.0, altdeg=30.0)  # sun from the north-east
+    colour = colormaps["terrain"](norm(0.0))[:3]
+    np.testing.assert_allclose(rgb[50, 5], colour, atol=1e-12)  # level ground: true colour
+    lum = rgb.sum(axis=2)
+    # South-west of the box lies its shadow; north-east of it the ground is lit.
+    assert lum[17, 17] < 0.8 * lum[32, 32]
+    np.testing.assert_allclose(lum[32, 32], lum[50, 5])
+    shade = relief_rgb(hill, azdeg=90.0, altdeg=30.0).sum(axis=2)  # sun from the east
+    # Columns 45 and 14 are at the same height (0.775 m either side of the crest), so the same
+    # colour before shading: the face towards the sun is lit, the other is shaded.
+    assert shade[30, 45] > shade[30, 14] + 0.1
+
+
+def test_preview_shows_the_shadow_of_a_box(tmp_path: Path) -> None:
+    h = np.zeros((100, 100))
+    h[40:60, 40:60] = 0.5  # a 1 m x 1 m box 0.5 m high in a 5 m x 5 m terrain
+    img = _png(save_preview(Terrain(h, 0.05), tmp_path / "box.png", contours=0))[..., :3]
+    lum = img.sum(axis=2)
+    # Ground pixels (same colour before shading) in the box's shadow are clearly darker.
+    assert np.percentile(lum, 2) < 0.75 * np.median(lum)

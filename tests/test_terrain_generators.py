@@ -20,7 +20,13 @@ from vamos_sim.terrain import (
     get_kind,
     make_config,
 )
-from vamos_sim.terrain._mounds import nearest_seed_heights, resample_bilinear, smooth, smooth_pass
+from vamos_sim.terrain._mounds import (
+    nearest_seed_heights,
+    resample_bilinear,
+    smooth,
+    smooth_pass,
+    whole_steps,
+)
 
 SEEDS = range(50)
 CELL = 0.05
@@ -151,6 +157,27 @@ def test_mound_seeds_and_heights(mounds: list[Terrain]) -> None:
     assert sum(t.params["settled"] for t in mounds) >= 45  # the default budget settles them
 
 
+def test_literal_automaton_on_the_output_grid() -> None:
+    # automaton_cell_size = cell_size: the paper's automaton on the output cells themselves,
+    # with no resampling: the raw grid is the nearest-seed copy of the seed heights, and the
+    # smoothed grid is exactly smooth() of it.
+    kw = dict(size_x=4.0, size_y=3.0, cell_size=0.05, automaton_cell_size=0.05, n_seeds=12)
+    raw = generate("mounds", seed=4, max_passes=0, **kw)
+    hs, xy = np.asarray(raw.params["seed_heights"]), np.asarray(raw.params["seed_xy"])
+    cells = np.floor(xy / 0.05).astype(int)[:, ::-1]  # (row, col)
+    assert raw.shape == (60, 80) and raw.params["automaton_cell_size"] == 0.05
+    np.testing.assert_array_equal(
+        raw.heights, nearest_seed_heights((60, 80), cells, hs).astype(np.float32)
+    )
+    np.testing.assert_array_equal(raw.heights[cells[:, 0], cells[:, 1]], hs.astype(np.float32))
+    done = generate("mounds", seed=4, max_passes=2000, **kw)
+    want, passes, settled = smooth(
+        nearest_seed_heights((60, 80), cells, hs), threshold=0.1, max_passes=2000, settle_tol=1e-3
+    )
+    np.testing.assert_array_equal(done.heights, want.astype(np.float32))
+    assert done.params["passes"] == passes and done.params["settled"] == settled
+
+
 def test_smoothing_reduces_neighbour_differences(mounds: list[Terrain]) -> None:
     for s, smoothed in zip(SEEDS, mounds, strict=True):
         raw = generate("mounds", seed=s, max_passes=0).heights.astype(np.float64)
@@ -246,9 +273,11 @@ def test_irregular_stairs_are_whole_steps_of_the_mounds(mounds: list[Terrain]) -
     for s, mound in zip(SEEDS, mounds, strict=True):
         t = generate("irregular_stairs", seed=s)
         step = t.params["step_height"]
-        assert 0.05 <= step <= 0.15
+        assert 0.05 * (1 - 1e-5) <= step <= 0.15 * (1 + 1e-5)
+        # Exactly whole multiples: no float32 residue (the step is a short binary fraction).
         k = t.heights.astype(np.float64) / step
-        np.testing.assert_allclose(k, np.round(k), atol=1e-4)
+        assert np.array_equal(k, np.round(k))
+        assert np.array_equal(t.heights, (np.round(k) * step).astype(np.float32))
         assert len(np.unique(np.round(k))) >= 3  # real terraces
         # Same seed, same mounds underneath: rounding moves no cell by more than half a step.
         assert t.params["seed_heights"] == mound.params["seed_heights"]
@@ -299,9 +328,22 @@ def test_overrides_win_over_difficulty() -> None:
     t = generate("mounds", seed=3, difficulty=0.0, seed_height=(1.0, 3.0))
     assert np.ptp(t.heights) > 0.5
     t = generate("irregular_stairs", seed=3, difficulty=1.0, step_height=(0.3, 0.3))
-    assert t.params["step_height"] == 0.3
-    k = t.heights / 0.3
-    np.testing.assert_allclose(k, np.round(k), atol=1e-4)
+    assert t.params["step_height"] == pytest.approx(0.3, rel=1e-5)
+    k = t.heights.astype(np.float64) / t.params["step_height"]
+    assert np.array_equal(k, np.round(k))
+
+
+@pytest.mark.parametrize("step", [0.05, 0.1, 0.3, 0.123456789, 1.7])
+def test_whole_steps_are_exact_in_float32(step: float) -> None:
+    rng = np.random.default_rng(0)
+    for span in (3.0, 300.0, 1000.0):  # up to 20000 steps: the step keeps fewer bits
+        h = rng.uniform(-span, span, size=(50, 50))
+        q, k = whole_steps(h, step)
+        assert abs(q - step) <= step * 2.0 ** -(24 - int(np.abs(k).max()).bit_length())
+        h32 = (k * q).astype(np.float32)
+        assert np.array_equal(h32.astype(np.float64), k * q)  # no rounding in float32
+        assert np.array_equal(h32.astype(np.float64) / q, k)
+        assert np.abs(k * q - h).max() <= q / 2 + 1e-9  # nearest multiple
 
 
 def test_at_difficulty_returns_a_new_config() -> None:

@@ -249,7 +249,9 @@ def test_rule_table_is_symmetric_and_matches_the_stated_rules() -> None:
     assert fits("stairs:+x:0", 0, "stairs:+x:1")  # one long staircase
     assert fits("stairs:+x:0", 0, "stairs:-x:0")  # two flights meeting at the top
     assert not fits("stairs:+x:0", 0, "box:wall-x:1")  # never a wall at the end of a run
-    assert fits("stairs:+x:0", 1, "stairs:+x:0") and fits("stairs:+x:0", 1, "ramp:+x:0")
+    assert fits("stairs:+x:0", 1, "stairs:+x:0") and fits("ramp:+x:0", 1, "ramp:+x:0")
+    assert not fits("stairs:+x:0", 1, "ramp:+x:0")  # a sideways ledge of up to one rise
+    assert not fits("stairs:+x:0", 1, "stairs:+x:1") and not fits("stairs:+x:0", 1, "stairs:-x:0")
     assert fits("stairs:+x:0", 1, "box:wall-y:2")  # a wall beside the stairs
     assert not fits("stairs:+x:0", 1, "flat:0") and not fits("stairs:+x:0", 1, "flat:1")
     assert fits("flat:0", 0, "box:1") is False and fits("flat:1", 0, "box:1")
@@ -300,6 +302,14 @@ def test_rendered_heights_obey_the_rules_on_200_seeds() -> None:
             gap = np.abs(mine - theirs)[walk]
             assert np.all(gap <= rises.max() + TOL), (seed, i, j, d, gap.max())
             tile = grid[i][j]
+            runs = ("stairs", "ramp")
+            if tile.kind in runs and d % 2 != tile.direction % 2 and other.kind in runs:
+                # Runs side by side: the same kind, level and climb, so no ledge anywhere along
+                # the shared side.
+                assert other.kind == tile.kind and other.direction == tile.direction
+                assert np.array_equal(mine, theirs), (seed, i, j, d)
+            if tile.kind in ("flat", "box") and other.kind in ("flat", "box"):
+                assert np.array_equal(mine[walk], theirs[walk]), (seed, i, j, d)
             if tile.kind == "stairs" and d == tile.direction:
                 # The tile at the top of the stairs is exactly at the height of the top tread;
                 # a flight that goes on up starts one of its own rises higher.
@@ -396,7 +406,22 @@ def test_all_tile_types_orientations_and_levels_occur_across_seeds() -> None:
             assert seen[f"{run}{d}"] > 0, (run, d)
     assert seen["walls1"] > 0 and seen["walls2"] > 0
     assert all(seen[f"level{k}"] > 0 for k in range(3))
-    assert per_terrain["stairs"] >= 0.3 * len(SEEDS)  # stairs in at least 30 % of terrains
+    assert per_terrain["stairs"] >= 0.4 * len(SEEDS)  # stairs in at least 40 % of terrains
+    assert per_terrain["ramp"] >= 0.3 * len(SEEDS)
+
+
+def test_every_terrain_is_a_stair_or_ramp_environment_on_200_seeds() -> None:
+    # The paper's procedural terrains are "stair and ramp environments": min_runs = 1 (default).
+    for seed in SEEDS:
+        assert any(x.kind in ("stairs", "ramp") for row in tile_grid(terrain(seed)) for x in row)
+    # Without the constraint, WFC alone leaves some terrains with neither.
+    without = [
+        any(n.split(":")[0] in ("stairs", "ramp") for row in t.params["tiles"] for n in row)
+        for t in (generate("wfc", seed=s, min_runs=0, cell_size=0.2) for s in range(60))
+    ]
+    assert 0 < sum(without) < len(without)
+    many = generate("wfc", seed=1, min_runs=4, cell_size=0.2)
+    assert sum(n.split(":")[0] in ("stairs", "ramp") for r in many.params["tiles"] for n in r) >= 4
 
 
 def test_same_seed_same_terrain_other_seed_differs() -> None:
@@ -412,7 +437,7 @@ def test_overrides_and_difficulty() -> None:
     assert small.shape == (40, 60)
     easy = generate("wfc", seed=3, difficulty=0.0)
     assert np.allclose(np.diff(easy.params["level_heights"]), 0.25)
-    flat = generate("wfc", seed=3, n_levels=1, weight_box=0.0, weight_wall=0.0)
+    flat = generate("wfc", seed=3, n_levels=1, weight_box=0.0, weight_wall=0.0, min_runs=0)
     assert np.all(flat.heights == 0.0)
     assert get_kind("wfc").at_difficulty(WfcConfig(), 0.5).level_rise == pytest.approx(
         (0.25, 0.425)
@@ -429,6 +454,8 @@ def test_overrides_and_difficulty() -> None:
         ("grid_shape", (5,), "WfcConfig.grid_shape"),
         ("weight_flat", -1.0, "WfcConfig.weight_flat"),
         ("box_margin", 1.0, "WfcConfig.box_margin"),
+        ("min_runs", 5, r"WfcConfig.min_runs must be in \[0, 4\]"),
+        ("n_levels", 1, "WfcConfig.min_runs = 1 needs runs to exist: n_levels >= 2"),
     ],
 )
 def test_bad_config_names_the_field(field: str, value: object, message: str) -> None:

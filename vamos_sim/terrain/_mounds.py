@@ -23,12 +23,15 @@ mounds with slopes up to ~0.5. Set ``automaton_cell_size = cell_size`` to run th
 output grid itself.
 
 Irregular stairs: smooth mounds, then every output cell's height rounded to the nearest whole
-multiple of one step height drawn from ``U(step_height)`` per terrain.
+multiple of one step height drawn from ``U(step_height)`` per terrain. The drawn step is first
+rounded to a binary fraction (a relative change below ~1e-5, see :func:`whole_steps`) so that the
+float32 heights are *exactly* whole multiples of the recorded ``params["step_height"]``.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -63,7 +66,15 @@ _RING[1, 1] = False
 
 @dataclass(frozen=True, kw_only=True)
 class MoundsConfig:
-    """Smooth mounds: nearest-seed heights smoothed by the paper's cellular automaton."""
+    """Smooth mounds: nearest-seed heights smoothed by the paper's cellular automaton.
+
+    A documented departure from the literal paper: the automaton (seeds, nearest seed,
+    smoothing) runs on a coarser grid of ``automaton_cell_size`` (default 0.25 m, 40 x 40
+    cells), which is then sampled bilinearly at the ``cell_size`` output cells (0.05 m). On the
+    0.05 m grid itself the rule's cell-to-cell threshold leaves Voronoi terraces with steep
+    bevels after hundreds of passes, not mounds. For the literal version, on the output grid,
+    set ``automaton_cell_size = cell_size`` (and raise ``max_passes``).
+    """
 
     size_x: float = 10.0
     """Terrain extent along x, metres. Paper: 10 m."""
@@ -73,7 +84,9 @@ class MoundsConfig:
     """Output grid cell edge, metres. Default 0.05 m (200 x 200 cells for 10 m)."""
     automaton_cell_size: float = 0.25
     """Cell edge of the grid the automaton runs on, metres; ``size_x`` and ``size_y`` must be
-    whole multiples of it. Default 0.25 m (40 x 40 cells; see the module docstring for why)."""
+    whole multiples of it. Default 0.25 m (40 x 40 cells, then bilinear to ``cell_size``; see
+    the class and module docstrings for why). ``= cell_size``: the paper's automaton literally
+    on the output grid."""
     n_seeds: int = 30
     """Number of seed cells (distinct automaton cells). The paper's ``n`` is not given; 30."""
     seed_height: tuple[float, float] = (1.0, 3.0)
@@ -269,12 +282,37 @@ def generate_irregular_stairs(cfg: IrregularStairsConfig, rng: np.random.Generat
     """
     heights, params = _mounds(cfg, rng)
     lo, hi = (float(v) for v in cfg.step_height)
-    step = float(rng.uniform(lo, hi))
-    terraced = np.round(heights / step) * step
+    step, k = whole_steps(heights, float(rng.uniform(lo, hi)))
     params["step_height"] = step
-    return Terrain(
-        terraced.astype(np.float32), float(cfg.cell_size), kind="irregular_stairs", params=params
-    )
+    terraced = (k * step).astype(np.float32)  # exact: k * step fits in float32's 24 bits
+    return Terrain(terraced, float(cfg.cell_size), kind="irregular_stairs", params=params)
+
+
+def whole_steps(heights: NDArray[np.float64], step: float) -> tuple[float, NDArray[np.float64]]:
+    """Round ``heights`` (metres) to whole multiples of (almost) ``step`` metres, exactly.
+
+    Returns ``(step', k)``: ``k`` the (rows, cols) whole numbers (as float64) nearest to
+    ``heights / step'``, and ``step'`` the drawn ``step`` rounded to a binary fraction with few
+    enough significant bits that every ``k * step'`` is exactly representable in float32
+    (``bits(max |k|) + bits(step') <= 24``). So the float32 heights are *exactly*
+    ``k * step'`` and ``heights / step'`` is exactly ``k``, with no rounding residue; ``step'``
+    differs from ``step`` by less than ``2 ** -(24 - bits(max |k|))`` relative (about 4e-6 for
+    60 steps of 5 cm).
+    """
+    k = np.round(heights / step)
+    for _ in range(8):  # settles at once unless rounding the step adds a bit to max |k|
+        kbits = _bits(k)
+        quantum = math.ldexp(1.0, math.frexp(step)[1] - max(1, 24 - kbits))
+        quantised = round(step / quantum) * quantum  # at most 24 - kbits significant bits
+        k = np.round(heights / quantised)
+        if _bits(k) <= kbits:
+            return quantised, k
+    raise AssertionError("whole_steps did not settle")  # unreachable: kbits only grows
+
+
+def _bits(k: NDArray[np.float64]) -> int:
+    """Bits of the largest ``|k|`` (whole numbers held as floats)."""
+    return int(np.abs(k).max(initial=0.0)).bit_length()
 
 
 def _spread_at(bounds: tuple[float, float], d: float) -> tuple[float, float]:

@@ -18,25 +18,30 @@ Every tile sits at one of ``n_levels`` discrete *levels*; level 0 is at 0 m and 
     *corner* (walls along two adjacent edges, an L-shaped block).
 
 Each tile side has an *edge label*: ``flat(k)`` (the whole side at level ``k``), ``end(k)`` (the
-low or high end of a stair / ramp run, at level ``k``), ``side(k, d)`` (the side of a run from
-``k`` rising towards ``d``) or ``blocked`` (a wall's face). Two tiles may be neighbours when their
-facing labels fit:
+low or high end of a stair / ramp run, at level ``k``), ``side(k, d, kind)`` (the side of a
+stair or ramp run from ``k`` rising towards ``d``) or ``blocked`` (a wall's face). Two tiles may be
+neighbours when their facing labels fit:
 
 - ``flat(k)`` fits ``flat(k)``: walkable neighbours agree in height at their shared edge;
 - ``end(k)`` of stairs fits only ``end(k)`` of stairs or ``flat(k)`` of a flat tile: stairs
   connect only to stairs or flat along their run, and the tile at the top of a run has the
   height of its top (likewise ramps, which connect to ramps or flat);
-- ``side(k, d)`` fits ``side(k, d)``: stairs or ramps side by side climb together;
+- ``side(k, d, kind)`` fits ``side(k, d, kind)``: stairs beside stairs, or ramps beside ramps,
+  climb together and meet at the same height all along their shared side (a stair beside a ramp
+  would leave a sideways ledge of up to one rise, so it is not allowed);
 - ``blocked`` fits anything but a run end (walls may separate levels; a wall's top is drawn
   above both sides, so it is an obstacle, never a step).
 
-No run end faces the terrain border. :mod:`vamos_sim.terrain._wfc_solver` fills the grid
-(lowest-entropy collapse, AC-3 propagation, backtracking, bounded restarts); :func:`render`
-turns the tile grid into heights.
+No run end faces the terrain border. The paper's procedural terrains are "stair and ramp
+environments", so before collapsing, ``min_runs`` distinct random cells (among those where a run
+fits) are restricted to stair / ramp tiles; the constraint propagates like the rules do.
+:mod:`vamos_sim.terrain._wfc_solver` fills the grid (lowest-entropy collapse, AC-3 propagation,
+backtracking, bounded restarts); :func:`render` turns the tile grid into heights.
 
-With the default weights, over seeds 0..999 (measured by generating them and counting tiles):
-43 % of tiles are flat, 19 % stairs, 14 % ramps, 16 % walls / corners and 8 % free-standing
-boxes; 79 % of terrains hold a stair or ramp tile. Runs sit side by side in bands that end at
+With the defaults, over seeds 0..999 (measured by generating them and counting tiles): 40 % of
+tiles are flat, 23 % stairs, 15 % ramps, 14 % walls / corners and 7 % free-standing boxes; every
+terrain holds a stair or ramp tile (61 % stairs, 46 % ramps, 7 % both; with ``min_runs = 0``
+only half of them would), two in three a box or wall. Runs sit side by side in bands that end at
 the border or at a wall. This rule set never needed a backtrack on those seeds (walls fit
 almost anything); the solver's backtracking and restarts are exercised by the tests on rules
 built to contradict.
@@ -62,7 +67,7 @@ from vamos_sim.terrain._checks import (
 )
 from vamos_sim.terrain._registry import TerrainKind, register
 from vamos_sim.terrain._terrain import Terrain
-from vamos_sim.terrain._wfc_solver import OFFSETS, WfcStats, opposite, solve
+from vamos_sim.terrain._wfc_solver import OFFSETS, WfcStats, initial_domains, opposite, solve
 
 #: Direction names, indexed like :data:`vamos_sim.terrain._wfc_solver.OFFSETS`.
 DIRECTIONS: tuple[str, ...] = ("+x", "+y", "-x", "-y")
@@ -72,6 +77,8 @@ WEIGHT_GROUPS: tuple[str, ...] = ("flat", "box", "wall", "stairs", "ramp")
 #: Edge labels: ("flat", level, owner kind), ("end", level, run kind), ("side", level, dir),
 #: ("blocked",).
 EdgeLabel = tuple[Any, ...]
+#: Most cells ``min_runs`` may force to runs (more can contradict the rules on small grids).
+MAX_MIN_RUNS = 4
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -106,18 +113,23 @@ class WfcConfig:
     [0, tile_size / 2 - cell_size]. Default 0.2 m."""
     weight_flat: float = 1.0
     """Relative frequency of flat tiles when a cell is collapsed (>= 0). Default 1."""
-    weight_box: float = 0.4
-    """Relative frequency of free-standing box tiles (all levels together, >= 0). Default 0.4."""
+    weight_box: float = 1.0
+    """Relative frequency of free-standing box tiles (all levels together, >= 0). Default 1."""
     weight_wall: float = 0.3
     """Relative frequency of walls and corners (boxes flush with a side, all placements and levels
     together, >= 0); the only tiles that may separate two levels without a run. Default 0.3."""
-    weight_stairs: float = 12.0
+    weight_stairs: float = 6.0
     """Relative frequency of stair tiles (all directions and levels together, >= 0). Runs need
     flat ground at both ends and runs or walls beside them, so propagation prunes them often;
-    the high default offsets that. Default 12 (about 19 % of tiles, see the module docstring)."""
-    weight_ramp: float = 9.0
-    """Relative frequency of ramp tiles (all directions and levels together, >= 0). Default 9
-    (about 14 % of tiles)."""
+    the high default offsets that. Default 6 (about 23 % of tiles, see the module docstring)."""
+    weight_ramp: float = 4.5
+    """Relative frequency of ramp tiles (all directions and levels together, >= 0). Default 4.5
+    (about 15 % of tiles)."""
+    min_runs: int = 1
+    """Cells that must hold a stair or ramp tile, in [0, 4]: that many distinct random cells
+    (where a run fits: not a grid corner) are restricted to runs before the collapse. The paper's
+    procedural terrains are stair and ramp environments; with 0 and the default weights, about
+    half of the terrains have neither. Default 1."""
     max_backtracks: int = 100
     """Collapses the solver may undo per attempt before it restarts, in [0, 100000]."""
     max_restarts: int = 20
@@ -149,6 +161,13 @@ class WfcConfig:
         if sum(weights.values()) <= 0.0:
             raise ValueError(
                 f"{name}: at least one of weight_{', weight_'.join(WEIGHT_GROUPS)} must be > 0"
+            )
+        check_int(name, "min_runs", self.min_runs, 0, MAX_MIN_RUNS)
+        if self.min_runs > 0 and (self.n_levels < 2 or max(self.grid_shape) < 3):
+            raise ValueError(
+                f"{name}.min_runs = {self.min_runs} needs runs to exist: n_levels >= 2 and a grid "
+                f"at least 3 tiles long (got n_levels = {self.n_levels}, grid_shape = "
+                f"{tuple(self.grid_shape)}); set min_runs = 0"
             )
         check_int(name, "max_backtracks", self.max_backtracks, 0, 100_000)
         check_int(name, "max_restarts", self.max_restarts, 0, 1000)
@@ -188,7 +207,7 @@ class Tile:
                 return ("end", self.level + 1, self.kind)
             if d == opposite(self.direction):
                 return ("end", self.level, self.kind)
-            return ("side", self.level, self.direction)
+            return ("side", self.level, self.direction, self.kind)
         if d in self.walls:
             return ("blocked",)
         return ("flat", self.level, self.kind)
@@ -205,7 +224,7 @@ def edges_fit(a: EdgeLabel, b: EdgeLabel) -> bool:
         return a[1] == b[1] and flat[2] == "flat"
     if a[0] == "flat":
         return bool(a[1] == b[1])
-    return a[1:] == b[1:]  # end: same level and run kind; side: same level and climb direction
+    return a[1:] == b[1:]  # end: same level and run kind; side: same level, direction and kind
 
 
 @lru_cache(maxsize=16)
@@ -293,6 +312,32 @@ def _draw_box(
     return rects
 
 
+def required_runs(
+    cfg: WfcConfig, border: NDArray[np.bool_], rng: np.random.Generator
+) -> NDArray[np.bool_] | None:
+    """(rows, cols, T) bool: ``cfg.min_runs`` random cells restricted to stair / ramp tiles.
+
+    Candidates are the cells whose border-allowed tiles include a run (every cell but the grid
+    corners on a grid of at least 3 x 3); ``min_runs`` distinct ones are drawn from ``rng``.
+    None when ``min_runs`` is 0.
+    """
+    if cfg.min_runs == 0:
+        return None
+    rows, cols = cfg.grid_shape
+    runs = np.array([t.kind in ("stairs", "ramp") for t in tile_set(cfg.n_levels)])
+    start = initial_domains((rows, cols), border)
+    candidates = np.flatnonzero((start & runs).any(axis=2).ravel())
+    if candidates.size < cfg.min_runs:
+        raise ValueError(
+            f"WfcConfig.min_runs = {cfg.min_runs}, but only {candidates.size} cells of a "
+            f"{rows} x {cols} grid can hold a run; lower min_runs"
+        )
+    allowed = np.ones_like(start)
+    for cell in rng.choice(candidates, size=cfg.min_runs, replace=False):
+        allowed[divmod(int(cell), cols)] = runs
+    return allowed
+
+
 def render(
     cfg: WfcConfig, tiles: NDArray[np.int64], levels: NDArray[np.float64], rng: np.random.Generator
 ) -> tuple[NDArray[np.float32], list[dict[str, Any]]]:
@@ -365,6 +410,7 @@ def generate_wfc(cfg: WfcConfig, rng: np.random.Generator) -> Terrain:
         rng,
         max_backtracks=cfg.max_backtracks,
         max_restarts=cfg.max_restarts,
+        allowed=required_runs(cfg, border, rng),
     )
     heights, boxes = render(cfg, tiles, levels, rng)
     return Terrain(

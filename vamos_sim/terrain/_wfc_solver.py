@@ -190,19 +190,29 @@ def solve(
     *,
     max_backtracks: int = 100,
     max_restarts: int = 20,
+    allowed: NDArray[np.bool_] | None = None,
 ) -> tuple[NDArray[np.int64], WfcStats]:
     """Fill a ``shape = (rows, cols)`` grid with tiles obeying ``compat`` and ``border``.
 
     compat: (4, T, T) bool, border: (4, T) bool (see the module docstring), weights: (T,) >= 0,
-    the relative frequency of each tile when a cell is collapsed. Returns ``(tiles, stats)``,
-    ``tiles`` (rows, cols) int64 tile indices. Raises :class:`WfcContradiction` when no attempt
-    succeeds within the bounds (or the rules admit no tiling at all).
+    the relative frequency of each tile when a cell is collapsed. allowed: optional
+    (rows, cols, T) bool, extra per-cell constraints ANDed into the starting domains (e.g. "this
+    cell must hold a stair or ramp tile"); they propagate like any other. Returns
+    ``(tiles, stats)``, ``tiles`` (rows, cols) int64 tile indices. Raises
+    :class:`WfcContradiction` when no attempt succeeds within the bounds (or the rules admit no
+    tiling at all).
     """
     check_rules(compat, border)
     w = np.asarray(weights, dtype=np.float64)
     if w.shape != (compat.shape[1],) or not np.all(np.isfinite(w)) or np.any(w < 0):
         raise ValueError(f"weights must be ({compat.shape[1]},) finite and >= 0, got {w!r}")
     start = initial_domains(shape, border)
+    if allowed is not None:
+        if allowed.shape != start.shape or allowed.dtype != np.bool_:
+            raise ValueError(
+                f"allowed must be a {start.shape} bool array, got {allowed.shape} {allowed.dtype}"
+            )
+        start &= allowed
     rows, cols = shape
     all_cells = [(r, c) for r in range(rows) for c in range(cols)]
     if not start.any(axis=2).all():
