@@ -156,6 +156,12 @@ def test_horizon_and_off_map_are_invalid() -> None:
     pts, ok = RIG.unproject_to_ground([[112, 223], [112, v_h + 3]], t, edge)
     assert ok.tolist() == [True, False]
     assert np.isnan(pts[1]).all()
+    # Non-finite pixels (say, a point behind the camera projected) are invalid, not an error;
+    # they do not disturb the other rays.
+    pts, ok = RIG.unproject_to_ground([[math.nan, 150], [112, v_h + 30], [112, math.inf]], t, pose)
+    assert ok.tolist() == [False, True, False] and np.isnan(pts[[0, 2]]).all()
+    np.testing.assert_allclose(pts[1], RIG.unproject_to_ground([[112, v_h + 30]], t, pose)[0][0])
+    assert RIG.unproject_to_plane([[math.nan, 150]], pose)[1].tolist() == [False]
     # A camera below the surface sees nothing.
     sunk = RobotPose(x=6.0, y=6.0, z=-2.0, yaw=0.0)
     assert not RIG.unproject_to_ground([[112, 200]], t, sunk)[1].any()

@@ -101,6 +101,13 @@ def test_straight_line_labels_hand_worked() -> None:
     d = lab.ground[:, 0] - (lab.pose.x + 0.3)
     v = 112.0 + RIG.camera.fy * np.tan(np.arctan2(0.5, d) - math.radians(30.0))
     np.testing.assert_allclose(lab.pixels[:, 1], v, atol=1e-9)
+    # Dense ground truth at 10 Hz over (t, t + 4 s]: 40 footprints 0.1 m apart, ending at w^5.
+    assert lab.dense_ground.shape == (40, 3)
+    np.testing.assert_allclose(lab.dense_ground[:, 0], 3.0 + 0.1 * np.arange(1, 41), atol=1e-9)
+    np.testing.assert_allclose(lab.dense_ground[7::8], lab.ground, atol=1e-9)
+    np.testing.assert_allclose(lab.dense_pixels[7::8], lab.pixels, atol=1e-9)
+    rec = lab.record(None)
+    assert len(rec["dense_pixels"]) == 40 and rec["dense_pixels"][-1] == rec["pixels"][-1]
     parsed = parse_paths(lab.target)
     assert len(parsed.paths) == 1
     assert np.max(np.abs(parsed.paths[0] - lab.normalised)) <= HALF_BIN
@@ -108,6 +115,24 @@ def test_straight_line_labels_hand_worked() -> None:
     assert lab.prompt == (
         f"Navigate to x=<loc{math.floor(x * 1024):04d}>, y=<loc{math.floor(y * 1024):04d}>"
     )
+
+
+def test_the_robots_own_attitude_places_the_camera() -> None:
+    """(T, 6) poses: the camera takes the given pitch and roll, not the (flat) terrain's."""
+    cfg = HindsightConfig(short_horizon_s=4.0, stride_s=2.0)
+    t, poses = _straight()
+    att = np.column_stack([poses, np.full(len(t), 0.2), 0.05 * t / t[-1], np.full(len(t), -0.03)])
+    labels, _ = hindsight_labels(t, att, RIG, FLAT, horizon="short", config=cfg)
+    level, _ = hindsight_labels(t, poses, RIG, FLAT, horizon="short", config=cfg)
+    assert len(labels) == len(level) == 5
+    for lab, ref in zip(labels, level, strict=True):
+        assert lab.pose.z == 0.2 and lab.pose.roll == -0.03
+        assert lab.pose.pitch == pytest.approx(0.05 * lab.time_s / 12.0, abs=1e-12)
+        np.testing.assert_allclose(lab.ground[:, :2], ref.ground[:, :2])  # the same path...
+        np.testing.assert_array_equal(lab.ground[:, 2], 0.2)  # ...at the given footprint z...
+        uv, _ = RIG.project(lab.ground, lab.pose)
+        np.testing.assert_allclose(lab.pixels, uv)  # ...seen from the tilted camera
+    assert np.abs(labels[-1].pixels - level[-1].pixels).max() > 5.0
 
 
 def test_arc_curvature_and_rejections() -> None:

@@ -97,5 +97,8 @@ def test_broadcast_and_errors() -> None:
         mean_l2(np.zeros((5, 2)), np.zeros((6, 2)))
     with pytest.raises(ValueError, match=r"got \(5,\)"):
         frechet(np.zeros(5), np.zeros((5, 2)))
+    with pytest.raises(ValueError, match="batches differ: 3 and 4"):
+        frechet(np.zeros((3, 5, 2)), np.zeros((4, 7, 2)))
+    np.testing.assert_allclose(dtw(targets[:1], targets), [dtw(targets[0], t) for t in targets])
     with pytest.raises(ValueError, match="dimension"):
         dtw(np.zeros((5, 2)), np.zeros((5, 3)))

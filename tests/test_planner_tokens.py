@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -157,6 +159,37 @@ def test_parse_never_raises_and_paths_are_valid(text: str, k: int | None, pad: b
     n_valid_tokens = sum(1 for b in range(1024) if f"<loc{b:04d}>" in text)
     if n_valid_tokens == 0:
         assert r.paths == []
+    # Nothing vanishes: each token of the text is in a path or in exactly one dropped fragment.
+    if not pad:
+        in_paths = 2 * sum(len(p) for p in r.paths)
+        in_dropped = sum(len(TOKEN.findall(f)) for reason, f in r.dropped if reason != "stray_text")
+        assert in_paths + in_dropped == len(TOKEN.findall(text))
+        assert all(not TOKEN.search(f) for reason, f in r.dropped if reason == "stray_text")
+
+
+TOKEN = re.compile(r"<loc[^<>]{0,16}>")
+separator = st.sampled_from([";", "\n", " ; ", " then ", ";\n", "\t;\t", "."])
+no_tokens = st.text(alphabet=st.characters(blacklist_characters="<"), max_size=12)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    st.lists(st.lists(st.tuples(unit, unit), min_size=5, max_size=5), min_size=1, max_size=4),
+    st.data(),
+)
+def test_several_paths_in_noisy_text_are_all_recovered(paths: list, data: st.DataObject) -> None:
+    """Model output: paths with separators and stray words around them all come back, in order,
+    each within half a bin; only the stray words are reported."""
+    pieces = [data.draw(no_tokens)]
+    for p in paths:
+        pieces += [encode_path(np.array(p)), data.draw(separator)]
+    pieces.append(data.draw(no_tokens))
+    text = "".join(pieces)
+    r = parse_paths(text)
+    assert len(r.paths) == len(paths)
+    for got, want in zip(r.paths, paths, strict=True):
+        assert np.max(np.abs(got - np.array(want))) <= HALF_BIN + 1e-15
+    assert {reason for reason, _ in r.dropped} <= {"stray_text"}
 
 
 @settings(max_examples=200, deadline=None)

@@ -76,6 +76,10 @@ def test_hound_follows_curved_paths_in_physics() -> None:
     for tr, tr2, path in zip(trajs, again, paths, strict=True):
         np.testing.assert_array_equal(tr.poses, tr2.poses)  # same seed, bit-identical physics
         assert tr.times[1] == pytest.approx(0.02) and len(tr.times) == 301
+        assert tr.poses.shape == (301, 6)  # x, y, yaw, footprint z, pitch, roll
+        np.testing.assert_array_equal(tr.poses[:, 3], 0.0)  # flat ground under the base
+        # The body pitches back ~4 deg as it accelerates (physics), then rides level.
+        assert np.abs(tr.poses[:50, 4]).max() > 0.02 and np.abs(tr.poses[75:, 4:]).max() < 0.02
         xy = tr.poses[:, :2]
         travelled = np.linalg.norm(np.diff(xy, axis=0), axis=1).sum()
         assert 5.0 < travelled < 6.2  # about 1 m/s for 6 s, from rest (measured 5.9)

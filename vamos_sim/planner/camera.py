@@ -252,9 +252,9 @@ class CameraRig:
         The released VAMOS projection, kept as a baseline: wrong wherever the ground is not that
         plane. Returns (N, 3) world points (NaN where invalid) and (N,) valid: the ray goes down.
         """
-        origin, d = self.rays(pixels, pose)
         z0 = pose.z if plane_z is None else float(plane_z)
-        with np.errstate(divide="ignore", invalid="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):  # NaN pixels: invalid
+            origin, d = self.rays(pixels, pose)
             s = (z0 - origin[2]) / d[:, 2]
         valid = np.isfinite(s) & (s > 0)
         pts = origin + np.where(valid, s, np.nan)[:, None] * d
@@ -277,26 +277,30 @@ class CameraRig:
         terrain cell) up to ``max_range`` metres; the first step that ends below the surface
         (``terrain.height_at``, bilinear) is refined by bisection (``refine_iters`` halvings:
         the error is ``step / 2**refine_iters``). Invalid: no hit within ``max_range`` (a pixel
-        at or above the horizon), a hit outside the terrain's extent (off the map), or a camera
-        below the surface. A surface feature thinner than ``step`` along the ray can be missed.
+        at or above the horizon), a hit outside the terrain's extent (off the map), a non-finite
+        pixel, or a camera below the surface. Pixels outside the image are unprojected like any
+        other (check :meth:`PinholeCamera.in_image` first if they should not be). A surface
+        feature thinner than ``step`` along the ray can be missed.
         """
         if not math.isfinite(max_range) or max_range <= 0:
             raise ValueError(f"max_range must be a positive number of metres, got {max_range!r}.")
         ds = 0.5 * terrain.cell_size if step is None else float(step)
         if not math.isfinite(ds) or ds <= 0:
             raise ValueError(f"step must be a positive number of metres, got {step!r}.")
-        origin, d = self.rays(pixels, pose)
-        n = len(d)
+        uv = _as_points(pixels, 2, "pixels")
+        n = len(uv)
         out = np.full((n, 3), np.nan)
         valid = np.zeros(n, dtype=bool)
-        if n == 0 or origin[2] < float(terrain.height_at(origin[:2])):
+        rows = np.flatnonzero(np.isfinite(uv).all(axis=1))  # NaN / inf pixels: invalid
+        origin, d = self.rays(uv[rows], pose)
+        if len(rows) == 0 or origin[2] < float(terrain.height_at(origin[:2])):
             return out, valid
         ts = np.arange(0.0, max_range + ds, ds)
         # Chunk the rays so the (rays x steps) grid stays around 4 M samples.
         chunk = max(1, 4_000_000 // len(ts))
-        for lo in range(0, n, chunk):
-            sl = slice(lo, min(lo + chunk, n))
-            out[sl], valid[sl] = _march(origin, d[sl], ts, terrain, refine_iters)
+        for lo in range(0, len(rows), chunk):
+            sl = rows[lo : lo + chunk]
+            out[sl], valid[sl] = _march(origin, d[lo : lo + chunk], ts, terrain, refine_iters)
         valid &= terrain.contains(np.nan_to_num(out[:, :2], nan=-1.0))
         out[~valid] = np.nan
         return out, valid

@@ -17,6 +17,10 @@ Filtering, as the paper describes it:
 - short and long horizons mixed 50/50: each pool keeps at most ``keep_top_n // 2`` and both are
   cut to the smaller pool's size, so the mix is exactly half and half.
 
+Each label also keeps the dense ground truth: the footprints every ``1 / dense_hz`` seconds
+over (t, t + H] and their pixels (the paper evaluates Frechet and DTW against the original
+trajectory subsampled at 10 Hz), written to the record as ``dense_pixels`` / ``dense_ground``.
+
 A label is rejected (and counted) when a point is behind the camera or outside the image
 (location tokens cover only the image), when the path barely moves (``|w^k - w^1|`` below
 ``min_displacement_m``, where c is undefined), or when the trajectory ends before t + H.
@@ -30,7 +34,7 @@ import os
 import tempfile
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -67,14 +71,18 @@ class HindsightConfig:
     """Measure curvature on the ground (metres) or in the image (normalised units)."""
     tilt: bool = True
     """Camera pose pitches and rolls with the terrain under the robot (else level)."""
+    dense_hz: float = 10.0
+    """Rate of the dense ground-truth path kept with each label for the full-trajectory metrics
+    (paper: the original trajectory subsampled at 10 Hz), Hz."""
 
     def __post_init__(self) -> None:
         if self.k < 2:
             raise ValueError(f"k must be >= 2 points, got {self.k!r}.")
-        for name in ("short_horizon_s", "long_horizon_s", "stride_s"):
+        for name in ("short_horizon_s", "long_horizon_s", "stride_s", "dense_hz"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number of seconds, got {v!r}.")
+                unit = "Hz" if name == "dense_hz" else "seconds"
+                raise ValueError(f"{name} must be a positive number ({unit}), got {v!r}.")
         if not 0.0 <= self.drop_top_fraction < 1.0:
             raise ValueError(
                 f"drop_top_fraction must be in [0, 1), got {self.drop_top_fraction!r}."
@@ -111,6 +119,12 @@ class PathLabel:
     """(k, 2) the same in normalised image coordinates, in [0, 1]."""
     curvature: float
     """Path length / straight-line distance of the k points (see ``curvature_space``)."""
+    dense_ground: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
+    """(M, 3) footprints at t + j / dense_hz, j = 1..round(H * dense_hz), metres, world frame:
+    the dense ground truth for the full-trajectory metrics (its last row is ``ground[-1]``)."""
+    dense_pixels: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
+    """(M, 2) their pixels in the anchor image; NaN behind the camera. Points in front of the
+    camera may lie outside the image (a path that leaves the view and comes back)."""
 
     @property
     def prompt(self) -> str:
@@ -139,6 +153,11 @@ class PathLabel:
             "pose": [round(v, 6) for v in (p.x, p.y, p.z, p.yaw, p.pitch, p.roll)],
             "pixels": np.round(self.pixels, 3).tolist(),
             "ground": np.round(self.ground, 4).tolist(),
+            "dense_pixels": [
+                None if not np.isfinite(p).all() else np.round(p, 3).tolist()
+                for p in self.dense_pixels
+            ],
+            "dense_ground": np.round(self.dense_ground, 4).tolist(),
         }
 
 
@@ -174,9 +193,10 @@ def _check_trajectory(
     p = np.asarray(poses, dtype=np.float64)
     if t.ndim != 1 or len(t) < 2:
         raise ValueError(f"times must be (T,) seconds with T >= 2, got shape {t.shape}.")
-    if p.shape not in ((len(t), 3), (len(t), 4)):
+    if p.shape not in ((len(t), 3), (len(t), 4), (len(t), 6)):
         raise ValueError(
-            f"poses must be (T={len(t)}, 3) x, y, yaw or (T, 4) x, y, yaw, z; got {p.shape}."
+            f"poses must be (T={len(t)}, 3) x, y, yaw, (T, 4) x, y, yaw, z or (T, 6) x, y, yaw, "
+            f"z, pitch, roll; got {p.shape}."
         )
     if not (np.all(np.isfinite(t)) and np.all(np.isfinite(p))):
         raise ValueError("times and poses must be finite; cut the trajectory at the first NaN.")
@@ -199,24 +219,30 @@ def hindsight_labels(
     """Every label of one trajectory for one horizon, before curvature filtering.
 
     times: (T,) seconds, strictly increasing. poses: (T, 3) ``x, y, yaw`` (metres, radians; the
-    footprint is on the terrain surface) or (T, 4) ``x, y, yaw, z``. Returns the labels and a
-    count of rejections by reason (``behind_camera``, ``outside_image``, ``stationary``).
+    footprint is on the terrain surface), (T, 4) ``x, y, yaw, z``, or (T, 6) ``x, y, yaw, z,
+    pitch, roll`` (the robot's own attitude, e.g. from simulation, :class:`RobotPose`
+    conventions). Without pitch and roll the camera tilts with the terrain under the robot
+    (``config.tilt``). Returns the labels and a count of rejections by reason
+    (``behind_camera``, ``outside_image``, ``stationary``).
     """
     t, p = _check_trajectory(times, poses)
     h = config.horizon_s(horizon)
     k = config.k
     rejected: Counter[str] = Counter()
     labels: list[PathLabel] = []
-    z = p[:, 3] if p.shape[1] == 4 else terrain.height_at(p[:, :2])
+    z = p[:, 3] if p.shape[1] >= 4 else terrain.height_at(p[:, :2])
     yaw = np.unwrap(p[:, 2])
+    pitch_roll = np.unwrap(p[:, 4:6], axis=0) if p.shape[1] == 6 else None
     anchors = np.arange(t[0], t[-1] - h + 1e-9, config.stride_s)
     for ta in anchors:
         xa, ya, yawa = (float(np.interp(ta, t, v)) for v in (p[:, 0], p[:, 1], yaw))
-        pose = pose_on_terrain(terrain, xa, ya, yawa, tilt=config.tilt)
-        if p.shape[1] == 4:
-            pose = RobotPose(
-                x=xa, y=ya, z=float(np.interp(ta, t, z)), yaw=yawa, pitch=pose.pitch, roll=pose.roll
-            )
+        if pitch_roll is not None:
+            pitch, roll = (float(np.interp(ta, t, v)) for v in pitch_roll.T)
+        else:
+            tilted = pose_on_terrain(terrain, xa, ya, yawa, tilt=config.tilt)
+            pitch, roll = tilted.pitch, tilted.roll
+        za = float(np.interp(ta, t, z))
+        pose = RobotPose(x=xa, y=ya, z=za, yaw=yawa, pitch=pitch, roll=roll)
         tj = ta + h * np.arange(1, k + 1) / k
         ground = np.column_stack([np.interp(tj, t, v) for v in (p[:, 0], p[:, 1], z)])
         if np.linalg.norm(ground[-1, :2] - ground[0, :2]) < config.min_displacement_m:
@@ -231,6 +257,10 @@ def hindsight_labels(
             continue
         norm = np.clip(to_normalised(uv, rig.camera.width, rig.camera.height), 0.0, 1.0)
         c = curvature(ground[:, :2] if config.curvature_space == "world" else norm)
+        td = ta + np.arange(1, max(1, round(h * config.dense_hz)) + 1) / config.dense_hz
+        td[-1] = tj[-1]  # end exactly at the horizon, whatever the rounding
+        dense = np.column_stack([np.interp(td, t, v) for v in (p[:, 0], p[:, 1], z)])
+        dense_uv, _ = rig.project(dense, pose)
         labels.append(
             PathLabel(
                 trajectory=trajectory,
@@ -242,6 +272,8 @@ def hindsight_labels(
                 pixels=uv,
                 normalised=norm,
                 curvature=float(c),
+                dense_ground=dense,
+                dense_pixels=dense_uv,
             )
         )
     return labels, rejected

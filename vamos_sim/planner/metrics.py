@@ -44,6 +44,11 @@ def _pair(
             f"pred and target must have the same number of points here, got {p3.shape[1]} and "
             f"{t3.shape[1]}; use frechet or dtw to compare paths of different lengths."
         )
+    if p3.shape[0] != t3.shape[0] and 1 not in (p3.shape[0], t3.shape[0]):
+        raise ValueError(
+            f"pred and target batches differ: {p3.shape[0]} and {t3.shape[0]} paths; give equal "
+            "batch sizes, or one path (or a batch of one) to compare against every path."
+        )
     b = np.broadcast_shapes(p3.shape[:1], t3.shape[:1])
     p3 = np.broadcast_to(p3, b + p3.shape[1:])
     t3 = np.broadcast_to(t3, b + t3.shape[1:])

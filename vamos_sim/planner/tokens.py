@@ -27,7 +27,8 @@ Several paths in one string, and what :func:`parse_paths` does with model output
   A token whose number is above 1023 (``<loc1500>``) drops its point (``out_of_range``), as does
   a ``<loc...>`` whose body is not exactly four digits (``malformed_token``); both keep their
   slot, so the pairing of the other tokens is unchanged.
-- a path left with fewer than ``min_points`` points is dropped (``too_few_points``); a path with
+- a path left with fewer than ``min_points`` points is dropped (``too_few_points``, with the
+  tokens of its remaining good points; each token is reported once); a path with
   fewer than ``k`` points is kept as it is, or padded to ``k`` by repeating its last point when
   ``pad=True`` (the released decoder's behaviour).
 - text other than whitespace and ``;`` is reported as ``stray_text`` (this includes the prompt if
@@ -210,6 +211,7 @@ def parse_paths(
         for start in range(0, len(pairs), size):
             chunk = pairs[start : start + size]
             points: list[tuple[int, int]] = []
+            kept_text: list[str] = []
             for mx, my in chunk:
                 vx, vy = _token_value(mx), _token_value(my)
                 if vx == "malformed" or vy == "malformed":
@@ -218,9 +220,10 @@ def parse_paths(
                     dropped.append(("out_of_range", mx.group(0) + my.group(0)))
                 else:
                     points.append((vx, vy))
-            fragment = "".join(mx.group(0) + my.group(0) for mx, my in chunk)
+                    kept_text.append(mx.group(0) + my.group(0))
             if len(points) < min_points:
-                dropped.append(("too_few_points", fragment))
+                if points:  # the good points left; the bad ones are reported above
+                    dropped.append(("too_few_points", "".join(kept_text)))
                 continue
             if pad and k is not None and len(points) < k:
                 points += [points[-1]] * (k - len(points))

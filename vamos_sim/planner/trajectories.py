@@ -5,7 +5,9 @@
   smooth waypoint paths (:func:`smooth_random_paths`, continuous curvature, turning radius
   >= 1 / ``max_curvature``) in MuJoCo through the engine's
   :func:`vamos_sim.sim.simulate`. The recorded base pose is the trajectory: (x, y) of the base
-  body and yaw from its quaternion. Curved *and* physical: the car slows on slopes, slides,
+  body, and yaw, pitch and roll from its quaternion, so the camera of each label sits where the
+  simulated body put it (on rough ground the body's pitch differs from the terrain slope by
+  several degrees, ~10 px at 224 px). Curved *and* physical: the car slows on slopes, slides,
   stalls against walls, and the labels say what it really did. Cut where the base leaves the
   map or tilts past ``max_tilt_rad`` (rolled over); diverged physics is dropped.
 - :func:`rollout_trajectories` (``source="rollouts"``, physics): the robot's controller driving
@@ -44,7 +46,9 @@ class Trajectory:
     times: NDArray[np.float64]
     """(T,) seconds from the start, strictly increasing."""
     poses: NDArray[np.float64]
-    """(T, 3) x, y (metres) and yaw (radians, unwrapped)."""
+    """(T, 3) x, y (metres), yaw (radians, unwrapped); or (T, 6) x, y, yaw, z, pitch, roll
+    (footprint height in metres, the body's attitude in radians: the ``poses`` of
+    :func:`vamos_sim.planner.labels.hindsight_labels`)."""
 
 
 def tangent_yaw(
@@ -167,9 +171,10 @@ def pursuit_trajectories(
     """Hound following random smooth paths in MuJoCo for ``horizon_s`` seconds (physics).
 
     n: number of paths; the waypoint paths are ``1.5 * speed * horizon_s`` long so the car does
-    not reach their end early (unless the map edge cuts them). Returns the valid trajectories,
-    each cut at the first row where the base leaves the map or its roll or pitch exceeds
-    ``max_tilt_rad``; trajectories shorter than two rows are dropped.
+    not reach their end early (unless the map edge cuts them). Returns the valid trajectories
+    (poses (T, 6): x, y, yaw, footprint z, pitch, roll), each cut at the first row where the
+    base leaves the map or its roll or pitch exceeds ``max_tilt_rad``; trajectories shorter
+    than two rows are dropped.
     """
     from vamos_sim.data import roll_pitch
     from vamos_sim.robots import PurePursuitController, get_robot
@@ -216,11 +221,12 @@ def pursuit_trajectories(
         if end < 2:
             continue
         yaw = np.unwrap(quat_yaw(quat[:end]))
+        z = terrain.height_at(pos[:end, :2])  # the footprint: the ground under the base
         out.append(
             Trajectory(
                 terrain=index,
                 times=np.arange(end, dtype=np.float64) * traj.control_dt,
-                poses=np.column_stack([pos[:end, :2], yaw]),
+                poses=np.column_stack([pos[:end, :2], yaw, z, pitch[:end], roll[:end]]),
             )
         )
     return out

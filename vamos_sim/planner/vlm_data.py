@@ -166,10 +166,11 @@ class VlmDataConfig:
 _NOTES = {
     "pursuit": "physics: Hound's pure-pursuit controller (vamos_sim.robots.PurePursuitController"
     ".reset_path) following random smooth curved waypoint paths in MuJoCo (vamos_sim.sim."
-    "simulate); poses are the simulated base (x, y) and yaw, footprint z from the terrain",
+    "simulate); camera poses from the simulated base (x, y, yaw, pitch, roll), footprint z "
+    "from the terrain under the base",
     "rollouts": "physics: the robot's own controller in MuJoCo (vamos_sim.data.label_rollouts), "
-    "straight lines along random headings; yaw from the path tangent, footprint z from the "
-    "terrain",
+    "straight lines along random headings; yaw from the path tangent, footprint z and camera "
+    "tilt from the terrain",
     "unicycle": "NOT physical: kinematic unicycle integrated over the heightfield without physics "
     "(may climb anything); for curvature diversity, not traversability",
 }
