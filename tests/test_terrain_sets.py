@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -18,7 +19,9 @@ import trimesh
 
 from vamos_sim import cli
 from vamos_sim.terrain import (
+    TerrainSetBusy,
     TerrainSetConfig,
+    _lock,
     _sets,
     generate,
     generate_set,
@@ -249,6 +252,37 @@ def test_presets() -> None:
     assert (cfg.count, cfg.seed, cfg.kinds, cfg.shard_size) == (10, 42, PAPER_KINDS, 50)
 
 
+def test_presets_are_found_from_any_working_directory(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The shipped presets are the top-level terrains/ folder (linked into the package).
+    top = Path(__file__).resolve().parents[1] / "terrains"
+    assert _sets.PACKAGE_PRESETS.resolve() == top.resolve()
+    assert {p.name for p in top.glob("*.json")} <= {
+        p.name for p in _sets.PACKAGE_PRESETS.glob("*.json")
+    }
+    monkeypatch.chdir(tmp_path)  # no terrains/ here
+    assert load_preset("paper_1000")["count"] == 1000
+    assert cli.main(["terrains", "generate", "--preset", "demo", "--count", "2", "--out", "s",
+                     "--workers", "1", "--no-progress"]) == 0  # fmt: skip
+    assert len(load_set(tmp_path / "s")) == 2
+    # Your own presets in ./terrains come first; a path to a .json file works too.
+    (tmp_path / "terrains").mkdir()
+    (tmp_path / "terrains" / "mine.json").write_text('{"count": 3, "seed": 9}')
+    assert load_preset("mine") == {"count": 3, "seed": 9}
+    assert load_preset(str(tmp_path / "terrains" / "mine.json"))["seed"] == 9
+    (tmp_path / "terrains" / "broken.json").write_text("{count: 3")
+    with pytest.raises(ValueError, match=r"broken\.json' is not valid JSON"):
+        load_preset("broken")
+    (tmp_path / "terrains" / "odd.json").write_text('{"count": 3, "colour": "red"}')
+    with pytest.raises(ValueError, match=r"unknown keys \['colour'\]"):
+        load_preset("odd")
+    assert cli.main(["terrains", "generate", "--preset", "nope", "--out", "t"]) == 2
+    err = capsys.readouterr().err
+    assert "known presets: broken, demo, mine, odd, paper_1000" in err
+    assert str(tmp_path / "terrains") in err and "presets" in err
+
+
 def test_cli_end_to_end_count_10(tmp_path: Path) -> None:
     out = tmp_path / "set"
     # Once through the installed console script, with the default 2 workers.
@@ -296,3 +330,67 @@ def test_demo_writes_a_set_previews_and_a_sheet(tmp_path: Path) -> None:
     assert run(DemoConfig(out=tmp_path / "demo", workers=1, progress=False, count=4)) == 0
     assert json.loads((tmp_path / "demo" / "terrains" / "manifest.json").read_text())["count"] == 4
     assert os.path.getsize(tmp_path / "demo" / "terrains.png") > 10_000
+
+
+# ----------------------------------------------------------------------- one writer at a time
+
+
+def _lock_file(out: Path, **info: Any) -> Path:
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / _lock.LOCK_NAME
+    path.write_text(json.dumps(info))
+    return path
+
+
+def test_a_live_writer_locks_out_a_second_one(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "set"
+    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": "then",
+          "proc_start": _lock._proc_start(os.getpid())}  # fmt: skip
+    lock = _lock_file(out, **me)
+    with pytest.raises(TerrainSetBusy, match=rf"being written by another .*pid {os.getpid()}"):
+        generate_set(_cfg(out))
+    assert cli.main(["terrains", "generate", "--out", str(out), "--count", "3",
+                     "--no-progress"]) == 2  # fmt: skip
+    err = capsys.readouterr().err
+    assert "being written by another" in err and str(lock) in err
+    assert lock.exists() and sorted(p.name for p in out.iterdir()) == [_lock.LOCK_NAME]
+    # A lock from another host cannot be checked from here: refused too.
+    _lock_file(out, pid=1, host="elsewhere", started="then", proc_start=None)
+    with pytest.raises(TerrainSetBusy, match="on elsewhere"):
+        generate_set(_cfg(out))
+
+
+def test_a_stale_lock_is_removed_and_the_run_goes_on(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    out = tmp_path / "set"
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    _lock_file(out, pid=dead.pid, host=socket.gethostname(), started="then", proc_start="1")
+    generate_set(_cfg(out, count=3))
+    assert "removing a stale lock" in caplog.text
+    assert len(load_set(out)) == 3 and not (out / _lock.LOCK_NAME).exists()
+    # A live pid whose start time differs from the recorded one is a reused pid: stale too.
+    _lock_file(out, pid=os.getpid(), host=socket.gethostname(), started="then", proc_start="-1")
+    generate_set(_cfg(out, count=3))
+    assert not (out / _lock.LOCK_NAME).exists()
+
+
+def test_two_concurrent_console_runs_into_one_out(tmp_path: Path) -> None:
+    out = tmp_path / "set"
+    args = ["terrains", "generate", "--count", "40", "--kinds", "mounds", "--cell-size", "0.1",
+            "--shard-size", "2", "--workers", "1", "--no-progress", "--out", str(out)]  # fmt: skip
+    first = subprocess.Popen([str(CONSOLE), *args], stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while not (out / "shard_00000.npz").exists() and time.monotonic() < deadline:
+        time.sleep(0.005)
+    first.send_signal(signal.SIGSTOP)  # hold the first writer mid-run, alive
+    try:
+        second = subprocess.run([str(CONSOLE), *args], capture_output=True, text=True, timeout=120)
+    finally:
+        first.send_signal(signal.SIGCONT)
+    assert first.wait(timeout=120) == 0, first.stderr.read() if first.stderr else ""
+    assert second.returncode == 2 and "being written by another" in second.stderr
+    assert len(load_set(out)) == 40 and not (out / _lock.LOCK_NAME).exists()

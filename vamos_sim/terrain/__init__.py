@@ -12,10 +12,11 @@ Public API::
     to_mesh, export_mesh         terrain -> trimesh.Trimesh / .obj .ply .stl
     save_preview,                PNG previews (hillshade + contours)
     save_contact_sheet
-    generate_set, load_set,      terrain sets on disk (sharded, resumable, lazy)
-    regenerate, TerrainSetConfig
+    generate_set, load_set,      terrain sets on disk (sharded, resumable, lazy, one writer
+    regenerate, TerrainSetConfig at a time: TerrainSetBusy)
 """
 
+from vamos_sim.terrain._lock import TerrainSetBusy
 from vamos_sim.terrain._mesh import export_mesh, to_mesh
 from vamos_sim.terrain._mujoco import add_hfield, heights_from_model, hfield_layout, to_mjspec
 from vamos_sim.terrain._preview import save_contact_sheet, save_preview
@@ -48,6 +49,7 @@ __all__ = [
     "Terrain",
     "TerrainKind",
     "TerrainSet",
+    "TerrainSetBusy",
     "TerrainSetConfig",
     "WfcConfig",
     "add_hfield",

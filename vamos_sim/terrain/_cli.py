@@ -1,8 +1,9 @@
 """``vamos-sim terrains ...`` commands: one config dataclass and one ``run_*`` function each.
 
 These are the command-line face of the terrain package (``vamos_sim/cli.py`` dispatches to them);
-they print, the library logs. Bad input (unknown kind, mismatched ``--out``, index out of range)
-prints one ``error:`` line and returns exit status 2 instead of a traceback.
+they print, the library logs. Bad input (unknown kind, mismatched ``--out``, an ``--out`` another
+``generate`` is writing, index out of range) prints one ``error:`` line and returns exit status 2
+instead of a traceback.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from typing import Annotated, Any, TypeVar
 
 import tyro
 
+from vamos_sim.terrain._lock import TerrainSetBusy
 from vamos_sim.terrain._mesh import export_mesh
 from vamos_sim.terrain._preview import save_contact_sheet, save_preview
 from vamos_sim.terrain._set_load import load_set
@@ -28,7 +30,7 @@ def _guard(prog: str, fn: Callable[[], T]) -> T | int:
     """``fn()``, or exit status 2 with a one-line message for bad input."""
     try:
         return fn()
-    except (ValueError, FileNotFoundError, IndexError) as e:
+    except (ValueError, FileNotFoundError, IndexError, TerrainSetBusy) as e:
         print(f"vamos-sim {prog}: error: {e}", file=sys.stderr)
         return 2
 

@@ -32,6 +32,7 @@ import numpy as np
 from tqdm import tqdm
 
 from vamos_sim.terrain import _shards
+from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
 from vamos_sim.terrain._registry import generate, make_config
 from vamos_sim.terrain._registry import kinds as registered_kinds
 
@@ -191,9 +192,6 @@ def _prepare_out(cfg: TerrainSetConfig, settings: dict[str, Any]) -> list[dict[s
     Returns the shard entries (with sha256) an earlier run of the same set recorded.
     """
     out = cfg.out
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {str(out)!r} is a file, not a directory; choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
     for stale in [*out.glob(".shard_*.npz.tmp-*"), *out.glob(f".{MANIFEST}.tmp-*")]:
         stale.unlink()  # left by an interrupted run; never renamed, so never part of the set
     manifest_path = out / MANIFEST
@@ -211,7 +209,7 @@ def _prepare_out(cfg: TerrainSetConfig, settings: dict[str, Any]) -> list[dict[s
                 "choose another --out, or pass --force to replace it"
             )
         log.warning("replacing the terrain set in %s (%s)", out, diff)
-    elif any(out.iterdir()):
+    elif any(p.name != LOCK_NAME for p in out.iterdir()):
         if not cfg.force:
             raise ValueError(
                 f"--out {str(out)!r} is not empty and holds no terrain-set manifest; "
@@ -272,11 +270,23 @@ def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
     unless ``cfg.force``. Shards already there are checked (every member decompressed, records as
     planned, sha256 as an earlier run recorded) and kept; missing or broken ones are built, in
     ``cfg.workers`` processes. The manifest is written first (``complete: false``) and again,
-    complete, at the end.
+    complete, at the end. One writer at a time: a second ``generate_set`` into the same ``out``
+    while the first runs raises :class:`TerrainSetBusy` (see ``_lock.py``).
     """
     t0 = time.perf_counter()
     kinds = validate_config(cfg)
     settings = _settings(cfg, kinds)
+    if cfg.out.exists() and not cfg.out.is_dir():
+        raise ValueError(f"--out {str(cfg.out)!r} is a file, not a directory; choose another --out")
+    cfg.out.mkdir(parents=True, exist_ok=True)
+    with writer_lock(cfg.out):
+        return _generate_locked(cfg, kinds, settings, t0)
+
+
+def _generate_locked(
+    cfg: TerrainSetConfig, kinds: tuple[str, ...], settings: dict[str, Any], t0: float
+) -> GenerateReport:
+    """``generate_set`` once the writer lock of ``cfg.out`` is held."""
     known = _prepare_out(cfg, settings)
     plan = _plan(cfg, kinds)
     manifest_path = cfg.out / MANIFEST
@@ -347,12 +357,18 @@ def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
 
 
 # ---------------------------------------------------------------------------------------------
-# Presets: JSON files in the top-level ``terrains/`` folder.
+# Presets: JSON files in the top-level ``terrains/`` folder, shipped in the package as
+# ``vamos_sim/terrain/presets`` (a link to ``terrains/`` in the source tree; package data in a
+# wheel), so they are found from any working directory.
+
+#: The presets that ship with vamos-sim (``terrains/`` of the source tree).
+PACKAGE_PRESETS = Path(__file__).resolve().parent / "presets"
 
 
 def preset_dirs() -> list[Path]:
-    """Where presets are looked up: the source checkout's ``terrains/``, then ``./terrains``."""
-    dirs = [Path(__file__).resolve().parents[2] / "terrains", Path.cwd() / "terrains"]
+    """Where preset names are looked up, in order: ``./terrains`` (your own presets, in the
+    working directory), then the presets shipped with the package (``terrains/``)."""
+    dirs = [Path.cwd() / "terrains", PACKAGE_PRESETS]
     unique: list[Path] = []
     for d in dirs:
         if d.resolve() not in [u.resolve() for u in unique]:
@@ -366,7 +382,8 @@ def preset_names() -> list[str]:
 
 
 def load_preset(name: str) -> dict[str, Any]:
-    """The settings of preset ``name`` (a name in ``terrains/`` or a path to a .json file)."""
+    """The settings of preset ``name``: a path to a .json file, or a name looked up in
+    ``preset_dirs()`` (``./terrains``, then the shipped presets)."""
     candidates = [Path(name)] if name.endswith(".json") else []
     candidates += [d / f"{name}.json" for d in preset_dirs()]
     path = next((c for c in candidates if c.is_file()), None)
@@ -376,7 +393,14 @@ def load_preset(name: str) -> dict[str, Any]:
             f"{', '.join(preset_names()) or '(none found)'} (looked in "
             f"{', '.join(str(d) for d in preset_dirs())}), or give a path to a .json file"
         )
-    data = json.loads(path.read_text(encoding="utf-8"))
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError as e:
+        raise ValueError(
+            f"preset {str(path)!r} is not valid JSON ({e}); fix or remove it"
+        ) from None
+    if not isinstance(data, dict):
+        raise ValueError(f"preset {str(path)!r} must hold a JSON object of {PRESET_KEYS}")
     data.pop("description", None)
     unknown = sorted(set(data) - set(PRESET_KEYS))
     if unknown:

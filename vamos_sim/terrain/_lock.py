@@ -1,0 +1,117 @@
+"""One writer per terrain-set directory: an exclusive lock file with the writer's pid.
+
+``generate_set`` holds ``DIR/.generate.lock`` while it writes ``DIR``. The file is created with
+``O_CREAT | O_EXCL`` (atomic on local file systems), holds JSON ``{pid, host, started, proc_start}``
+and is removed when the writer finishes, fails or is interrupted. A lock left behind by a writer
+that was killed (``SIGKILL``, power loss) is *stale*: its pid no longer runs on this host (or runs
+but is another process, by its start time in ``/proc``), and the next writer removes it with a
+warning. A lock held by a live writer, or one written on another host (whose pid cannot be
+checked from here), is refused with :class:`TerrainSetBusy`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import socket
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+LOCK_NAME = ".generate.lock"
+
+
+class TerrainSetBusy(RuntimeError):
+    """Another live process is writing the same terrain-set directory."""
+
+
+def _proc_start(pid: int) -> str | None:
+    """The start time (clock ticks since boot) of process ``pid`` from ``/proc``, if readable."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    # Field 22 (starttime); the command name (field 2) is in parentheses and may hold spaces.
+    fields = stat[stat.rfind(")") + 2 :].split()
+    return fields[19] if len(fields) > 19 else None
+
+
+def _alive(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this host."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # exists, owned by someone else
+        return True
+    return True
+
+
+def _holder_is_gone(info: dict[str, Any]) -> bool:
+    """Whether the writer a lock file names has certainly stopped (so the lock is stale)."""
+    if info.get("host") != socket.gethostname():
+        return False  # cannot see its processes from here
+    pid = info.get("pid")
+    if not isinstance(pid, int) or not _alive(pid):
+        return True
+    recorded, now = info.get("proc_start"), _proc_start(pid)
+    return recorded is not None and now is not None and recorded != now  # pid reused
+
+
+def _read(path: Path) -> dict[str, Any] | None:
+    try:
+        info = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return info if isinstance(info, dict) else None
+
+
+@contextlib.contextmanager
+def writer_lock(out: Path) -> Iterator[Path]:
+    """Hold the writer lock of directory ``out`` (which must exist) for the ``with`` block.
+
+    Raises :class:`TerrainSetBusy` naming the holder when a live process holds it; removes a
+    stale lock (its writer is gone) with a warning and takes it.
+    """
+    path = out / LOCK_NAME
+    me = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "proc_start": _proc_start(os.getpid()),
+    }
+    for _ in range(3):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            info = _read(path)
+            if info is None:  # being written this instant, or garbage: look again
+                time.sleep(0.05)
+                info = _read(path)
+            if info is not None and not _holder_is_gone(info):
+                raise TerrainSetBusy(
+                    f"--out {str(out)!r} is being written by another `vamos-sim terrains "
+                    f"generate` (pid {info.get('pid')} on {info.get('host')}, since "
+                    f"{info.get('started')}); wait for it to finish or choose another --out. "
+                    f"If that process is no longer running, delete {str(path)!r}."
+                ) from None
+            log.warning("removing a stale lock %s left by %s", path, info or "(unreadable)")
+            path.unlink(missing_ok=True)
+            continue
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            json.dump(me, f)
+        break
+    else:
+        raise TerrainSetBusy(f"could not take the lock {str(path)!r}; another writer keeps it")
+    try:
+        yield path
+    finally:
+        if _read(path) == me:  # never remove a lock another writer took after ours went stale
+            path.unlink(missing_ok=True)
