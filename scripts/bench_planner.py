@@ -12,7 +12,10 @@ A re-planning step (paper, "Deployment"): K sampled strings -> ``parse_paths`` -
   figure is the re-ranker's own overhead; the MLP's cost comes with the affordance issue);
 - ``frechet`` and ``dtw`` of a batch of 1024 5-point predictions against 100-point trajectories
   (baseline: the plain double-loop DP on 16 of them, scaled to 1024);
-- the vlm-data camera image (224 x 224, MuJoCo offscreen) per frame, if a GL backend works.
+- the vlm-data camera image (224 x 224, MuJoCo offscreen) per frame, if a GL backend works;
+- the vlm-data trajectory sources, 8 trajectories x 12 s on the mounds terrain, best of 2:
+  ``pursuit`` (Hound pure pursuit on curved paths, MuJoCo) next to ``rollouts`` (straight-line
+  ``label_rollouts``, the same physics) and the kinematic ``unicycle``.
 """
 
 from __future__ import annotations
@@ -114,11 +117,28 @@ def main() -> None:
     renderer, why = open_renderer(terrain, rig)
     if renderer is None:
         print(f"camera image: unavailable ({why})")
-        return
-    with renderer:
-        renderer.render(pose)
-        ms = best_ms(lambda: renderer.render(pose), max(3, reps // 5))
-    print(f"camera image 224 x 224 ({why}): {ms:.1f} ms/frame")
+    else:
+        with renderer:
+            renderer.render(pose)
+            ms = best_ms(lambda: renderer.render(pose), max(3, reps // 5))
+        print(f"camera image 224 x 224 ({why}): {ms:.1f} ms/frame")
+
+    from vamos_sim.planner.trajectories import (
+        pursuit_trajectories,
+        rollout_trajectories,
+        unicycle_trajectories,
+    )
+
+    def gen(make: Callable[[np.random.Generator], object]) -> float:
+        return best_ms(lambda: make(np.random.default_rng(0)), 2) / 1e3
+
+    pursuit = gen(lambda r: pursuit_trajectories(terrain, 0, 8, 12.0, r))
+    straight = gen(lambda r: rollout_trajectories("hound", terrain, 0, 8, 12.0, r))
+    uni = gen(lambda r: unicycle_trajectories(terrain, 0, 8, 12.0, r))
+    print(
+        f"vlm-data trajectories, 8 x 12 s on mounds: pursuit {pursuit:.2f} s"
+        f"  | baseline straight-line rollouts (hound): {straight:.2f} s; unicycle: {uni:.3f} s"
+    )
 
 
 if __name__ == "__main__":

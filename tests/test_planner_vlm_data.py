@@ -59,12 +59,42 @@ def test_rollout_set_through_the_cli(tmp_path: Path) -> None:
     recs = _records(out)
     assert manifest["source"] == "rollouts" and manifest["robot"] == "hound"
     assert manifest["records"] == len(recs)
+    cam = manifest["camera"]
+    rig = VlmDataConfig(out=out).rig()
+    assert cam["K"] == [[rig.camera.fx, 0, 112.0], [0, rig.camera.fy, 112.0], [0, 0, 1]]
+    np.testing.assert_allclose(
+        np.array(cam["robot_from_optical"])[:3, :3], rig.mount.robot_from_optical(), atol=1e-9
+    )
+    for rec in recs:  # each record states the camera pose its image and pixels come from
+        x, y, z, yaw, pitch, roll = rec["pose"]
+        pose = RobotPose(x=x, y=y, z=z, yaw=yaw, pitch=pitch, roll=roll)
+        rot, t = rig.world_from_optical(pose)
+        np.testing.assert_allclose(
+            np.array(rec["camera_world_from_optical"])[:3, :3], rot, atol=1e-5
+        )
+        np.testing.assert_allclose(np.array(rec["camera_world_from_optical"])[:3, 3], t, atol=1e-5)
+        uv, _ = rig.project(np.array(rec["ground"]), pose)
+        np.testing.assert_allclose(uv, rec["pixels"], atol=0.05)
     if manifest["images"].startswith("mujoco offscreen"):
         from PIL import Image
 
-        for rec in recs:
-            with Image.open(out / rec["image"]) as im:
-                assert im.size == (224, 224) and im.mode == "RGB"
+        from vamos_sim.terrain import generate
+
+        terrain = generate("ramp", seed=0)
+        assert recs[0]["terrain"] == {"index": 0, "kind": "ramp", "seed": 0}
+        renderer, _ = open_renderer(terrain, rig)
+        assert renderer is not None
+        with renderer:
+            for rec in recs:
+                with Image.open(out / rec["image"]) as im:
+                    assert im.size == (224, 224) and im.mode == "RGB"
+                    saved = np.asarray(im).astype(float)
+                x, y, z, yaw, pitch, roll = rec["pose"]
+                again = renderer.render(RobotPose(x=x, y=y, z=z, yaw=yaw, pitch=pitch, roll=roll))
+                assert (
+                    np.abs(again - saved).mean() < 0.5
+                )  # rendered from the recorded pose (a 1 deg
+                # yaw error gives ~2.2)
     else:  # no OpenGL here: no image is made up
         assert manifest["images"].startswith("unavailable")
         assert all(rec["image"] is None for rec in recs)

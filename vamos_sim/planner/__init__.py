@@ -12,6 +12,13 @@ Public API::
 
     PaliGemmaPlanner, PlanResult, TEMPERATURE_PRESETS    PaliGemma 2 adapter (``[vlm]`` extra),
                                                          from vamos_sim.planner.paligemma
+    vamos_sim.planner._tiny_paligemma                    a tiny random PaliGemma 2 checkpoint
+                                                         written locally (``write_tiny_paligemma``):
+                                                         smoke tests of the adapter, no download
+    vamos_sim.planner.labels                             hindsight path labels (curvature rank,
+                                                         3 % drop, 50/50 horizons), JSONL
+    vamos_sim.planner.trajectories                       trajectory sources of ``vlm-data``
+    vamos_sim.planner.vlm_data                           ``vamos-sim vlm-data`` (resumable)
 
 Nothing here imports ``transformers``: the PaliGemma adapter is imported on first use.
 """

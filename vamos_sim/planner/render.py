@@ -1,9 +1,10 @@
 """Camera images of a terrain from MuJoCo's offscreen renderer, matching :class:`CameraRig`.
 
 The scene is the terrain alone (``vamos_sim.terrain.to_mjspec``, a checker texture for visual
-texture, a light) with one camera placed at the rig's optical centre for each robot pose; the
-robot itself is not drawn (a camera on its front does not see it). Optional marker spheres help
-check the geometry.
+texture, a gradient sky, a light) with one camera placed at the rig's optical centre for each
+robot pose: a first-person view from the robot's camera. The robot itself is not drawn (a
+camera on its front does not see it); beyond the map's edge there is only sky. Optional marker
+spheres help check the geometry.
 
 MuJoCo picks its OpenGL platform from ``MUJOCO_GL`` when its renderer module is first imported,
 which another module may already have done; this module creates the context itself instead: the
@@ -80,6 +81,15 @@ class TerrainCamera:
             rgb2=[0.42, 0.4, 0.36],
             width=256,
             height=256,
+        )
+        spec.add_texture(  # a sky, so the horizon looks like one (the default is black)
+            name="vlm_sky",
+            type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+            builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+            rgb1=[0.55, 0.7, 0.9],
+            rgb2=[0.9, 0.92, 0.95],
+            width=64,
+            height=384,
         )
         mat = spec.add_material(name="vlm_ground", texrepeat=[terrain.size[0], terrain.size[1]])
         mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
