@@ -110,5 +110,9 @@ def test_pursuit_is_the_default_source_of_the_cli(tmp_path: Path) -> None:
     assert manifest["records"] > 0 and manifest["short"] == manifest["long"]
     with pytest.raises(ValueError, match=r"source='pursuit'.*--source rollouts"):
         VlmDataConfig(out=out, robot="spot")
+    with pytest.raises(ValueError, match=r"pursuit_max_curvature .*-0\.1"):
+        VlmDataConfig(out=out, pursuit_max_curvature=-0.1)
+    with pytest.raises(ValueError, match=r"unicycle_speed_mps .*0"):
+        VlmDataConfig(out=out, unicycle_speed_mps=0.0)
     uni = VlmDataConfig(out=out, source="unicycle")
     assert uni.settings()["source"] == "unicycle" and math.isfinite(uni.extra_horizon_s)

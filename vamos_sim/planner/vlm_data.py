@@ -141,6 +141,14 @@ class VlmDataConfig:
             )
         if not (math.isfinite(self.extra_horizon_s) and self.extra_horizon_s >= 0):
             raise ValueError(f"extra_horizon_s must be >= 0 s, got {self.extra_horizon_s!r}.")
+        if not (math.isfinite(self.pursuit_max_curvature) and self.pursuit_max_curvature >= 0):
+            raise ValueError(
+                f"pursuit_max_curvature must be >= 0 (1/m), got {self.pursuit_max_curvature!r}."
+            )
+        for name in ("unicycle_speed_mps", "unicycle_max_yaw_rate", "fovy_deg"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}.")
 
     def rig(self) -> CameraRig:
         """The camera rig these options describe."""
