@@ -16,7 +16,14 @@ import time
 import numpy as np
 
 from vamos_sim.terrain import generate
-from vamos_sim.terrain._wfc import WfcConfig, draw_levels, render, rules, tile_weights
+from vamos_sim.terrain._wfc import (
+    WfcConfig,
+    draw_levels,
+    render,
+    required_runs,
+    rules,
+    tile_weights,
+)
 from vamos_sim.terrain._wfc_solver import solve
 
 
@@ -44,7 +51,8 @@ def main() -> None:
         t2 = time.perf_counter()
         rng = np.random.default_rng(seed)
         levels = draw_levels(cfg, rng)
-        tiles, _ = solve(cfg.grid_shape, compat, border, weights, rng)
+        allowed = required_runs(cfg, border, rng)
+        tiles, _ = solve(cfg.grid_shape, compat, border, weights, rng, allowed=allowed)
         t3 = time.perf_counter()
         render(cfg, tiles, levels, rng)
         t4 = time.perf_counter()

@@ -352,7 +352,7 @@ def test_at_difficulty_returns_a_new_config() -> None:
     assert cfg == StairsConfig() and harder.step_rise == pytest.approx((0.05, 0.10))
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.step_rise = (0.1, 0.1)  # type: ignore[misc]
-    with pytest.raises(ValueError, match=r"difficulty must be in \[0, 1\]"):
+    with pytest.raises(ValueError, match=r"difficulty must be a number in \[0, 1\]"):
         get_kind("mounds").at_difficulty(MoundsConfig(), 1.5)
 
 

@@ -81,3 +81,15 @@ def test_configs_are_frozen_and_keyword_only(kind: str) -> None:
         setattr(cfg, fields[0].name, getattr(cfg, fields[0].name))
     with pytest.raises(ValueError, match="unknown parameter"):
         generate(kind, seed=0, no_such_field=1)
+
+
+def test_bad_seed_and_difficulty_name_themselves() -> None:
+    with pytest.raises(ValueError, match="seed must be a whole number >= 0, got -1"):
+        generate("stairs", seed=-1)
+    with pytest.raises(ValueError, match=r"seed must be a whole number >= 0, got 1\.5"):
+        generate("stairs", seed=1.5)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"difficulty must be a number in \[0, 1\], got 'hard'"):
+        generate("ramp", seed=0, difficulty="hard")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"difficulty must be a number in \[0, 1\], got -0.5"):
+        make_config("wfc", difficulty=-0.5)
+    assert generate("stairs", seed=np.int64(3)).seed == 3

@@ -221,7 +221,7 @@ def test_bad_input_errors_name_the_fix(tmp_path: Path, capsys: pytest.CaptureFix
         generate_set(_cfg(tmp_path, count=0))
     with pytest.raises(ValueError, match="shard_size must be"):
         generate_set(_cfg(tmp_path, shard_size=0))
-    with pytest.raises(ValueError, match=r"difficulty must be in \[0, 1\]"):
+    with pytest.raises(ValueError, match=r"difficulty must be a number in \[0, 1\]"):
         generate_set(_cfg(tmp_path, difficulty=1.5))
     with pytest.raises(ValueError, match="more than once"):
         generate_set(_cfg(tmp_path, kinds=("ramp", "ramp")))
@@ -234,6 +234,18 @@ def test_bad_input_errors_name_the_fix(tmp_path: Path, capsys: pytest.CaptureFix
     assert cli.main([*gen, "--preset", "nope"]) == 2
     err = capsys.readouterr().err
     assert "unknown terrain-set preset 'nope'" in err and "paper_1000" in err and "demo" in err
+    # The CLI's generator overrides (--cell-size, --difficulty) name themselves and their range.
+    assert cli.main([*gen, "--count", "3", "--difficulty", "1.5"]) == 2
+    assert "difficulty must be a number in [0, 1], got 1.5" in capsys.readouterr().err
+    assert cli.main([*gen, "--count", "3", "--cell-size", "0.03"]) == 2
+    err = capsys.readouterr().err
+    assert "StairsConfig.size_x (10.0 m) must be a whole, positive number of cell_size" in err
+    assert cli.main([*gen, "--count", "3", "--cell-size", "-0.1"]) == 2
+    assert "cell_size must be a positive number of metres, got -0.1" in capsys.readouterr().err
+    assert cli.main([*gen, "--count", "3", "--seed", "-1"]) == 2
+    assert "seed must be a whole number >= 0, got -1" in capsys.readouterr().err
+    assert cli.main([*gen, "--count", "3", "--workers", "0"]) == 2
+    assert "workers must be a whole number >= 1, got 0" in capsys.readouterr().err
     assert cli.main(["terrains", "show", str(tmp_path / "none"), "--out", "a.png"]) == 2
     assert "no terrain set" in capsys.readouterr().err
     assert not (tmp_path / "x" / "manifest.json").exists()  # nothing written on bad input

@@ -79,9 +79,12 @@ def whole_count(owner: str, length_name: str, length: float, unit_name: str, uni
 
 def check_difficulty(difficulty: float) -> float:
     """``difficulty`` as a float in [0, 1], else ``ValueError``."""
-    d = float(difficulty)
+    try:
+        d = float(difficulty)
+    except (TypeError, ValueError):
+        d = float("nan")
     if not 0.0 <= d <= 1.0:
-        raise ValueError(f"difficulty must be in [0, 1], got {difficulty!r}")
+        raise ValueError(f"difficulty must be a number in [0, 1], got {difficulty!r}")
     return d
 
 

@@ -9,6 +9,7 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
+from vamos_sim.terrain._checks import check_difficulty
 from vamos_sim.terrain._terrain import Terrain
 
 C = TypeVar("C")
@@ -60,10 +61,7 @@ def make_config(name: str, *, difficulty: float | None = None, **overrides: Any)
     kind = get_kind(name)
     cfg = kind.config_type()
     if difficulty is not None:
-        d = float(difficulty)
-        if not 0.0 <= d <= 1.0:
-            raise ValueError(f"difficulty must be in [0, 1], got {difficulty!r}")
-        cfg = kind.at_difficulty(cfg, d)
+        cfg = kind.at_difficulty(cfg, check_difficulty(difficulty))
     if overrides:
         names = {f.name for f in dataclasses.fields(cfg)}
         unknown = sorted(set(overrides) - names)
@@ -82,6 +80,8 @@ def generate(kind: str, *, seed: int, difficulty: float | None = None, **overrid
     Same ``(kind, seed, difficulty, overrides)``, bit-identical heights. ``difficulty`` in [0, 1]
     maps into the kind's ranges; explicit ``overrides`` (config field names) win over it.
     """
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be a whole number >= 0, got {seed!r}")
     cfg = make_config(kind, difficulty=difficulty, **overrides)
-    terrain = get_kind(kind).generate(cfg, np.random.default_rng(seed))
+    terrain = get_kind(kind).generate(cfg, np.random.default_rng(int(seed)))
     return dataclasses.replace(terrain, seed=seed)

@@ -32,6 +32,7 @@ import numpy as np
 from tqdm import tqdm
 
 from vamos_sim.terrain import _shards
+from vamos_sim.terrain._checks import check_difficulty
 from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
 from vamos_sim.terrain._registry import generate, make_config
 from vamos_sim.terrain._registry import kinds as registered_kinds
@@ -111,8 +112,8 @@ def validate_config(cfg: TerrainSetConfig) -> tuple[str, ...]:
             raise ValueError(f"{name} must be a whole number >= 1, got {v!r}")
     if cfg.cell_size is not None and not (np.isfinite(cfg.cell_size) and cfg.cell_size > 0):
         raise ValueError(f"cell_size must be a positive number of metres, got {cfg.cell_size!r}")
-    if cfg.difficulty is not None and not 0.0 <= float(cfg.difficulty) <= 1.0:
-        raise ValueError(f"difficulty must be in [0, 1], got {cfg.difficulty!r}")
+    if cfg.difficulty is not None:
+        check_difficulty(cfg.difficulty)
     kinds = registered_kinds() if cfg.kinds is None else tuple(cfg.kinds)
     if not kinds:
         raise ValueError("a terrain set needs at least one kind; no kinds were given or registered")
