@@ -404,3 +404,42 @@ def test_import_does_not_load_transformers() -> None:
         "assert 'transformers' not in sys.modules and 'peft' not in sys.modules"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=60)
+
+
+def test_vlm_data_records_feed_the_processor_for_fine_tuning(tiny_dir: Path) -> None:
+    """A hindsight record (prompt, target) goes through PaliGemma's processor as prompt and
+    suffix: every location token is one token, and the loss covers exactly the target + eos."""
+    from vamos_sim.planner.camera import CameraMount, CameraRig, PinholeCamera
+    from vamos_sim.planner.labels import HindsightConfig, hindsight_labels
+    from vamos_sim.terrain import Terrain
+
+    rig = CameraRig(
+        camera=PinholeCamera.from_fov(width=224, height=224, fovy_deg=70.0),
+        mount=CameraMount(position=(0.3, 0.0, 0.5), pitch=0.5),
+    )
+    t = np.arange(0.0, 10.0, 0.1)
+    poses = np.column_stack([2 + t, 10 + 0.02 * t**2, 0.04 * t])
+    flat = Terrain(heights=np.zeros((200, 200), np.float32), cell_size=0.1)
+    labels, _ = hindsight_labels(t, poses, rig, flat, horizon="short", config=HindsightConfig())
+    rec = labels[3].record(None)
+    processor = transformers.AutoProcessor.from_pretrained(tiny_dir, local_files_only=True)
+    tok = processor.tokenizer
+    batch = processor(
+        images=_image(),
+        text=processor.image_token + rec["prompt"],
+        suffix=rec["target"],
+        return_tensors="pt",
+    )
+    ids = batch["input_ids"][0].tolist()
+    loss_ids = [i for i, lab in zip(ids, batch["labels"][0].tolist(), strict=True) if lab != -100]
+    target_ids = tok.convert_tokens_to_ids(parse_tokens(rec["target"]))
+    assert loss_ids == [*target_ids, tok.eos_token_id]
+    goal_ids = tok.convert_tokens_to_ids(parse_tokens(rec["prompt"]))
+    assert len(goal_ids) == 2 and all(g in ids for g in goal_ids)
+    assert tok.unk_token_id not in target_ids + goal_ids
+
+
+def parse_tokens(text: str) -> list[str]:
+    import re
+
+    return re.findall(r"<loc\d{4}>", text)

@@ -106,6 +106,10 @@ def test_other_settings_are_refused_unless_forced(tmp_path: Path) -> None:
     assert after["notes.txt"] == b"mine"  # force deletes only vlm-data's own files
     assert json.loads(after["settings.json"])["seed"] == 6
     assert after["data.jsonl"] != first["data.jsonl"]
+    shard = cfg.out / "trajectories" / "terrain_0000.npz"
+    shard.write_bytes(b"not a zip")  # damaged by something else: named, with the fix
+    with pytest.raises(ValueError, match=r"terrain_0000\.npz is not a readable.*delete it"):
+        run(_cfg(cfg.out, terrains=1, images=False, seed=6))
     other = tmp_path / "other"
     other.mkdir()
     (other / "x.txt").write_text("x")

@@ -44,6 +44,7 @@ import logging
 import math
 import os
 import tempfile
+import zipfile
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -240,14 +241,21 @@ def _save_shard(path: Path, terrain: Terrain, trajs: list[Trajectory]) -> None:
 
 
 def _load_shard(path: Path, terrain: Terrain, index: int) -> list[Trajectory]:
-    with np.load(path) as z:
-        if int(z["format"]) != SHARD_FORMAT or str(z["kind"]) != terrain.kind:
-            raise ValueError(
-                f"{path} was made for another terrain or format ({z['kind']!s}, format "
-                f"{int(z['format'])}); rerun with --force to start the set again."
-            )
-        bounds = np.concatenate([[0], np.cumsum(z["lengths"])])
-        times, poses = z["times"], z["poses"]
+    try:
+        with np.load(path) as z:
+            fmt, kind, seed = int(z["format"]), str(z["kind"]), int(z["seed"])
+            lengths, times, poses = z["lengths"], z["times"], z["poses"]
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as e:
+        raise ValueError(
+            f"{path} is not a readable trajectory shard ({type(e).__name__}: {e}); delete it to "
+            "simulate that terrain again, or rerun with --force."
+        ) from e
+    if fmt != SHARD_FORMAT or kind != terrain.kind or seed != terrain.seed:
+        raise ValueError(
+            f"{path} was made for another terrain or format ({kind}, seed {seed}, format {fmt});"
+            " rerun with --force to start the set again."
+        )
+    bounds = np.concatenate([[0], np.cumsum(lengths)])
     return [
         Trajectory(terrain=index, times=times[a:b], poses=poses[a:b])
         for a, b in itertools.pairwise(bounds)
