@@ -329,6 +329,37 @@ def test_cli_end_to_end_count_10(tmp_path: Path) -> None:
     assert cli.main(["terrains", "show", str(out), "--index", "10", "--out", str(png)]) == 2
 
 
+def test_cli_count_10_interrupted_then_resumed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["terrains", "generate", "--count", "10", "--seed", "42", "--shard-size", "2",
+            "--workers", "1", "--no-progress"]  # fmt: skip
+    cut, clean = tmp_path / "cut", tmp_path / "clean"
+    real, calls = _sets._build_shard, []
+
+    def ctrl_c_on_third(job: dict[str, Any]) -> dict[str, Any]:
+        calls.append(job["file"])
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # what Ctrl-C raises in the middle of the run
+        return real(job)
+
+    monkeypatch.setattr(_sets, "_build_shard", ctrl_c_on_third)
+    assert cli.main([*args, "--out", str(cut)]) == 130
+    assert "interrupted with 2 shard(s)" in capsys.readouterr().err
+    monkeypatch.setattr(_sets, "_build_shard", real)
+    assert read_manifest(cut)["complete"] is False and not (cut / _lock.LOCK_NAME).exists()
+    # Resumed through the console script: builds only the 3 missing shards, then equals a clean run.
+    done = subprocess.run([str(CONSOLE), *args, "--out", str(cut)], capture_output=True,
+                          text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    assert "10 terrains in" in done.stdout and "(3 shards built, 2 reused)" in done.stdout
+    assert cli.main([*args, "--out", str(clean)]) == 0
+    assert _shas(cut) == _shas(clean)
+    assert [t.heights.tobytes() for t in load_set(cut)] == [
+        t.heights.tobytes() for t in load_set(clean)
+    ]
+
+
 def test_demo_writes_a_set_previews_and_a_sheet(tmp_path: Path) -> None:
     from vamos_sim.demo import DemoConfig, run
 

@@ -87,7 +87,16 @@ def run_generate(args: GenerateArgs) -> int:
         )
         return 0
 
-    return int(_guard("terrains generate", go))
+    try:
+        return int(_guard("terrains generate", go))
+    except KeyboardInterrupt:
+        done = len(list(Path(args.out).glob("shard_*.npz")))
+        print(
+            f"vamos-sim terrains generate: interrupted with {done} shard(s) in {args.out}; "
+            "re-run the same command to finish only what is missing",
+            file=sys.stderr,
+        )
+        return 130
 
 
 @dataclass(frozen=True, kw_only=True)
