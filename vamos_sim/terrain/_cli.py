@@ -42,7 +42,8 @@ class GenerateArgs:
     out: Path
     """Directory of the set; created if missing."""
     preset: str = "paper_1000"
-    """Preset in terrains/ (name, or a path to a .json); the options below override it."""
+    """Preset: a name (looked up in ./terrains, then in the shipped terrains/ presets:
+    paper_1000, demo) or a path to a .json file; the options below override it."""
     count: int | None = None
     """Number of terrains (preset paper_1000: 1000)."""
     seed: int | None = None

@@ -98,7 +98,8 @@ class WfcConfig:
     level_rise: tuple[float, float] = (0.25, 0.6)
     """``(low, high)`` of the uniform height between consecutive levels, metres, within [0, 2];
     one draw per level per terrain. Default (0.25, 0.6): stair rises of 0.05 .. 0.12 m with 5
-    treads per tile (the simple-stairs range) and ramp slopes of 0.125 .. 0.3."""
+    treads per tile (inside the simple-stairs U(0.05, 0.15) m) and ramp slopes of 0.125 .. 0.3
+    (inside the simple-ramp U(0.01, 0.3); a higher top would make ramps steeper than the paper)."""
     step_run: float = 0.4
     """Tread length of the stairs, metres; a whole number of ``cell_size``. Paper: 0.4 m."""
     box_size: tuple[float, float] = (0.4, 1.2)
