@@ -13,9 +13,12 @@ For each robot on a flat 10 m x 10 m heightfield (200 x 200 cells) it times, in 
 - ``engine``: ``vamos_sim.sim.simulate`` with the robot's own controller evaluated every
   ``control_dt`` (same environments, same number of physics steps, no early stop);
 
-each on 1 and 2 threads (best of ``--repeats``), and the engine/raw ratio (target >= 75% on 2
-threads). Then MJX on the CPU, tiny (``--mjx-envs`` environments, a few control steps, in a
-subprocess with a timeout: it can hang), compile time apart.
+each on 1 and 2 threads (best of ``--repeats``), and the engine/raw ratio against both ceilings
+with PASS/FAIL for the issue's target (>= 75% of raw on 2 threads; the issue's baseline is zero
+control). Per robot it also prints contacts, constraint rows and solver iterations per physics
+step under zero and held control (``data.ncon``, ``data.nefc``, ``data.solver_niter``): the
+reason the two ceilings differ. Then MJX on the CPU, tiny (``--mjx-envs`` environments, a few
+control steps, in a subprocess with a timeout: it can hang), compile time apart.
 """
 
 from __future__ import annotations
@@ -114,6 +117,30 @@ def bench_threads(
     return best
 
 
+def physics_profile(
+    model: mujoco.MjModel, s0: np.ndarray, control: np.ndarray, steps: int = 200
+) -> tuple[float, float, float]:
+    """Mean (contacts, constraint rows, solver iterations) per physics step over the first
+    environments of ``s0`` with their ``control`` (N, nu) held, after 0.25 s of settling."""
+    d = mujoco.MjData(model)
+    ncon, nefc, nit = [], [], []
+    for e in range(min(8, len(s0))):
+        mujoco.mj_setState(model, d, s0[e], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        d.qacc_warmstart[:] = 0.0
+        d.ctrl[:] = control[e]
+        for t in range(steps):
+            mujoco.mj_step(model, d)
+            if t * model.opt.timestep >= 0.25:
+                ncon.append(d.ncon)
+                nefc.append(d.nefc)
+                nit.append(d.solver_niter[0])
+    return float(np.mean(ncon)), float(np.mean(nefc)), float(np.mean(nit))
+
+
+def verdict(ratio: float, target: float = 0.75) -> str:
+    return f"{ratio:6.1%} {'PASS' if ratio >= target else 'FAIL'}"
+
+
 MJX_CHILD = r"""
 import json, sys, time
 import numpy as np
@@ -173,21 +200,37 @@ def main() -> None:
     a = ap.parse_args()
     print(f"machine: {machine()}")
     print(f"{a.envs} envs x {a.horizon} s on a flat 200 x 200 heightfield; best of {a.repeats}")
+    print(
+        "ceilings: 'raw zero' = one mujoco.rollout call, zero control (the issue's baseline);\n"
+        "          'raw held' = the same call with the controller's first output held (the same\n"
+        "          physics workload as the engine, so engine/held is the engine's own overhead).\n"
+        "target: engine+controller >= 75% of raw on 2 threads."
+    )
     for robot in a.robots:
         model, s0, cmd, spec = setup(robot, a.envs)
         dt = spec.make_controller(model).control_dt
         nsub = substeps(model, dt)
         print(f"\n{robot}: timestep {model.opt.timestep} s, control_dt {dt} s ({nsub} sub-steps)")
+        held = first_control(model, s0, cmd, spec)
+        for name, u in (("zero", np.zeros_like(held)), ("held", held)):
+            c, r, it = physics_profile(model, s0, u)
+            print(
+                f"  physics with {name} control: {c:5.2f} contacts, {r:5.1f} constraint rows, "
+                f"{it:5.2f} solver iterations per step"
+            )
         for threads in (1, 2):
             b = bench_threads(model, s0, cmd, spec, a.horizon, threads, a.repeats)
+            e = b["engine"]
             print(
-                f"  {threads} thread(s): raw zero-ctrl {b['raw_zero']:8,.0f}  raw held-ctrl "
-                f"{b['raw_held']:8,.0f}  engine+controller {b['engine']:8,.0f} steps/s   "
-                f"engine/raw zero {b['engine'] / b['raw_zero']:5.1%}, "
-                f"/raw held {b['engine'] / b['raw_held']:5.1%}"
+                f"  {threads} thread(s): engine+controller {e:8,.0f} steps/s | raw zero "
+                f"{b['raw_zero']:8,.0f} -> {verdict(e / b['raw_zero'])} | raw held "
+                f"{b['raw_held']:8,.0f} -> {verdict(e / b['raw_held'])}"
+                + ("" if threads == 2 else "   (target is for 2 threads)")
             )
         if not a.no_mjx:
             print(f"  mjx (CPU):   {time_mjx(robot, a.mjx_envs, a.mjx_steps, a.mjx_timeout)}")
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"\nload average at the end: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
 
 if __name__ == "__main__":

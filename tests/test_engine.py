@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import sys
 
+import mujoco
 import numpy as np
 import pytest
 from _testbot import UNSTABLE_XML, PuckController, flat, puck_qpos, puck_scene, step_up
@@ -164,3 +165,98 @@ def test_wall_stops_the_puck_at_the_step() -> None:
     # the front feet (0.12 + 0.04 m ahead of the base) touch the face near x = 1.5 m
     assert 1.5 - 0.16 - 0.06 < x_end < 1.5 - 0.16 + 0.03
     assert abs(tr.base_linvel[0, -1, 0]) < 0.05
+
+
+class _Recording:
+    """Wraps a controller and keeps every control it returns: (T, N, nu)."""
+
+    def __init__(self, inner) -> None:  # type: ignore[no-untyped-def]
+        self.inner, self.control_dt, self.log = inner, inner.control_dt, []
+
+    def reset(self, qpos, commands) -> None:  # type: ignore[no-untyped-def]
+        self.inner.reset(qpos, commands)
+
+    def __call__(self, qpos, qvel, time_s):  # type: ignore[no-untyped-def]
+        u = np.asarray(self.inner(qpos, qvel, time_s))
+        self.log.append(u.copy())
+        return u
+
+
+def _hound_setup(n: int) -> tuple:  # type: ignore[type-arg]
+    from vamos_sim.robots import get_robot
+    from vamos_sim.sim import build_scene, initial_qpos
+
+    spec, ter = get_robot("hound"), step_up(0.15, at_x=2.0, size=3.0)
+    model = build_scene(ter, spec)
+    xy = np.column_stack([np.full(n, 1.0), np.linspace(1.0, 2.0, n)])
+    h = np.linspace(-0.3, 0.3, n)
+    q = np.asarray(initial_qpos(model, ter, spec, xy[:, 0], xy[:, 1], h)).reshape(n, model.nq)
+    cmd = spec.command_speed * np.column_stack([np.cos(h), np.sin(h)])
+    return model, make_initial_state(model, q), spec.make_controller(model), cmd
+
+
+@pytest.mark.parametrize("robot", ["puck", "hound"])
+def test_chunked_engine_equals_one_uninterrupted_rollout(robot: str) -> None:
+    """The engine steps one control interval at a time; carrying the solver warm start across
+    intervals makes that bit-identical to a single ``mujoco.rollout`` call of the same controls
+    (which warm-starts every physics step from the previous one). Hound drives into a 0.15 m
+    step: rolling friction contacts, the bumper hitting the face."""
+    from mujoco import rollout as mj_rollout
+
+    if robot == "puck":
+        starts, cmd = _starts(3)
+        model = MODEL
+        s0 = make_initial_state(model, puck_qpos(model, TERRAIN, starts, np.zeros(3)))
+        ctrl, base = _Recording(PuckController(model)), "base"
+    else:
+        model, s0, inner, cmd = _hound_setup(3)
+        ctrl, base = _Recording(inner), "base"
+    horizon = 1.5
+    tr = simulate(model, s0, ctrl, cmd, horizon_s=horizon, base_body=base, num_threads=2)
+    nsub = round(ctrl.control_dt / model.opt.timestep)
+    u = np.repeat(np.stack(ctrl.log, axis=1), nsub, axis=1)  # (N, T * nsub, nu)
+    states, _ = mj_rollout.rollout(model, mujoco.MjData(model), s0, u)
+    rows = states[:, nsub - 1 :: nsub]  # the state after each control interval
+    lay = state_layout(model)
+    assert tr.valid.all() and (tr.num_steps == len(ctrl.log)).all()
+    np.testing.assert_array_equal(tr.base_pos[:, 1:], rows[:, :, lay.qpos][:, :, 0:3])
+    np.testing.assert_array_equal(tr.base_linvel[:, 1:], rows[:, :, lay.qvel][:, :, 0:3])
+    np.testing.assert_array_equal(tr.final_state, states[:, -1])
+    if robot == "hound":
+        # it drove into the step: stopped with the bumper (0.26 m ahead of the base) at the face
+        assert (tr.base_pos[:, -1, 0] > 1.65).all() and (tr.base_pos[:, -1, 0] < 1.8).all()
+        assert (np.abs(tr.base_linvel[:, -1, 0]) < 0.1).all()
+
+        # restarting the solver cold every interval (what one rollout call per interval does)
+        # is measurably different physics: the test above would catch a dropped warm start
+        class Cold:
+            def __init__(self, be) -> None:  # type: ignore[no-untyped-def]
+                self.be = be
+
+            def step(self, states, warm, u, nsub):  # type: ignore[no-untyped-def]
+                return self.be.step(states, np.zeros_like(warm), u, nsub)
+
+        ctrl2 = _Recording(_hound_setup(3)[2])
+        with make_backend("native", model, num_threads=1, max_batch=3) as be:
+            cold = simulate(
+                model, s0, ctrl2, cmd, horizon_s=horizon, base_body=base, backend=Cold(be)
+            )  # type: ignore[arg-type]
+        assert not np.array_equal(cold.final_state, tr.final_state)
+
+
+def test_native_backend_flags_mujoco_warnings_even_when_the_state_looks_fine() -> None:
+    """A NaN position makes MuJoCo warn (mjWARN_BADQPOS) and reset the data to qpos0, whose
+    state after the sub-steps is finite and sane: only the warning tells it diverged."""
+    starts, _ = _starts(3)
+    s0 = make_initial_state(MODEL, puck_qpos(MODEL, TERRAIN, starts, np.zeros(3)))
+    s0[1, 2] = np.nan
+    with make_backend("native", MODEL, num_threads=2, max_batch=3) as be:
+        new, warm, ok = be.step(s0, np.zeros((3, MODEL.nv)), np.zeros((3, MODEL.nu)), NSUB)
+        np.testing.assert_array_equal(ok, [True, False, True])
+        assert np.isfinite(new).all() and warm.shape == (3, MODEL.nv)
+        # the warning counters were cleared: the next call on good states is ok everywhere
+        s0[1] = s0[0]
+        _, _, ok = be.step(s0, warm, np.zeros((3, MODEL.nu)), NSUB)
+        assert ok.all()
+    with pytest.raises(RuntimeError, match="after close"):
+        be.step(s0, warm, np.zeros((3, MODEL.nu)), NSUB)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -167,13 +168,26 @@ def test_hound_threads_and_seeds_are_reproducible() -> None:
 
 
 def test_spot_with_the_default_pose_pd_stands_and_is_labelled_wall_at_the_first_check() -> None:
-    """Without the learned policy Spot cannot walk: it stands, so every command ends as a wall
+    """With the default-pose PD (no gait) Spot stands, so every command ends as a wall
     termination at the first check (0.5 s), never a fall. Whether a 0.6 m wall stops a *walking*
-    Spot needs the learned policy of the [policy] issue and is not tested here."""
-    lab = label_rollouts("spot", flat(4.0), [[2.0, 2.0], [1.0, 3.0]], [0.0, 2.0], seed=0)
+    Spot depends on the registry's locomotion controller and is not tested here."""
+    from dataclasses import replace
+
+    from vamos_sim.robots.spot import DefaultPosePD, make_spot_controller
+    from vamos_sim.sim import build_scene, initial_qpos
+
+    spec = replace(
+        get_robot("spot"), make_controller=lambda m: make_spot_controller(m, DefaultPosePD())
+    )
+    ter, h = flat(4.0), np.array([0.0, 2.0])
+    model = build_scene(ter, spec)
+    q = np.asarray(initial_qpos(model, ter, spec, [2.0, 1.0], [2.0, 3.0], h)).reshape(2, -1)
+    cmd = spec.command_speed * np.column_stack([np.cos(h), np.sin(h)])
+    lab = label_states(model, spec, q, cmd, config=LabelConfig())
     assert lab.valid.all() and (lab.cause == "wall").all()
     assert lab.terminate_time_s == pytest.approx([0.5, 0.5])
-    assert lab.returns == pytest.approx([-(0.99**24)] * 2)
+    steps = round(0.5 / lab.control_dt)
+    assert lab.returns == pytest.approx([-(0.99 ** (steps - 1))] * 2)
     assert (lab.distance_m < 0.1).all()
 
 
@@ -194,4 +208,15 @@ def test_bad_input_names_the_value_and_the_range() -> None:
         label_rollouts("hound", ter, [1.0, 1.0], [0.0], seed=0)
     with pytest.raises(ValueError, match=r"headings must be \(N=1,\)"):
         label_rollouts("hound", ter, [[1.0, 1.0]], [0.0, 1.0], seed=0)
+    for bad in (0, -2):
+        with pytest.raises(ValueError, match=rf"num_threads={bad} is out of range: .*>= 1"):
+            label_rollouts("hound", ter, [[1.0, 1.0]], [0.0], seed=0, num_threads=bad)
+    with pytest.raises(ValueError, match=r"num_threads must be None .* got 1.5"):
+        label_rollouts("hound", ter, [[1.0, 1.0]], [0.0], seed=0, num_threads=1.5)  # type: ignore[arg-type]
+
+
+def test_missing_mjx_install_says_how_to_install(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "jax", None)  # makes `import jax` raise ImportError
+    with pytest.raises(ImportError, match=r"needs jax and mujoco-mjx: pip install -e '\.\[mjx\]'"):
+        label_rollouts("hound", flat(4.0), [[1.0, 1.0]], [0.0], seed=0, backend="mjx")
     assert CAUSES == ("timeout", "wall", "fall", "invalid")

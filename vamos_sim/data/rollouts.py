@@ -23,7 +23,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vamos_sim.data.labels import LabelConfig, compute_labels, make_stop_fn
 from vamos_sim.robots import RobotSpec, get_robot, robots
-from vamos_sim.sim.engine import BACKENDS, make_initial_state, simulate
+from vamos_sim.sim.engine import BACKENDS, check_num_threads, make_initial_state, simulate
 from vamos_sim.sim.scene import build_scene, initial_qpos
 from vamos_sim.terrain import Terrain
 
@@ -77,12 +77,18 @@ class RolloutLabels:
 
 
 def _validate(
-    robot: str, terrain: Terrain, starts: ArrayLike, headings: ArrayLike, backend: str
+    robot: str,
+    terrain: Terrain,
+    starts: ArrayLike,
+    headings: ArrayLike,
+    backend: str,
+    num_threads: int | None,
 ) -> tuple[RobotSpec, NDArray[np.float64], NDArray[np.float64]]:
     if robot not in robots():
         raise ValueError(f"unknown robot {robot!r}; valid robots: {', '.join(robots())}.")
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}.")
+    check_num_threads(num_threads)
     s = np.asarray(starts, dtype=np.float64)
     if s.ndim != 2 or s.shape[1] != 2 or len(s) == 0:
         raise ValueError(f"starts must be an (N, 2) array of metres with N >= 1, got {s.shape}.")
@@ -121,11 +127,12 @@ def label_rollouts(
     robot: "spot" or "hound". starts: (N, 2) metres, terrain frame, inside the terrain.
     headings: (N,) radians, direction of travel (0 = +x). seed: drives the yaw jitter (the only
     randomness). horizon_s: rollout length, seconds (default ``config.horizon_s``, 3 s).
-    backend: "native" (CPU threads) or "mjx". num_threads: native threads (default
-    ``os.cpu_count()`` capped by N). config: label thresholds (default ``LabelConfig()``).
-    yaw_jitter_rad: the initial yaw is heading + U(-j, j); the command stays along the heading.
+    backend: "native" (CPU threads) or "mjx". num_threads: native threads, an integer >= 1
+    (default: one per available CPU, capped by N; results do not depend on it; MJX ignores it).
+    config: label thresholds (default ``LabelConfig()``). yaw_jitter_rad: the initial yaw is
+    heading + U(-j, j); the command stays along the heading.
     """
-    spec, s, h = _validate(robot, terrain, starts, headings, backend)
+    spec, s, h = _validate(robot, terrain, starts, headings, backend, num_threads)
     cfg = config or LabelConfig()
     if horizon_s is not None:
         cfg = replace(cfg, horizon_s=float(horizon_s))

@@ -2,7 +2,8 @@
 
 ``jax.vmap`` of ``nsub`` x ``mjx.step`` (a ``lax.fori_loop``) under ``jax.jit``. The batch is
 padded to ``max_batch`` so that one compiled program serves every call while environments drop
-out. As in the native backend the solver warm start is zero at the start of each control interval.
+out. As in the native backend the solver warm start (``qacc_warmstart``) is carried from one
+control interval to the next.
 
 On a CPU this backend is slow (tens of steps per second for a quadruped on a heightfield, 25-30 s
 to compile) and has been seen to hang in XLA: use it on a GPU; on the CPU keep batches tiny and run
@@ -69,31 +70,40 @@ class MjxBackend:
 
             mx, d0 = self._mx, self._d0
 
-            def one(qpos: Any, qvel: Any, act: Any, time: Any, ctrl: Any) -> Any:
-                d = d0.replace(qpos=qpos, qvel=qvel, act=act, time=time, ctrl=ctrl)
+            def one(qpos: Any, qvel: Any, act: Any, time: Any, warm: Any, ctrl: Any) -> Any:
+                d = d0.replace(
+                    qpos=qpos, qvel=qvel, act=act, time=time, qacc_warmstart=warm, ctrl=ctrl
+                )
                 d = jax.lax.fori_loop(0, nsub, lambda _, x: mjx.step(mx, x), d)
-                return d.qpos, d.qvel, d.act, d.time
+                return d.qpos, d.qvel, d.act, d.time, d.qacc_warmstart
 
             self._compiled[nsub] = jax.jit(jax.vmap(one))
         return self._compiled[nsub]
 
     def step(
-        self, states: NDArray[np.float64], ctrl: NDArray[np.float64], nsub: int
-    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        self,
+        states: NDArray[np.float64],
+        warmstart: NDArray[np.float64],
+        ctrl: NDArray[np.float64],
+        nsub: int,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """See ``PhysicsBackend.step``."""
         if self._closed:
             raise RuntimeError("MjxBackend.step called after close().")
         n = len(states)
         if n == 0:
-            return states.copy(), np.ones(0, dtype=bool)
+            return states.copy(), warmstart.copy(), np.ones(0, dtype=bool)
         if n > self.max_batch:
             raise ValueError(f"batch of {n} exceeds max_batch={self.max_batch}.")
         pad = self.max_batch - n
-        s = np.concatenate([states, np.repeat(states[:1], pad, axis=0)]) if pad else states
-        c = np.concatenate([ctrl, np.repeat(ctrl[:1], pad, axis=0)]) if pad else ctrl
+
+        def padded(a: NDArray[np.float64]) -> NDArray[np.float64]:
+            return np.concatenate([a, np.repeat(a[:1], pad, axis=0)]) if pad else a
+
+        s, w, c = padded(states), padded(warmstart), padded(ctrl)
         lay = self._layout
-        qpos, qvel, act, time = self._program(nsub)(
-            s[:, lay.qpos], s[:, lay.qvel], s[:, lay.act], s[:, StateLayout.TIME], c
+        qpos, qvel, act, time, warm = self._program(nsub)(
+            s[:, lay.qpos], s[:, lay.qvel], s[:, lay.act], s[:, StateLayout.TIME], w, c
         )
         new = np.empty_like(s)
         new[:, StateLayout.TIME] = np.asarray(time)
@@ -102,7 +112,7 @@ class MjxBackend:
         new[:, lay.act] = np.asarray(act)
         new = new[:n]
         ok = np.all(np.abs(new[:, lay.qpos.start : lay.qvel.stop]) < MAX_ABS_STATE, axis=1)
-        return new, np.asarray(ok)
+        return new, np.array(warm, dtype=np.float64)[:n], np.asarray(ok)
 
     def close(self) -> None:
         """Drop the compiled programs."""

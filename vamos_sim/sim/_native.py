@@ -1,21 +1,48 @@
-"""Native MuJoCo backend: ``mujoco.rollout.Rollout`` over a thread pool, one ``MjData`` per thread.
+"""Native MuJoCo backend: ``mj_step`` over a thread pool, one ``MjData`` per thread.
 
-One ``step`` call is one ``Rollout.rollout`` call over the whole active batch for a full control
-interval (``n x nsub`` physics steps), with the thread pool, the model list, the ``MjData`` per
-thread and the control/state buffers reused between calls, so Python costs a few microseconds per
-control step against milliseconds of physics. Each environment's physics is independent of which
-thread runs it and of its batch neighbours (``mujoco.rollout`` sets the full state and zeroes the
-solver warm start per environment), so results are bit-identical for any thread count.
+One ``step`` call advances the active batch by one control interval (``nsub`` physics steps per
+environment). Per environment it is three calls into C MuJoCo, each of which releases the GIL
+for the physics: ``mj_setState`` of the full physics state *plus the solver warm start and the
+control* (``mjSTATE_FULLPHYSICS | mjSTATE_WARMSTART | mjSTATE_CTRL``), ``mj_step(model, data,
+nsub)``, and ``mj_getState`` of the full physics state plus the warm start. Carrying
+``qacc_warmstart`` (``nv`` numbers, outside ``mjSTATE_FULLPHYSICS``) across control intervals is
+what makes chunked stepping bit-identical to one uninterrupted ``mujoco.rollout`` of the same
+controls: ``mujoco.rollout`` cannot do that itself, since it returns only ``mjSTATE_FULLPHYSICS``
+states (no warm start) and sets every trajectory's initial warm start from ``initial_warmstart``
+or to zero, so a rollout call per control interval restarts the solver cold every ``nsub`` steps.
+
+Threads pull small slices of environments from a shared counter (load balancing between easy and
+contact-heavy environments); the calling thread works too. The warning counters are checked once
+per slice; a slice that warned is stepped again one environment at a time to find which (the
+step is a pure function of its input row, so the re-run is exact). Each environment's physics is
+independent of which thread runs it and of its batch neighbours (its whole integration state is
+set before it is stepped), so results are bit-identical for any thread count and batch
+composition.
+
+Divergence: any MuJoCo warning during an environment's sub-steps (``mjWARN_BADQPOS`` /
+``BADQVEL`` / ``BADQACC`` instability, which also resets the data; a full contact or constraint
+arena; a bad control), or a non-finite or absurdly large state, marks it not ``ok``.
 """
 
 from __future__ import annotations
 
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
+
 import mujoco
 import numpy as np
-from mujoco import rollout as mj_rollout
 from numpy.typing import NDArray
 
 from vamos_sim.sim.engine import MAX_ABS_STATE, StateLayout, state_layout
+
+_S = mujoco.mjtState
+#: State elements that come before the warm start in a MuJoCo state vector (bit order).
+_BEFORE_WARMSTART = int(_S.mjSTATE_TIME | _S.mjSTATE_QPOS | _S.mjSTATE_QVEL | _S.mjSTATE_ACT)
+_BEFORE_WARMSTART |= int(_S.mjSTATE_HISTORY)
+_SPEC_OUT = int(_S.mjSTATE_FULLPHYSICS | _S.mjSTATE_WARMSTART)
+_SPEC_IN = _SPEC_OUT | int(_S.mjSTATE_CTRL)
+#: Environments handed to a thread at a time.
+_SLICE = 4
 
 
 class NativeBackend:
@@ -24,78 +51,111 @@ class NativeBackend:
     name = "native"
 
     def __init__(self, model: mujoco.MjModel, *, num_threads: int, max_batch: int) -> None:
-        if num_threads < 1:
-            raise ValueError(f"num_threads must be >= 1, got {num_threads}.")
+        if isinstance(num_threads, bool) or int(num_threads) != num_threads or num_threads < 1:
+            raise ValueError(f"num_threads must be an integer >= 1, got {num_threads!r}.")
         if max_batch < 1:
             raise ValueError(f"max_batch must be >= 1, got {max_batch}.")
         self.model = model
         self.num_threads = int(num_threads)
         self.max_batch = int(max_batch)
         self._layout: StateLayout = state_layout(model)
-        # nthread=0 runs on the calling thread: no pool hand-off for a single thread.
-        self._pool: mj_rollout.Rollout | None = mj_rollout.Rollout(
-            nthread=0 if self.num_threads == 1 else self.num_threads
-        )
+        nstate, nv, nu = self._layout.nstate, model.nv, model.nu
+        # Column layout of the in/out buffers (MuJoCo orders state elements by their bit):
+        # [time qpos qvel act history | warmstart | (ctrl) | plugin plastic]
+        self._split = mujoco.mj_stateSize(model, _BEFORE_WARMSTART)
+        assert mujoco.mj_stateSize(model, _SPEC_OUT) == nstate + nv
+        assert mujoco.mj_stateSize(model, _SPEC_IN) == nstate + nv + nu
+        self._in = np.zeros((self.max_batch, nstate + nv + nu))
+        self._out = np.zeros((self.max_batch, nstate + nv))
+        self._bad = np.zeros(self.max_batch, dtype=bool)
         self._datas = [mujoco.MjData(model) for _ in range(self.num_threads)]
-        self._models = [model] * self.max_batch
-        self._nsub = 0
-        self._ctrl = np.empty((0, 0, model.nu))
-        self._out = np.empty((0, 0, self._layout.nstate))
-
-    def _buffers(self, nsub: int) -> None:
-        if nsub != self._nsub:
-            self._ctrl = np.empty((self.max_batch, nsub, self.model.nu))
-            self._out = np.empty((self.max_batch, nsub, self._layout.nstate))
-            self._nsub = nsub
+        # Live views of each data's warning counters.
+        self._warnings = [d.warning.number for d in self._datas]
+        self._pool: ThreadPoolExecutor | None = (
+            ThreadPoolExecutor(self.num_threads - 1, thread_name_prefix="vamos-native")
+            if self.num_threads > 1
+            else None
+        )
+        self._lock = threading.Lock()
+        self._next = 0
+        self._closed = False
 
     def step(
-        self, states: NDArray[np.float64], ctrl: NDArray[np.float64], nsub: int
-    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        self,
+        states: NDArray[np.float64],
+        warmstart: NDArray[np.float64],
+        ctrl: NDArray[np.float64],
+        nsub: int,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
         """See ``PhysicsBackend.step``."""
-        if self._pool is None:
+        if self._closed:
             raise RuntimeError("NativeBackend.step called after close().")
         n = len(states)
-        if n == 0:
-            return states.copy(), np.ones(0, dtype=bool)
         if n > self.max_batch:
             raise ValueError(f"batch of {n} exceeds max_batch={self.max_batch}.")
-        self._buffers(nsub)
-        control, out = self._ctrl[:n], self._out[:n]
-        control[:] = ctrl[:, None, :]
-        s0 = np.ascontiguousarray(states, dtype=np.float64)
-        self._pool.rollout(
-            self._models[:n],
-            self._datas,
-            s0,
-            control,
-            skip_checks=True,
-            nstep=nsub,
-            state=out,
-        )
-        new = out[:, -1].copy()
-        return new, self._healthy(s0, new, nsub)
-
-    def _healthy(
-        self, before: NDArray[np.float64], after: NDArray[np.float64], nsub: int
-    ) -> NDArray[np.bool_]:
-        """(n,) True where the state is finite, bounded and its clock advanced ``nsub`` steps.
-
-        A MuJoCo warning freezes the rollout (``mujoco.rollout``) and an instability warning
-        resets the data to ``qpos0`` at time 0: both leave the clock behind.
-        """
-        dt = float(self.model.opt.timestep)
-        t = StateLayout.TIME
-        clock = np.abs(after[:, t] - (before[:, t] + nsub * dt)) < 0.5 * dt
+        nv, nu, sp = self.model.nv, self.model.nu, self._split
+        buf, out, bad = self._in[:n], self._out[:n], self._bad[:n]
+        buf[:, :sp] = states[:, :sp]
+        buf[:, sp : sp + nv] = warmstart
+        buf[:, sp + nv : sp + nv + nu] = ctrl
+        buf[:, sp + nv + nu :] = states[:, sp:]
+        bad[:] = False
+        self._run(n, int(nsub))
+        new = np.empty_like(states)
+        new[:, :sp] = out[:, :sp]
+        new[:, sp:] = out[:, sp + nv :]
         lay = self._layout
-        physics = after[:, lay.qpos.start : lay.qvel.stop]
+        physics = new[:, lay.qpos.start : lay.qvel.stop]
         sane = np.all(np.abs(physics) < MAX_ABS_STATE, axis=1)  # False for NaN too
-        return np.asarray(clock & sane)
+        return new, out[:, sp : sp + nv].copy(), np.asarray(sane & ~bad)
+
+    def _run(self, n: int, nsub: int) -> None:
+        """Step environments 0..n-1 of the buffers on all threads."""
+        self._next = 0
+        futures: list[Future[None]] = []
+        if self._pool is not None and n > _SLICE:
+            helpers = min(self.num_threads - 1, (n - 1) // _SLICE)
+            futures = [self._pool.submit(self._work, j, n, nsub) for j in range(1, helpers + 1)]
+        try:
+            self._work(0, n, nsub)
+        finally:
+            for f in futures:
+                f.result()
+
+    def _work(self, j: int, n: int, nsub: int) -> None:
+        """Thread body: take slices of environments until none is left, with data ``j``."""
+        m, d, warn = self.model, self._datas[j], self._warnings[j]
+        buf, out, bad, lock = self._in, self._out, self._bad, self._lock
+        set_state, get_state, step = mujoco.mj_setState, mujoco.mj_getState, mujoco.mj_step
+        while True:
+            with lock:
+                lo = self._next
+                self._next = lo + _SLICE
+            if lo >= n:
+                return
+            hi = min(lo + _SLICE, n)
+            for i in range(lo, hi):
+                set_state(m, d, buf[i], _SPEC_IN)
+                step(m, d, nsub)
+                get_state(m, d, out[i], _SPEC_OUT)
+            if warn.any():
+                # Rare: find which environment(s) of the slice warned. Stepping is a pure
+                # function of the buffer row, so re-running one gives the same result.
+                warn[:] = 0
+                for i in range(lo, hi):
+                    set_state(m, d, buf[i], _SPEC_IN)
+                    step(m, d, nsub)
+                    get_state(m, d, out[i], _SPEC_OUT)
+                    if warn.any():
+                        bad[i] = True
+                        warn[:] = 0
 
     def close(self) -> None:
         """Shut the thread pool down (idempotent)."""
         if self._pool is not None:
-            self._pool.close()
+            self._pool.shutdown(wait=True)
             self._pool = None
+        self._closed = True
 
     def __enter__(self) -> NativeBackend:
         return self

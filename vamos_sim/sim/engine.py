@@ -9,13 +9,16 @@ velocity are recorded once per control step; labels are computed from them after
 environment as soon as it has terminated, and return when all have.
 
 State vectors are MuJoCo's ``mjSTATE_FULLPHYSICS`` layout, ``(N, nstate)`` with
-``nstate = mj_stateSize(model, mjSTATE_FULLPHYSICS)``: ``[time, qpos, qvel, act, ...]``.
+``nstate = mj_stateSize(model, mjSTATE_FULLPHYSICS)``: ``[time, qpos, qvel, act, ...]``. The
+engine also carries each environment's solver warm start (``qacc_warmstart``, ``(N, nv)``, zero at
+the start) from one control interval to the next, so stepping in control intervals is
+bit-identical (native backend) to one uninterrupted ``mujoco.rollout`` of the same controls.
 
 Divergence: an environment is marked invalid (and no longer simulated) when its state becomes
-non-finite or absurdly large, or when MuJoCo raised a warning during its sub-steps (MuJoCo's
-``mjWARN_BADQACC`` / ``BADQPOS`` / ``BADQVEL`` reset the data, and ``mujoco.rollout`` freezes a
-trajectory at its first warning: either way the state's clock stops matching the sub-steps taken,
-which is what the native backend checks, per environment, deterministically).
+non-finite or absurdly large, when its control is not finite, or (native backend) when MuJoCo
+raised any warning during its sub-steps: the instability warnings ``mjWARN_BADQPOS`` /
+``BADQVEL`` / ``BADQACC`` (after which MuJoCo resets the data), a full contact or constraint
+arena, a bad control. The check is per environment and deterministic.
 """
 
 from __future__ import annotations
@@ -49,10 +52,19 @@ class PhysicsBackend(Protocol):
     """Registry name (one of ``BACKENDS``)."""
 
     def step(
-        self, states: NDArray[np.float64], ctrl: NDArray[np.float64], nsub: int
-    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
-        """(n, nstate) states, (n, nu) controls held for ``nsub`` physics steps ->
-        ((n, nstate) new states, (n,) ok). ``ok`` is False where the physics diverged."""
+        self,
+        states: NDArray[np.float64],
+        warmstart: NDArray[np.float64],
+        ctrl: NDArray[np.float64],
+        nsub: int,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """Advance n environments by ``nsub`` physics steps with constant controls.
+
+        states: (n, nstate) ``mjSTATE_FULLPHYSICS``; warmstart: (n, nv) the solver warm start
+        (``qacc_warmstart``, m/s^2 or rad/s^2; zeros at a rollout's start); ctrl: (n, nu).
+        Returns (new states (n, nstate), new warm starts (n, nv), ok (n,)); ``ok`` is False
+        where the physics diverged. A pure function of its inputs: no state is kept between
+        calls, so feeding each call's outputs to the next equals one uninterrupted rollout."""
         ...
 
     def close(self) -> None:
@@ -152,19 +164,48 @@ StopFn = Callable[[int, NDArray[np.int64], Trajectory], NDArray[np.bool_]]
 """``(k, rows (n,), trajectory so far) -> (n,) bool``: which of ``rows`` terminate at step k."""
 
 
+def available_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one), at least 1."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
 def default_num_threads(n_envs: int) -> int:
-    """``os.cpu_count()`` capped by the number of environments (at least 1)."""
-    return max(1, min(os.cpu_count() or 1, n_envs))
+    """The CPUs this process may use (``available_cpus``), capped by the number of environments."""
+    return max(1, min(available_cpus(), n_envs))
+
+
+def check_num_threads(num_threads: object) -> int | None:
+    """``num_threads`` if it is None or an integer >= 1, else a ``ValueError`` naming it."""
+    if num_threads is None:
+        return None
+    if isinstance(num_threads, bool) or not isinstance(num_threads, int | np.integer):
+        raise ValueError(
+            f"num_threads must be None (one per available CPU) or an integer >= 1, "
+            f"got {num_threads!r}."
+        )
+    if num_threads < 1:
+        raise ValueError(
+            f"num_threads={num_threads} is out of range: give an integer >= 1 (this machine has "
+            f"{available_cpus()} CPU(s) available), or None for one per CPU."
+        )
+    return int(num_threads)
 
 
 def make_backend(
     name: str, model: mujoco.MjModel, *, num_threads: int | None = None, max_batch: int
 ) -> PhysicsBackend:
-    """Open backend ``name`` for ``model`` and batches of at most ``max_batch`` environments."""
+    """Open backend ``name`` for ``model`` and batches of at most ``max_batch`` environments.
+
+    num_threads: native worker threads (None: ``default_num_threads(max_batch)``); the MJX
+    backend runs on JAX's devices and ignores it."""
+    threads = check_num_threads(num_threads)
     if name == "native":
         from vamos_sim.sim._native import NativeBackend
 
-        threads = default_num_threads(max_batch) if num_threads is None else num_threads
+        threads = default_num_threads(max_batch) if threads is None else threads
         return NativeBackend(model, num_threads=threads, max_batch=max_batch)
     if name == "mjx":
         from vamos_sim.sim._mjx import MjxBackend
@@ -203,8 +244,8 @@ def simulate(
     planar velocity commands, m/s world frame, handed to ``controller.reset``. base_body: the
     free-floating body whose pose is recorded. backend: a name in ``BACKENDS`` (opened and closed
     here) or an open ``PhysicsBackend`` (reused, left open). num_threads: native threads (default
-    ``os.cpu_count()`` capped by N). stop_fn: per-step termination test; terminated environments
-    stop being simulated and the call returns early once none is left.
+    one per available CPU, capped by N; ignored by MJX). stop_fn: per-step termination test;
+    terminated environments stop being simulated and the call returns early once none is left.
 
     The controller is always called on all N rows (its per-environment state stays aligned);
     rows of stopped or diverged environments hold their last state and their controls are unused.
@@ -256,7 +297,9 @@ def simulate(
         if isinstance(backend, str)
         else backend
     )
+    warm = np.zeros((n, model.nv))
     env_steps = 0
+    rows = everyone
     try:
         for k in range(1, horizon + 1):
             ctrl = np.asarray(
@@ -265,23 +308,37 @@ def simulate(
                 ),
                 dtype=np.float64,
             )
-            rows = np.flatnonzero(active)
-            bad_ctrl = ~np.all(np.isfinite(ctrl[rows]), axis=1)
-            new, ok = phys.step(states[rows], ctrl[rows], nsub)
+            if ctrl.shape != (n, model.nu):
+                raise ValueError(
+                    f"controller returned controls of shape {ctrl.shape}, expected "
+                    f"(N={n}, nu={model.nu})."
+                )
+            every = len(rows) == n
+            u = ctrl if every else ctrl[rows]
+            new, new_warm, ok = phys.step(
+                states if every else states[rows], warm if every else warm[rows], u, nsub
+            )
             env_steps += len(rows) * nsub
-            ok &= ~bad_ctrl
-            good, bad = rows[ok], rows[~ok]
-            states[good] = new[ok]
-            traj.num_steps[good] = k
-            record(good, k)
-            if len(bad):
+            ok &= np.isfinite(u).all(axis=1)
+            if ok.all():
+                good = rows
+                states[good] = new
+                warm[good] = new_warm
+            else:
+                good, bad = rows[ok], rows[~ok]
+                states[good] = new[ok]
+                warm[good] = new_warm[ok]
                 traj.valid[bad] = False
                 active[bad] = False
                 log.debug("step %d: %d environment(s) diverged: %s", k, len(bad), bad[:8])
+            traj.num_steps[good] = k
+            record(good, k)
             if stop_fn is not None and len(good):
                 active[good[stop_fn(k, good, traj)]] = False
-            if not active.any():
-                break
+            if len(good) < len(rows) or stop_fn is not None:
+                rows = np.flatnonzero(active)
+                if not len(rows):
+                    break
     finally:
         if own:
             phys.close()
