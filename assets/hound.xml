@@ -12,7 +12,9 @@
 -->
 <mujoco model="hound">
   <compiler angle="radian" autolimits="true"/>
-  <option timestep="0.005" integrator="implicitfast" cone="elliptic" impratio="10"/>
+  <!-- impratio 1 (MuJoCo's default), not Spot's 10: the same step/ramp/wall/drive outcomes, and
+       driving costs ~1/3 less solver time (assets/README.md) -->
+  <option timestep="0.005" integrator="implicitfast" cone="elliptic" impratio="1"/>
 
   <default>
     <default class="hound">
