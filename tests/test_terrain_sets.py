@@ -437,3 +437,16 @@ def test_two_concurrent_console_runs_into_one_out(tmp_path: Path) -> None:
     assert first.wait(timeout=120) == 0, first.stderr.read() if first.stderr else ""
     assert second.returncode == 2 and "being written by another" in second.stderr
     assert len(load_set(out)) == 40 and not (out / _lock.LOCK_NAME).exists()
+
+
+def test_demo_refuses_a_folder_another_demo_is_writing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from vamos_sim.demo import DemoConfig, run
+
+    me = {"pid": os.getpid(), "host": socket.gethostname(), "started": "now",
+          "proc_start": _lock._proc_start(os.getpid())}  # fmt: skip
+    _lock_file(tmp_path / "demo" / "terrains", **me)
+    assert run(DemoConfig(out=tmp_path / "demo", workers=1, progress=False, count=2)) == 2
+    assert "vamos-sim demo: error: --out" in capsys.readouterr().err
+    assert not (tmp_path / "demo" / "terrains" / "manifest.json").exists()

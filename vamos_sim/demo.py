@@ -9,6 +9,7 @@ earlier stages made (paths, objects) to the later ones.
 from __future__ import annotations
 
 import logging
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -80,13 +81,22 @@ STAGES: list[Stage] = [stage_terrains, stage_previews]
 
 
 def run(cfg: DemoConfig) -> int:
-    """Run every stage of the demo into ``cfg.out``; prints where the results are."""
+    """Run every stage of the demo into ``cfg.out``; prints where the results are.
+
+    Returns 0, or 2 (with one ``error:`` line) when another demo is writing the same ``out``.
+    """
+    from vamos_sim.terrain import TerrainSetBusy
+
     t0 = time.perf_counter()
     cfg.out.mkdir(parents=True, exist_ok=True)
     ctx: dict[str, Any] = {}
     for stage in STAGES:
         ts = time.perf_counter()
-        stage(cfg, ctx)
+        try:
+            stage(cfg, ctx)
+        except TerrainSetBusy as e:  # another demo is writing the same folder
+            print(f"vamos-sim demo: error: {e}", file=sys.stderr)
+            return 2
         log.info("demo stage %s: %.1f s", stage.__name__, time.perf_counter() - ts)
     n = len(ctx["terrains"])
     print(f"demo: {n} terrains in {cfg.out / 'terrains'}")
