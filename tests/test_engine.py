@@ -136,6 +136,13 @@ def test_bad_arguments() -> None:
         )
     with pytest.raises(ValueError, match="no body named 'torso'"):
         simulate(MODEL, s0, PuckController(MODEL), cmd, horizon_s=1, base_body="torso")
+    for h in (0.0, float("nan")):
+        with pytest.raises(ValueError, match="horizon_s must be a finite number of seconds > 0"):
+            simulate(MODEL, s0, PuckController(MODEL), cmd, horizon_s=h, base_body="base")
+    with pytest.raises(ValueError, match=r"num_threads=0 is out of range"):
+        simulate(
+            MODEL, s0, PuckController(MODEL), cmd, horizon_s=1, base_body="base", num_threads=0
+        )
     with pytest.raises(ValueError, match="commands must be"):
         simulate(MODEL, s0, PuckController(MODEL), cmd[:1], horizon_s=1, base_body="base")
 

@@ -261,6 +261,8 @@ def simulate(
     cmd = np.asarray(commands, dtype=np.float64)
     if cmd.shape != (n, 2):
         raise ValueError(f"commands must be (N={n}, 2) m/s, got shape {cmd.shape}.")
+    if not (math.isfinite(horizon_s) and horizon_s > 0):
+        raise ValueError(f"horizon_s must be a finite number of seconds > 0, got {horizon_s!r}.")
     control_dt = float(controller.control_dt)
     nsub = substeps(model, control_dt)
     horizon = max(1, round(horizon_s / control_dt))
