@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 from scipy import ndimage
 
 from vamos_sim.cli import main
@@ -100,30 +102,60 @@ def test_rollout_set_through_the_cli(tmp_path: Path) -> None:
         assert all(rec["image"] is None for rec in recs)
 
 
-def test_render_agrees_with_the_pinhole_model() -> None:
-    terrain = Terrain(heights=np.zeros((100, 100), np.float32), cell_size=0.1)
-    rig = CameraRig(
-        camera=PinholeCamera.from_fov(width=224, height=224, fovy_deg=70.0),
+MARKERS = np.array([[4.0, 5.0, 0.8], [3.5, 5.8, 0.5], [6.0, 6.0, 1.0]])
+POSE = RobotPose(x=1.0, y=5.0, z=0.0, yaw=0.5)
+FLAT = Terrain(heights=np.zeros((100, 100), np.float32), cell_size=0.1)
+
+
+def _rig(width: int, height: int, fovy: float = 70.0) -> CameraRig:
+    return CameraRig(
+        camera=PinholeCamera.from_fov(width=width, height=height, fovy_deg=fovy),
         mount=CameraMount(position=(0.3, 0.0, 0.5), pitch=math.radians(10.0), roll=0.3),
     )
-    pose = RobotPose(x=1.0, y=5.0, z=0.0, yaw=0.5)
-    markers = np.array([[4.0, 5.0, 0.8], [3.5, 5.8, 0.5], [6.0, 6.0, 1.0]])
-    renderer, why = open_renderer(terrain, rig, markers=markers)
-    if renderer is None:
-        assert "no offscreen OpenGL backend" in why
-        return
-    with renderer:
-        img = renderer.render(pose)
-    assert img.shape == (224, 224, 3) and img.dtype == np.uint8
+
+
+def _marker_errors(img: np.ndarray, rig: CameraRig) -> np.ndarray:
+    """Distance, pixels, from each in-image marker's projection to the nearest red blob."""
     red = (img[:, :, 0] > 150) & (img[:, :, 1] < 80) & (img[:, :, 2] < 80)
     lab, n = ndimage.label(red)
     # pixel (row i, col j) covers [j, j+1) x [i, i+1): its centre is (j + 0.5, i + 0.5)
     seen = np.array(ndimage.center_of_mass(red, lab, range(1, n + 1)))[:, ::-1] + 0.5
-    uv, _ = rig.project(markers, pose)
+    uv, _ = rig.project(MARKERS, POSE)
     uv = uv[rig.camera.in_image(uv)]
-    assert n == len(uv) == 3
-    dist = np.linalg.norm(seen[:, None] - uv[None], axis=2).min(axis=0)
-    assert dist.max() < 0.3, dist  # measured ~0.15 px (EGL, llvmpipe)
+    assert n == len(uv) >= 2, (n, len(uv))
+    return np.linalg.norm(seen[:, None] - uv[None], axis=2).min(axis=0)
+
+
+@pytest.mark.parametrize(("width", "height", "fovy"), [(224, 224, 70.0), (320, 240, 60.0),
+                                                       (200, 300, 60.0)])  # fmt: skip
+def test_render_agrees_with_the_pinhole_model(width: int, height: int, fovy: float) -> None:
+    """The rendering camera is the projecting camera: marker spheres appear where
+    ``CameraRig.project`` puts their centres (square and non-square images)."""
+    rig = _rig(width, height, fovy)
+    renderer, why = open_renderer(FLAT, rig, markers=MARKERS)
+    if renderer is None:
+        assert "no offscreen OpenGL backend" in why
+        return
+    with renderer:
+        img = renderer.render(POSE)
+    assert img.shape == (height, width, 3) and img.dtype == np.uint8
+    err = _marker_errors(img, rig)
+    assert err.max() < 0.3, err  # measured under 0.3 px (EGL, llvmpipe)
+
+
+def test_an_unclosed_camera_does_not_corrupt_the_next() -> None:
+    """Dropping a renderer without close() (garbage collection) frees its GL resources in its
+    own context, not in the one another renderer is using."""
+    first, _ = open_renderer(FLAT, _rig(224, 224), markers=MARKERS)
+    if first is None:
+        return
+    first.render(POSE)
+    second, _ = open_renderer(FLAT, _rig(200, 300, 60.0), markers=MARKERS)
+    assert second is not None
+    del first
+    gc.collect()
+    with second:
+        assert _marker_errors(second.render(POSE), _rig(200, 300, 60.0)).max() < 0.3
 
 
 def test_tangent_yaw() -> None:

@@ -156,13 +156,27 @@ class TerrainCamera:
         return np.ascontiguousarray(img[::-1])  # OpenGL reads bottom row first
 
     def close(self) -> None:
-        """Free the OpenGL resources (idempotent)."""
+        """Free the OpenGL resources (idempotent).
+
+        The MuJoCo render context is freed with this camera's own GL context current: freed
+        under another one (which is what garbage collection of an unclosed camera would do), it
+        deletes that context's buffers and corrupts every image the other camera renders.
+        """
+        gl = getattr(self, "_gl", None)
         if getattr(self, "_con", None) is not None:
+            if gl is not None:
+                gl.make_current()
             self._con.free()
             self._con = None
-        if getattr(self, "_gl", None) is not None:
-            self._gl.free()
+        if gl is not None:
+            gl.free()
             self._gl = None
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: the GL libraries may be gone already
+            pass
 
     def __enter__(self) -> TerrainCamera:
         return self
