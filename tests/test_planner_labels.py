@@ -191,3 +191,6 @@ def test_write_jsonl_is_atomic(tmp_path) -> None:
         write_jsonl(dest, broken())
     assert [json.loads(s) for s in dest.read_text().splitlines()] == lines  # old file intact
     assert sorted(p.name for p in dest.parent.iterdir()) == ["data.jsonl"]  # no temp left
+    with pytest.raises(ValueError, match="JSON"):  # strict JSON: no NaN token in the file
+        write_jsonl(dest, [{"x": math.nan}])
+    assert [json.loads(s) for s in dest.read_text().splitlines()] == lines

@@ -303,6 +303,9 @@ def mix_horizons(
 def write_jsonl(path: str | os.PathLike[str], records: Iterable[dict[str, Any]]) -> int:
     """Write records, one JSON object a line, atomically (temporary file, then ``os.replace``).
 
+    Strict JSON: a NaN or infinity in a record is an error (ValueError), not a non-standard
+    ``NaN`` token that other readers reject.
+
     Returns the number of records written.
     """
     dest = Path(path)
@@ -312,7 +315,7 @@ def write_jsonl(path: str | os.PathLike[str], records: Iterable[dict[str, Any]])
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
             for rec in records:
-                f.write(json.dumps(rec, sort_keys=False) + "\n")
+                f.write(json.dumps(rec, sort_keys=False, allow_nan=False) + "\n")
                 n += 1
             f.flush()
             os.fsync(f.fileno())
