@@ -209,3 +209,32 @@ def test_round_trip_property_on_smooth_hills(
     along = origin + s * (p - origin)  # (400, n, 3) from the camera to the hit
     gap = along[..., 2] - terrain.height_at(along[..., :2])
     assert gap.min() > -0.01
+
+
+@pytest.mark.parametrize("kind", ["stairs", "mounds"])
+def test_ground_hits_match_mujocos_own_ray_cast(kind: str) -> None:
+    """The bilinear surface the rays are intersected with is the one MuJoCo simulates and
+    renders: ``mj_ray`` on the compiled hfield hits the same points."""
+    import mujoco
+
+    from vamos_sim.terrain import generate, to_mjspec
+
+    terrain = generate(kind, seed=3)
+    model = to_mjspec(terrain).compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    rng = np.random.default_rng(0)
+    gaps = []
+    for _ in range(4):
+        pose = pose_on_terrain(terrain, *rng.uniform(2, 8, 2), rng.uniform(-3, 3))
+        uv = np.column_stack([rng.uniform(0, 224, 60), rng.uniform(100, 224, 60)])
+        pts, ok = RIG.unproject_to_ground(uv, terrain, pose)
+        origin, dirs = RIG.rays(uv, pose)
+        geom = np.zeros(1, np.int32)
+        for i in np.flatnonzero(ok):
+            dist = mujoco.mj_ray(model, data, origin, dirs[i], None, 1, -1, geom)
+            assert dist > 0
+            gaps.append(np.linalg.norm(origin + dist * dirs[i] - pts[i]))
+    gaps_m = np.array(gaps)
+    assert len(gaps_m) > 150
+    assert np.median(gaps_m) < 1e-3 and np.mean(gaps_m < 0.02) > 0.98, np.percentile(gaps_m, 99)
