@@ -125,7 +125,7 @@ def test_spot_stands_ten_seconds_with_default_pose_pd() -> None:
     t = _flat()
     m = build_scene(t, "spot")
     q0 = initial_qpos(m, t, "spot", [4.0, 6.0], [5.0, 6.5], [0.0, 2.0])
-    ctrl = spec.make_controller(m)
+    ctrl = SpotController(m, DefaultPosePD())  # the registry's default is the walking trot
     ctrl.reset(q0, np.zeros((2, 2)))
     times, qs, _ = drive(m, ctrl, q0, 10.0)
     settled = times >= 1.0

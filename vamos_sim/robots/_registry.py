@@ -5,8 +5,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from vamos_sim.robots.base import RobotSpec
+from vamos_sim.robots.gait import make_trot_controller
 from vamos_sim.robots.hound import make_hound_controller
-from vamos_sim.robots.spot import SPOT_REST_POSE, make_spot_controller, spot_leg_ik
+from vamos_sim.robots.spot import SPOT_REST_POSE, spot_leg_ik
 
 #: The robots' MJCF files live in the repository's ``assets/`` folder.
 ASSETS = Path(__file__).resolve().parents[2] / "assets"
@@ -19,7 +20,9 @@ _ROBOTS: dict[str, RobotSpec] = {
         # The paper's Spot data: "a uniformly random unit vector as our velocity target".
         command_speed=1.0,
         rest_height=0.518,
-        make_controller=make_spot_controller,
+        # The model-based trot (robots/gait.py) until the learned policy of [policy] ships;
+        # make_spot_controller(model, DefaultPosePD()) gives a robot that only stands.
+        make_controller=make_trot_controller,
         default_joint_pos=SPOT_REST_POSE,
         # Foot-sphere bottoms at SPOT_REST_POSE with a level base (the settled base pitches
         # about 0.1 deg nose-down).

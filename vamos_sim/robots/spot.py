@@ -78,6 +78,58 @@ def spot_leg_ik(extension: NDArray[np.float64]) -> NDArray[np.float64]:
     return out.reshape(*ext.shape[:-1], 12)
 
 
+#: Hip-abduction axis origins in the base frame, metres, FL, FR, HL, HR (``assets/spot_proxy.xml``).
+HIP_POSITIONS: tuple[tuple[float, float, float], ...] = (
+    (0.29785, 0.055, 0.0),
+    (0.29785, -0.055, 0.0),
+    (-0.29785, 0.055, 0.0),
+    (-0.29785, -0.055, 0.0),
+)
+#: Lateral offset of the hip-flexion axis from the abduction axis (+left, -right legs), metres.
+HIP_OFFSETS: tuple[float, ...] = (0.1108, -0.1108, 0.1108, -0.1108)
+
+
+def spot_foot_fk(joints: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Foot-sphere centres in the base frame for joint positions, batched.
+
+    joints: (..., 12) rad, ``SPOT_JOINTS`` order. Returns (..., 4, 3) metres, base frame.
+    """
+    q = np.asarray(joints, dtype=np.float64).reshape(*np.shape(joints)[:-1], 4, 3)
+    hx = q[..., 0]
+    sag = _foot_xz(q[..., 1], q[..., 2])
+    fx, fz = sag[..., 0], sag[..., 1]
+    d = np.asarray(HIP_OFFSETS)
+    c, s = np.cos(hx), np.sin(hx)
+    out = np.stack([fx, c * d - s * fz, s * d + c * fz], axis=-1)
+    return np.asarray(out + np.asarray(HIP_POSITIONS))
+
+
+def spot_foot_ik(feet: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Joint positions that put the foot-sphere centres at ``feet``, batched (inverse of
+    ``spot_foot_fk``).
+
+    feet: (..., 4, 3) metres, base frame, FL, FR, HL, HR. Each leg is solved in closed form:
+    abduction from the foot's (y, z) about the hip's x axis, then the hip-flexion / knee pair as a
+    two-link chain in the leg plane (knee bent backwards, as Spot's). Unreachable targets are
+    clipped to the nearest reach (0.25 m to 97 % of the stretched leg). Returns (..., 12) rad in
+    ``SPOT_JOINTS`` order.
+    """
+    p = np.asarray(feet, dtype=np.float64) - np.asarray(HIP_POSITIONS)
+    px, py, pz = p[..., 0], p[..., 1], p[..., 2]
+    d = np.asarray(HIP_OFFSETS)
+    # (d, fz) rotated by hx about x gives (py, pz): |fz| from the (y, z) distance, foot below.
+    fz = -np.sqrt(np.maximum(py**2 + pz**2 - d**2, 1e-6))
+    hx = np.arctan2(pz, py) - np.arctan2(fz, d)
+    hx = (hx + np.pi) % (2.0 * np.pi) - np.pi
+    l1, l2 = THIGH_LENGTH, SHANK_LENGTH
+    reach = np.clip(np.hypot(px, fz), 0.25, 0.97 * (l1 + l2))
+    cos_kn = np.clip((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
+    kn = -np.arccos(cos_kn)
+    hy = np.arctan2(-px, -fz) - np.arctan2(l2 * np.sin(kn), l1 + l2 * np.cos(kn))
+    out = np.stack([hx, hy, kn], axis=-1)
+    return out.reshape(*out.shape[:-2], 12)
+
+
 @dataclass(frozen=True, kw_only=True)
 class LocomotionState:
     """Proprioceptive state of N Spot-proxies, as a policy sees it."""

@@ -1,0 +1,110 @@
+"""Spot-proxy trot (``vamos_sim.robots.gait``) through ``label_rollouts``: labels per terrain.
+
+Rolls ``--count`` Spot rollouts per terrain with the registry's default controller (the trot)
+and prints the success rate and the termination causes next to the default-pose PD baseline
+(a robot that only stands: every rollout a wall at 0.5 s). Terrains: flat ground, a 0.6 m wall,
+a 0.15 m step, a ramp of slope 0.2 (all 8 x 8 m, the feature at x = 2.5 m across the terrain,
+starts at x = 1 m, headings within +-0.5 rad of +x), and ``mounds`` terrains at the paper
+default (random starts and headings, one terrain per seed).
+
+    .venv/bin/python scripts/gait_check.py --count 32
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import platform
+import time
+
+import numpy as np
+
+from vamos_sim.data import label_rollouts
+from vamos_sim.data.labels import LabelConfig
+from vamos_sim.data.rollouts import RolloutLabels, label_states
+from vamos_sim.robots import DefaultPosePD, get_robot
+from vamos_sim.robots.spot import make_spot_controller
+from vamos_sim.sim.scene import build_scene, initial_qpos
+from vamos_sim.terrain import Terrain, generate
+
+SIZE, CELL, AT_X = 8.0, 0.05, 2.5
+
+
+def profile(kind: str, value: float) -> Terrain:
+    """8 x 8 m terrain, flat before ``AT_X``; then a step / wall of ``value`` m or a ramp."""
+    n = round(SIZE / CELL)
+    xs = (np.arange(n) + 0.5) * CELL
+    if kind == "ramp":
+        h = value * np.clip(xs - AT_X, 0.0, None)
+    else:
+        h = np.where(xs >= AT_X, value, 0.0)
+    return Terrain(np.tile(h.astype(np.float32), (n, 1)), CELL)
+
+
+def summary(lab: RolloutLabels) -> str:
+    causes = {c: int((lab.cause == c).sum()) for c in ("timeout", "wall", "fall", "invalid")}
+    cells = " ".join(f"{k} {v:2d}" for k, v in causes.items())
+    return (
+        f"success {lab.success.mean():5.2f} | {cells} | mean distance {lab.distance_m.mean():.2f} m"
+    )
+
+
+def pd_baseline(terrain: Terrain, starts: np.ndarray, headings: np.ndarray) -> RolloutLabels:
+    spec = dataclasses.replace(
+        get_robot("spot"), make_controller=lambda m: make_spot_controller(m, DefaultPosePD())
+    )
+    model = build_scene(terrain, spec)
+    qpos = initial_qpos(model, terrain, spec, starts[:, 0], starts[:, 1], headings)
+    cmd = spec.command_speed * np.column_stack([np.cos(headings), np.sin(headings)])
+    return label_states(
+        model, spec, np.asarray(qpos).reshape(len(starts), -1), cmd, config=LabelConfig()
+    )
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--count", type=int, default=32, help="rollouts per terrain")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    rng = np.random.default_rng(args.seed)
+    n = args.count
+    print(
+        f"machine: {platform.node()} {platform.processor() or platform.machine()}, "
+        f"{n} rollouts per terrain, horizon {LabelConfig().horizon_s} s, command 1.0 m/s"
+    )
+    starts = np.column_stack([np.full(n, 1.0), rng.uniform(1.5, 6.5, n)])
+    headings = rng.uniform(-0.5, 0.5, n)
+    cases = [
+        ("flat", profile("step", 0.0)),
+        ("wall 0.6 m", profile("step", 0.6)),
+        ("step 0.15 m", profile("step", 0.15)),
+        ("ramp 0.2", profile("ramp", 0.2)),
+    ]
+    base = pd_baseline(cases[0][1], starts, headings)
+    print(f"{'flat, DefaultPosePD baseline':30s} {summary(base)}")
+    for name, ter in cases:
+        t0 = time.perf_counter()
+        lab = label_rollouts("spot", ter, starts, headings, seed=args.seed)
+        print(f"{name:30s} {summary(lab)} | {time.perf_counter() - t0:.1f} s")
+    labs = []
+    t0 = time.perf_counter()
+    per = 8
+    for k in range((n + per - 1) // per):
+        ter = generate("mounds", seed=args.seed + k)
+        sx, sy = ter.size
+        m = min(per, n - k * per)
+        s = np.column_stack([rng.uniform(1.5, sx - 1.5, m), rng.uniform(1.5, sy - 1.5, m)])
+        labs.append(label_rollouts("spot", ter, s, rng.uniform(-np.pi, np.pi, m), seed=args.seed))
+    succ = np.concatenate([lab.success for lab in labs])
+    cause = np.concatenate([lab.cause for lab in labs])
+    cells = " ".join(
+        f"{c} {int((cause == c).sum()):2d}" for c in ("timeout", "wall", "fall", "invalid")
+    )
+    print(
+        f"{'mounds (paper default)':30s} success {succ.mean():5.2f} | {cells} | "
+        f"{time.perf_counter() - t0:.1f} s"
+    )
+
+
+if __name__ == "__main__":
+    main()

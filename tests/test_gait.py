@@ -1,0 +1,228 @@
+"""The Spot-proxy trot (``vamos_sim.robots.gait``): kinematics by hand, walking by the numbers."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import mujoco
+import numpy as np
+import pytest
+
+from vamos_sim.data import label_rollouts
+from vamos_sim.robots import SPOT_REST_POSE, SPOT_STAND_POSE, get_robot
+from vamos_sim.robots._frames import rotate_inverse
+from vamos_sim.robots.gait import (
+    TrotGait,
+    TrotGaitConfig,
+    leg_phase,
+    make_trot_controller,
+    roll_pitch,
+    swing_profile,
+    tilt_matrix,
+)
+from vamos_sim.robots.spot import LocomotionState, spot_foot_fk, spot_foot_ik
+from vamos_sim.sim import build_scene, initial_qpos
+from vamos_sim.sim.engine import make_initial_state, simulate
+from vamos_sim.terrain import Terrain
+
+CELL = 0.05  # the data set's cell size: foot-hfield contacts differ with it (0.1 m is easier)
+
+
+def _flat(size: float) -> Terrain:
+    n = round(size / CELL)
+    return Terrain(np.zeros((n, n), np.float32), CELL)
+
+
+def _wall(height: float, at_x: float = 2.5, size: float = 6.0) -> Terrain:
+    n = round(size / CELL)
+    xs = (np.arange(n) + 0.5) * CELL
+    return Terrain(np.tile(np.where(xs >= at_x, height, 0.0).astype(np.float32), (n, 1)), CELL)
+
+
+# --- kinematics and phase, by hand ------------------------------------------------------------
+
+
+def test_foot_fk_matches_mujoco_and_ik_inverts_it() -> None:
+    m = mujoco.MjModel.from_xml_path(str(get_robot("spot").mjcf_path))
+    d = mujoco.MjData(m)
+    feet = [m.geom(f"{leg}_foot").id for leg in ("fl", "fr", "hl", "hr")]
+    rng = np.random.default_rng(0)
+    q = np.asarray(SPOT_REST_POSE) + rng.uniform(-0.4, 0.4, (6, 12))
+    for row in q:
+        d.qpos[:7] = [0, 0, 0, 1, 0, 0, 0]
+        d.qpos[7:] = row
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(spot_foot_fk(row), d.geom_xpos[feet], atol=1e-12)
+    np.testing.assert_allclose(spot_foot_ik(spot_foot_fk(q)), q, atol=1e-9)
+
+
+def test_foot_ik_hand_worked() -> None:
+    # Straight leg, zero angles: the foot is 0.33 + 0.35 m below the hip-flexion axis, which sits
+    # 0.1108 m outboard of the abduction axis at (+-0.29785, +-0.055, 0).
+    np.testing.assert_allclose(
+        spot_foot_fk(np.zeros(12))[0], [0.29785, 0.055 + 0.1108, -0.68], atol=1e-12
+    )
+    # Foot 0.5 m straight below the FL hip-flexion axis: no abduction; law of cosines for the
+    # knee, cos(kn) = (0.5^2 - 0.33^2 - 0.35^2) / (2 0.33 0.35) = 0.0186 / 0.231; the hip
+    # flexes forward by the thigh's angle to the hip-foot line: atan2(0.35 sin|kn|, 0.33 +
+    # 0.35 cos kn).
+    kn = -np.arccos(0.0186 / 0.231)
+    hy = np.arctan2(0.35 * np.sin(-kn), 0.33 + 0.35 * np.cos(kn))
+    feet = spot_foot_fk(np.asarray(SPOT_REST_POSE))
+    feet[0] = [0.29785, 0.055 + 0.1108, -0.5]
+    np.testing.assert_allclose(spot_foot_ik(feet)[:3], [0.0, hy, kn], atol=1e-12)
+    assert (kn, hy) == pytest.approx((-1.49019, 0.77222), abs=1e-5)
+
+
+def test_trot_phase_and_swing_profile_hand_worked() -> None:
+    cfg = TrotGaitConfig(period_s=0.4, duty_factor=0.5)
+    # Diagonal pairs (FL, HR) and (FR, HL) half a period apart.
+    np.testing.assert_allclose(leg_phase(0.0, cfg), [0.0, 0.5, 0.5, 0.0], atol=1e-8)
+    np.testing.assert_allclose(leg_phase(0.1, cfg), [0.25, 0.75, 0.75, 0.25], atol=1e-8)
+    np.testing.assert_allclose(leg_phase(0.4, cfg), [0.0, 0.5, 0.5, 0.0], atol=1e-8)
+    horiz, height = swing_profile(np.array([0.0, 0.25, 0.5, 1.0]))
+    np.testing.assert_allclose(horiz, [0.0, 0.25 - 1 / (2 * np.pi), 0.5, 1.0], atol=1e-12)
+    np.testing.assert_allclose(height, [0.0, 0.5, 1.0, 0.0], atol=1e-12)
+
+
+def test_roll_pitch_from_gravity_and_tilt_matrix() -> None:
+    rng = np.random.default_rng(1)
+    roll, pitch = rng.uniform(-0.6, 0.6, 5), rng.uniform(-0.6, 0.6, 5)
+    quat, qy, qx = np.zeros((5, 4)), np.zeros(4), np.zeros(4)
+    for i in range(5):  # R = R_y(pitch) R_x(roll), as MuJoCo composes quaternions
+        mujoco.mju_axisAngle2Quat(qy, [0, 1, 0], pitch[i])
+        mujoco.mju_axisAngle2Quat(qx, [1, 0, 0], roll[i])
+        mujoco.mju_mulQuat(quat[i], qy, qx)
+    g = rotate_inverse(quat, np.tile([0.0, 0.0, -1.0], (5, 1)))
+    np.testing.assert_allclose(roll_pitch(g), np.column_stack([roll, pitch]), atol=1e-12)
+    # tilt_matrix is the base -> level rotation: it maps the body-frame gravity back to -z.
+    lev = np.einsum("nij,nj->ni", tilt_matrix(roll, pitch), g)
+    np.testing.assert_allclose(lev, np.tile([0.0, 0.0, -1.0], (5, 1)), atol=1e-12)
+    # Hand-worked: pitch 90 deg nose down puts gravity along +x in the body frame.
+    assert roll_pitch(np.array([[1.0, 0.0, 0.0]]))[0, 1] == pytest.approx(np.pi / 2)
+
+
+def test_config_validation_names_the_field() -> None:
+    with pytest.raises(ValueError, match=r"TrotGaitConfig.duty_factor=0.95 is out of range"):
+        TrotGaitConfig(duty_factor=0.95)
+    with pytest.raises(ValueError, match=r"TrotGaitConfig.period_s=nan"):
+        TrotGaitConfig(period_s=float("nan"))
+
+
+def _static_state(n: int, time_s: float) -> LocomotionState:
+    """N level, motionless robots in the rest pose."""
+    return LocomotionState(
+        base_pos=np.zeros((n, 3)),
+        base_quat=np.tile([1.0, 0, 0, 0], (n, 1)),
+        lin_vel_body=np.zeros((n, 3)),
+        ang_vel_body=np.zeros((n, 3)),
+        projected_gravity=np.tile([0.0, 0, -1], (n, 1)),
+        joint_pos=np.tile(SPOT_REST_POSE, (n, 1)),
+        joint_vel=np.zeros((n, 12)),
+        time_s=time_s,
+    )
+
+
+def test_swing_apex_zero_command_stands_and_batches_are_independent() -> None:
+    cmd = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.5, 0.3]])
+    gait = TrotGait()
+    gait.reset(3)
+    steps = 10  # 0.09 s: FR / HL are at mid-swing (phase 0.725, swing progress 0.5 + dt/0.2)
+    outs = [gait(_static_state(3, k * 0.01), cmd) for k in range(steps)]
+    np.testing.assert_array_equal(outs[-1][0], SPOT_STAND_POSE)
+    z = spot_foot_fk(outs[-1][1])[:, 2]
+    # Stance feet (FL, HR) stay at the height they started at (rest pose, level base).
+    rest_z = spot_foot_fk(np.asarray(SPOT_REST_POSE))[:, 2]
+    np.testing.assert_allclose(z[[0, 3]], rest_z[[0, 3]], atol=1e-9)
+
+    # Swing apex: nominal foot height (0.035 - 0.5 m) + step height 0.08 m x the height profile
+    # + what is left of the lift-off offset from nominal (1 - the cycloid's progress); the
+    # 10 ms target lead (one control step) adds the change since the previous step (s = 0.45).
+    def plan(s: float) -> np.ndarray:
+        horiz, height = swing_profile(np.array(s))
+        return -0.465 + 0.08 * height + (1 - horiz) * (rest_z[[1, 2]] + 0.465)
+
+    np.testing.assert_allclose(z[[1, 2]], 2 * plan(0.5) - plan(0.45), atol=1e-9)
+    assert z[[1, 2]] == pytest.approx(-0.3913, abs=1e-3)  # about 9.4 cm above the stance feet
+    # Each row is what that environment gets alone.
+    for i in (1, 2):
+        alone = TrotGait()
+        alone.reset(1)
+        for k in range(steps):
+            st = _static_state(1, k * 0.01)
+            np.testing.assert_array_equal(alone(st, cmd[i : i + 1]), outs[k][i : i + 1])
+
+
+# --- walking in MuJoCo ------------------------------------------------------------------------
+
+
+def _walk(speed: float, yaw: np.ndarray, body_dir: np.ndarray, seconds: float):  # type: ignore[no-untyped-def]
+    spec = get_robot("spot")
+    ter = _flat(26.0)
+    m = build_scene(ter, spec)
+    n = len(yaw)
+    q = initial_qpos(m, ter, spec, np.full(n, 13.0), np.full(n, 13.0), yaw)
+    h = yaw + body_dir
+    cmd = speed * np.column_stack([np.cos(h), np.sin(h)])
+    tr = simulate(
+        m,
+        make_initial_state(m, q),
+        spec.make_controller(m),
+        cmd,
+        horizon_s=seconds,
+        base_body="base",
+    )
+    return tr, cmd
+
+
+def _tilt_deg(quat: np.ndarray) -> np.ndarray:
+    g = rotate_inverse(quat.reshape(-1, 4), np.tile([0.0, 0.0, -1.0], (quat[..., 0].size, 1)))
+    rp = np.degrees(np.abs(roll_pitch(g))).max(axis=1)
+    return rp.reshape(quat.shape[:-1])
+
+
+@pytest.mark.parametrize("speed", [0.5, 1.0])
+def test_walks_at_the_commanded_speed_for_ten_seconds_without_falling(speed: float) -> None:
+    """Registry controller on flat ground (0.05 m cells), 10 s: forward at random headings and
+    two sideways / diagonal commands; the mean speed along the command over 1..10 s is within
+    10 % (forward) / 20 % (side) of it, the drift across it small, roll and pitch < 20 deg."""
+    rng = np.random.default_rng(7)
+    yaw = rng.uniform(-np.pi, np.pi, 6)
+    body_dir = np.array([0.0, 0.0, 0.0, 0.0, np.pi / 2, -np.pi / 4])
+    tr, cmd = _walk(speed, yaw, body_dir, 10.0)
+    assert tr.valid.all()
+    k1 = round(1.0 / tr.control_dt)
+    d = tr.base_pos[:, -1, :2] - tr.base_pos[:, k1, :2]
+    along = np.einsum("ni,ni->n", d, cmd) / speed / 9.0 / speed
+    across = np.abs(d[:, 0] * cmd[:, 1] - d[:, 1] * cmd[:, 0]) / speed / 9.0
+    assert np.all(np.abs(along[:4] - 1.0) < 0.1), along
+    assert np.all(np.abs(along[4:] - 1.0) < 0.2), along
+    assert np.all(across < 0.1 * speed), across
+    assert _tilt_deg(tr.base_quat).max() < 20.0
+    assert tr.base_pos[:, :, 2].min() > 0.4  # the base never sags toward the ground
+
+
+def test_label_rollouts_walking_spot_times_out_on_flat_and_is_stopped_by_a_wall() -> None:
+    """Through the public API: on flat ground every rollout succeeds (3 s timeout, ~2.5 m
+    walked); with a 0.6 m wall across the way at x = 2.5 m every one is a wall termination after
+    walking up to it, never a fall."""
+    starts = np.column_stack([np.full(6, 1.0), np.linspace(1.5, 4.5, 6)])
+    headings = np.linspace(-0.4, 0.4, 6)
+    free = label_rollouts("spot", _flat(6.0), starts, headings, seed=0)
+    assert free.success.all() and (free.cause == "timeout").all()
+    assert np.all(free.distance_m > 2.2)
+    wall = label_rollouts("spot", _wall(0.6), starts, headings, seed=0)
+    assert wall.valid.all() and (wall.cause == "wall").all()
+    assert np.all(wall.terminate_time_s > 0.9)  # it walked first
+    x_end = wall.path[np.arange(6), wall.path_len - 1, 0]
+    assert np.all((x_end > 1.6) & (x_end < 2.5 - 0.3))  # up against the wall, nose first
+    again = label_rollouts("spot", _wall(0.6), starts, headings, seed=0)
+    np.testing.assert_array_equal(again.path, wall.path)  # deterministic, bit for bit
+
+
+def test_make_trot_controller_takes_a_config() -> None:
+    m = build_scene(_flat(4.0), "spot")
+    slow = make_trot_controller(m, TrotGaitConfig(control_dt=0.02))
+    assert slow.control_dt == 0.02
+    assert isinstance(slow.policy, TrotGait)
+    assert replace(slow.policy.config, control_dt=0.01) == TrotGaitConfig()

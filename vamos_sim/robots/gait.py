@@ -1,0 +1,316 @@
+"""A model-based trot for the Spot-proxy: an interim ``LocomotionPolicy`` until a learned one ships.
+
+``TrotGait`` walks by kinematics alone, batched over N environments in numpy:
+
+- **Phase.** One clock per episode; leg ``i`` has phase ``phi_i = (t / period + offset_i) mod 1``
+  with the diagonal pairs (FL, HR) and (FR, HL) half a period apart. A leg is in stance while
+  ``phi_i < duty_factor`` and swings for the rest of the period.
+- **Frames.** Foot targets live in the *level frame* H: origin at the base, z up against gravity,
+  x along the base heading (yaw only). They are turned into the base frame with the measured roll
+  and pitch (from ``LocomotionState.projected_gravity``), less an attitude correction, and then
+  into joint targets by the closed-form leg IK ``spot_foot_ik``.
+- **Stance.** A stance foot moves backwards in H at the reference body velocity
+  ``v_ref = v_cmd + velocity_gain * (v_cmd - v)`` and turns about the base at
+  ``w_ref = w_cmd + yaw_rate_gain * (w_cmd - w)``: with the foot on the ground, the body moves
+  forward at ``v_ref``. Its height is the one it touched down at.
+- **Swing.** From the lift-off point to a Raibert touchdown point
+  ``p_hip + v_cmd * T_stance / 2 + raibert_gain * (v - v_cmd)`` (plus the turn of the stance
+  half-period), re-aimed every step; horizontal progress along a cycloid (zero velocity at both
+  ends), height ``step_height * (1 - cos 2 pi s) / 2`` over the nominal foot height.
+- **Attitude.** The joint targets place the feet at ``R(roll_c, pitch_c)^T p_H`` in the base
+  frame with ``roll_c = (1 - attitude_gain) * roll - attitude_rate_gain * roll_rate`` (pitch
+  alike): the stance legs push the body back toward level, and the swing feet follow a path that
+  is level in the world.
+- **Standing.** An environment whose planar command is below ``stand_speed`` holds
+  ``SPOT_STAND_POSE`` (the ``DefaultPosePD`` pose), so a zero command stands still.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from vamos_sim.robots.spot import (
+    HIP_POSITIONS,
+    SPOT_STAND_POSE,
+    LocomotionState,
+    SpotController,
+    spot_foot_fk,
+    spot_foot_ik,
+)
+
+#: Phase offsets of FL, FR, HL, HR (fraction of a period): diagonal pairs in phase.
+TROT_OFFSETS: tuple[float, ...] = (0.0, 0.5, 0.5, 0.0)
+#: Radius of the foot sphere, metres (``assets/spot_proxy.xml``).
+FOOT_RADIUS = 0.035
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrotGaitConfig:
+    """Parameters of ``TrotGait`` (tuned on flat ground in MuJoCo; see ``assets/README.md``)."""
+
+    control_dt: float = 0.01
+    """Seconds between policy evaluations (100 Hz, 2 physics steps of 5 ms; at 50 Hz the trot
+    still walks but side-stepping at 1 m/s tips over now and then)."""
+    period_s: float = 0.4
+    """Gait cycle, seconds (one stance plus one swing per leg)."""
+    duty_factor: float = 0.5
+    """Fraction of the period a leg is in stance (0.5: one diagonal pair down at a time)."""
+    step_height_m: float = 0.08
+    """Apex of the swing foot above its nominal height, metres."""
+    body_height_m: float = 0.50
+    """Nominal height of the base origin above flat ground, metres."""
+    stance_x_m: float = 0.0
+    """Fore-aft offset of the nominal foot from its hip, metres (+ forward)."""
+    stance_y_m: float = 0.22
+    """Lateral distance of the nominal foot from the body centre line, metres."""
+    raibert_gain: float = 0.2
+    """Foot-placement gain on the velocity error ``v - v_cmd``, seconds (metres per m/s)."""
+    velocity_gain: float = 0.3
+    """Stance feedback on the velocity error: ``v_ref = v_cmd + k (v_cmd - v)``, dimensionless."""
+    velocity_integral_gain: float = 1.0
+    """Stance feedback on the integrated velocity error, 1/s: removes the steady speed bias of
+    the servo lag (the integral's contribution is clipped to ``max_speed_mps / 2``)."""
+    yaw_rate_gain: float = 0.3
+    """Stance feedback on the yaw-rate error, dimensionless."""
+    attitude_gain: float = 0.5
+    """Fraction of the measured roll / pitch the legs undo each step, dimensionless (0..1)."""
+    attitude_rate_gain: float = 0.02
+    """Roll / pitch rate damping, seconds (rad of correction per rad/s)."""
+    max_speed_mps: float = 1.2
+    """Planar command speed clip, m/s."""
+    max_yaw_rate: float = 1.0
+    """Yaw-rate command clip, rad/s."""
+    max_step_m: float = 0.25
+    """Largest horizontal distance of a touchdown point from its nominal foot point, metres."""
+    target_lead_s: float = 0.01
+    """Foot targets lead the planned foot motion by this many seconds,
+    ``p_target = p_plan + lead * dp_plan/dt``: with MuJoCo's position actuators
+    (``kp (q_target - q) - kv dq``) a lead of ``kv / kp`` (10 / 400 s) cancels the damping lag."""
+    max_accel: float = 3.0
+    """Rate limit on the planar command the gait follows, m/s^2 (a step command from rest
+    would otherwise kick the body over)."""
+    stand_speed: float = 0.05
+    """Planar commands slower than this stand still in ``SPOT_STAND_POSE``, m/s."""
+
+    def __post_init__(self) -> None:
+        checks = {
+            "control_dt": 0 < self.control_dt <= 0.1,
+            "period_s": 0.1 <= self.period_s <= 2.0,
+            "duty_factor": 0.3 <= self.duty_factor <= 0.8,
+            "step_height_m": 0 <= self.step_height_m <= 0.3,
+            "body_height_m": 0.3 <= self.body_height_m <= 0.65,
+            "stance_y_m": 0.1 <= self.stance_y_m <= 0.35,
+            "attitude_gain": 0 <= self.attitude_gain <= 1,
+            "max_speed_mps": self.max_speed_mps > 0,
+            "max_yaw_rate": self.max_yaw_rate >= 0,
+            "max_step_m": self.max_step_m > 0,
+            "max_accel": self.max_accel > 0,
+            "stand_speed": self.stand_speed >= 0,
+        }
+        for name, ok in checks.items():
+            value = getattr(self, name)
+            if not (ok and math.isfinite(value)):
+                raise ValueError(
+                    f"TrotGaitConfig.{name}={value!r} is out of range: see the field's docstring "
+                    "(control_dt in (0, 0.1] s, period_s in [0.1, 2] s, duty_factor in [0.3, 0.8],"
+                    " step_height_m in [0, 0.3] m, body_height_m in [0.3, 0.65] m, stance_y_m in "
+                    "[0.1, 0.35] m, attitude_gain in [0, 1], speeds and steps > 0)."
+                )
+
+    @property
+    def nominal_feet(self) -> NDArray[np.float64]:
+        """(4, 3) nominal foot-sphere centres in the level frame, metres."""
+        hips = np.asarray(HIP_POSITIONS)
+        y = np.sign(hips[:, 1]) * self.stance_y_m
+        z = np.full(4, FOOT_RADIUS - self.body_height_m)
+        return np.column_stack([hips[:, 0] + self.stance_x_m, y, z])
+
+
+def leg_phase(time_s: float, cfg: TrotGaitConfig) -> NDArray[np.float64]:
+    """(4,) phase of each leg in [0, 1) at ``time_s``: stance below ``duty_factor``, then swing."""
+    # The tiny bias keeps k * control_dt / period from rounding just below a phase boundary.
+    return np.asarray((time_s / cfg.period_s + np.asarray(TROT_OFFSETS) + 1e-9) % 1.0)
+
+
+def swing_profile(s: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Swing progress ``s`` in [0, 1] -> (horizontal fraction, height fraction), both in [0, 1].
+
+    Horizontal: a cycloid ``s - sin(2 pi s) / (2 pi)`` (starts and ends at rest). Height:
+    ``(1 - cos(2 pi s)) / 2`` (0 at lift-off and touchdown, 1 at mid-swing).
+    """
+    s = np.asarray(s, dtype=np.float64)
+    two_pi_s = 2.0 * np.pi * s
+    return s - np.sin(two_pi_s) / (2.0 * np.pi), 0.5 * (1.0 - np.cos(two_pi_s))
+
+
+def roll_pitch(projected_gravity: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, 3) gravity direction in the base frame -> (N, 2) (roll, pitch), rad.
+
+    Z-Y-X Euler angles with the base frame's conventions: roll > 0 left side up, pitch > 0 nose
+    down (a positive rotation about the base y axis).
+    """
+    g = np.asarray(projected_gravity, dtype=np.float64)
+    pitch = np.arcsin(np.clip(g[:, 0], -1.0, 1.0))
+    roll = np.arctan2(-g[:, 1], -g[:, 2])
+    return np.column_stack([roll, pitch])
+
+
+def tilt_matrix(roll: NDArray[np.float64], pitch: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N,) roll, (N,) pitch, rad -> (N, 3, 3) ``R_y(pitch) @ R_x(roll)`` (base -> level frame)."""
+    cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
+    zero = np.zeros_like(roll)
+    return np.stack(
+        [
+            np.stack([cp, sp * sr, sp * cr], axis=-1),
+            np.stack([zero, cr, -sr], axis=-1),
+            np.stack([-sp, cp * sr, cp * cr], axis=-1),
+        ],
+        axis=-2,
+    )
+
+
+@dataclass
+class TrotGait:
+    """Diagonal-pair trot with Raibert foot placement (``LocomotionPolicy``), batched.
+
+    Holds per-environment foot targets between calls: ``reset(num_envs)`` starts new episodes,
+    and the first call after it takes the feet where the joints put them. Deterministic: the
+    same states and commands give the same targets.
+    """
+
+    config: TrotGaitConfig = field(default_factory=TrotGaitConfig)
+    """The gait's parameters."""
+
+    def __post_init__(self) -> None:
+        self._feet: NDArray[np.float64] | None = None  # (N, 4, 3) current targets, level frame
+        self._liftoff = np.zeros((0, 4, 3))  # (N, 4, 3) where each swing started
+        self._was_stance = np.ones(4, dtype=bool)
+        self._v_cmd = np.zeros((0, 2))  # (N, 2) rate-limited planar command, level frame
+        self._v_int = np.zeros((0, 2))  # (N, 2) integrated velocity error, metres
+
+    @property
+    def control_dt(self) -> float:
+        """Seconds between policy evaluations."""
+        return self.config.control_dt
+
+    def reset(self, num_envs: int) -> None:
+        """Forget the feet of the previous episodes; ``num_envs`` is checked on the next call."""
+        self._feet = None
+        self._liftoff = np.zeros((num_envs, 4, 3))
+        self._was_stance = np.ones(4, dtype=bool)
+        self._v_cmd = np.zeros((num_envs, 2))
+        self._v_int = np.zeros((num_envs, 2))
+
+    def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
+        """command: (N, 3) body-frame (vx m/s, vy m/s, yaw rate rad/s) -> (N, 12) targets, rad."""
+        cfg = self.config
+        cmd = np.asarray(command, dtype=np.float64)
+        n = cmd.shape[0]
+        rp = roll_pitch(state.projected_gravity)
+        tilt = tilt_matrix(rp[:, 0], rp[:, 1])
+        if self._feet is None or self._feet.shape[0] != n:
+            # Start from where the feet are, in the level frame (placement may have bent legs).
+            feet_b = spot_foot_fk(state.joint_pos)
+            self._feet = np.einsum("nij,nkj->nki", tilt, feet_b)
+            self._liftoff = self._feet.copy()
+            self._v_cmd = np.zeros((n, 2))
+            self._v_int = np.zeros((n, 2))
+        v_goal, w_cmd = _clip_command(cmd, cfg)
+        dv = v_goal - self._v_cmd
+        dv_norm = np.linalg.norm(dv, axis=1, keepdims=True)
+        max_dv = cfg.max_accel * cfg.control_dt
+        v_cmd = self._v_cmd + dv * np.minimum(1.0, max_dv / np.maximum(dv_norm, 1e-12))
+        self._v_cmd = v_cmd
+        # Body velocity in the level frame (planar part) and yaw rate about the vertical.
+        v = np.einsum("nij,nj->ni", tilt, state.lin_vel_body)[:, :2]
+        w = np.einsum("nij,nj->ni", tilt, state.ang_vel_body)[:, 2]
+        ki = cfg.velocity_integral_gain
+        if ki > 0:
+            lim = 0.5 * cfg.max_speed_mps / ki
+            self._v_int = np.clip(self._v_int + cfg.control_dt * (v_cmd - v), -lim, lim)
+        v_ref = v_cmd + cfg.velocity_gain * (v_cmd - v) + ki * self._v_int
+        w_ref = w_cmd + cfg.yaw_rate_gain * (w_cmd - w)
+
+        phase = leg_phase(state.time_s, cfg)
+        stance = phase < cfg.duty_factor
+        feet = self._feet
+        lifting = ~stance & self._was_stance
+        self._liftoff[:, lifting] = feet[:, lifting]
+        # Touchdown: stance starts where the foot really is (the swing lags its target; a stance
+        # target ahead of the foot would push the body backwards).
+        landing = stance & ~self._was_stance
+        if landing.any():
+            actual = np.einsum("nij,nkj->nki", tilt, spot_foot_fk(state.joint_pos))
+            feet[:, landing, :2] = actual[:, landing, :2]
+        self._was_stance = stance
+
+        dt = cfg.control_dt
+        # Stance: feet slide backwards (and turn) in the level frame at the reference motion.
+        xy = feet[:, :, :2]
+        turn = np.stack([-xy[..., 1], xy[..., 0]], axis=-1) * w_ref[:, None, None]
+        moved = xy - dt * (v_ref[:, None, :] + turn)
+        # Swing: cycloid from lift-off to the Raibert point, lifted by the step height.
+        t_stance = cfg.duty_factor * cfg.period_s
+        nominal = cfg.nominal_feet
+        half_turn = 0.5 * t_stance * w_cmd
+        c, s = np.cos(half_turn)[:, None], np.sin(half_turn)[:, None]
+        nom_x, nom_y = nominal[None, :, 0], nominal[None, :, 1]
+        target = np.stack([c * nom_x - s * nom_y, s * nom_x + c * nom_y], axis=-1)
+        offset = 0.5 * t_stance * v_cmd + cfg.raibert_gain * (v - v_cmd)
+        target = target + offset[:, None, :] - nominal[None, :, :2]
+        norm = np.linalg.norm(target, axis=-1, keepdims=True)
+        target = nominal[None, :, :2] + target * np.minimum(1.0, cfg.max_step_m / (norm + 1e-12))
+        # Targets are held for the next dt: aim at where the swing should be at its end.
+        swing_s = (1.0 - cfg.duty_factor) * cfg.period_s
+        s_sw = np.clip((phase - cfg.duty_factor) * cfg.period_s / swing_s + dt / swing_s, 0.0, 1.0)
+        horiz, height = swing_profile(s_sw)
+        start = self._liftoff[:, :, :2]
+        swing_xy = start + horiz[None, :, None] * (target - start)
+        swing_z = nominal[:, 2] + cfg.step_height_m * height
+        # A swing that lifts off from a foot lower or higher than nominal lands at nominal height.
+        z0 = self._liftoff[:, :, 2]
+        swing_z = swing_z[None, :] + (1.0 - horiz[None, :]) * (z0 - nominal[None, :, 2])
+
+        new = feet.copy()
+        new[:, stance, :2] = moved[:, stance]
+        new[:, ~stance, :2] = swing_xy[:, ~stance]
+        new[:, ~stance, 2] = swing_z[:, ~stance]
+        self._feet = new
+
+        # Level frame -> base frame with the attitude correction, then the leg IK.
+        corr = (1.0 - cfg.attitude_gain) * rp - cfg.attitude_rate_gain * state.ang_vel_body[:, :2]
+        rot = tilt_matrix(corr[:, 0], corr[:, 1])
+        # Lead the planned foot motion (not the attitude correction) to cancel the damping lag.
+        led = new + (cfg.target_lead_s / dt) * (new - feet)
+        feet_b = np.einsum("nji,nkj->nki", rot, led)  # R^T p per foot
+        joints = spot_foot_ik(feet_b)
+        standing = np.linalg.norm(cmd[:, :2], axis=1) < cfg.stand_speed
+        joints[standing] = np.asarray(SPOT_STAND_POSE)
+        return joints
+
+
+def _clip_command(
+    cmd: NDArray[np.float64], cfg: TrotGaitConfig
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(N, 3) command -> ((N, 2) planar velocity, (N,) yaw rate), clipped to the config limits."""
+    v = cmd[:, :2]
+    speed = np.linalg.norm(v, axis=1, keepdims=True)
+    v = v * np.minimum(1.0, cfg.max_speed_mps / np.maximum(speed, 1e-12))
+    return v, np.clip(cmd[:, 2], -cfg.max_yaw_rate, cfg.max_yaw_rate)
+
+
+def make_trot_controller(
+    model: mujoco.MjModel, config: TrotGaitConfig | None = None
+) -> SpotController:
+    """The registry's default Spot controller: ``TrotGait`` behind the world-command wrapper.
+
+    model: a compiled scene holding the Spot-proxy; config: gait parameters (default
+    ``TrotGaitConfig()``). For a robot that only stands, use
+    ``make_spot_controller(model, DefaultPosePD())``.
+    """
+    return SpotController(model, TrotGait(config or TrotGaitConfig()))
