@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import signal
@@ -22,6 +23,7 @@ from vamos_sim.terrain import (
     TerrainSetBusy,
     TerrainSetConfig,
     _lock,
+    _registry,
     _sets,
     generate,
     generate_set,
@@ -214,6 +216,33 @@ def test_out_with_other_settings_is_refused_unless_forced(
     argv = ["terrains", "generate", "--out", str(out), "--count", "3", "--no-progress"]
     assert cli.main(argv) == 2
     assert "other settings" in capsys.readouterr().err
+
+
+def test_a_set_made_by_other_generator_code_is_refused_unless_forced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "set"
+    generate_set(_cfg(out, count=5))
+    fingerprint = read_manifest(out)["settings"]["generators"]
+    assert list(fingerprint) == list(PAPER_KINDS) and all(
+        len(v) == 16 for v in fingerprint.values()
+    )
+    assert generate_set(_cfg(out, count=5)).shards_reused == 2
+    # The stairs generator changes (same package version, same options): no silent mixing.
+    stairs = _registry.get_kind("stairs")
+
+    def raised(cfg: Any, rng: np.random.Generator) -> Any:
+        t = stairs.generate(cfg, rng)
+        return dataclasses.replace(t, heights=t.heights + np.float32(0.01))
+
+    monkeypatch.setitem(_registry._KINDS, "stairs", dataclasses.replace(stairs, generate=raised))
+    with pytest.raises(ValueError, match=r"other settings \(generators: .*the stairs generator"):
+        generate_set(_cfg(out, count=5))
+    report = generate_set(_cfg(out, count=5, force=True))
+    now = read_manifest(out)["settings"]["generators"]
+    assert report.shards_built == 2
+    assert [k for k in now if now[k] != fingerprint[k]] == ["stairs"]
+    assert load_set(out)[0].heights.min() == pytest.approx(0.01)
 
 
 def test_bad_input_errors_name_the_fix(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

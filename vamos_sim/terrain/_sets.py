@@ -8,7 +8,8 @@ with the same settings checks the shards already there and builds only the missi
 Reading back is ``load_set`` (``_set_load.py``).
 
 Manifest fields: ``format``, ``format_version``, ``package_version``, ``complete``, ``settings``
-(what defines the set: count, seed, kinds, cell_size, difficulty, shard_size, package_version),
+(what defines the set: count, seed, kinds, cell_size, difficulty, shard_size, package_version
+and ``generators``, a fingerprint of what the generators make, see ``generator_fingerprint``),
 ``config`` (the whole ``TerrainSetConfig``), ``kinds``, ``count``, ``cell_size`` (metres, shared by
 every terrain; null if they differ), ``overrides`` (the generator overrides every terrain got),
 ``shards`` (``[{file, start, stop, sha256}]``) and ``terrains`` (``[{index, kind, seed, shard,
@@ -18,6 +19,7 @@ shape, cell_size, params}]``; params, shape and sha256 are filled in when the se
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import logging
 import multiprocessing
@@ -125,7 +127,26 @@ def validate_config(cfg: TerrainSetConfig) -> tuple[str, ...]:
     return kinds
 
 
+def generator_fingerprint(cfg: TerrainSetConfig, kinds: tuple[str, ...]) -> dict[str, str]:
+    """What this code's generators make, per kind: ``{kind: 16 hex digits of a sha256}``.
+
+    Hashes one probe terrain per kind (seed 0, the set's ``difficulty`` and overrides: heights
+    and params) as generated now. A set on disk whose recorded fingerprint differs for a kind
+    with the same difficulty and cell size was made by generators that behave differently (the
+    terrain code changed, even at the same package version), so resuming it would mix two
+    kinds of terrain. Costs one terrain per kind.
+    """
+    prints = {}
+    for kind in kinds:
+        t = generate(kind, seed=0, difficulty=cfg.difficulty, **_overrides(cfg))
+        digest = hashlib.sha256(np.ascontiguousarray(t.heights).tobytes())
+        digest.update(json.dumps(_shards.json_safe(t.params), sort_keys=True).encode())
+        prints[kind] = digest.hexdigest()[:16]
+    return prints
+
+
 def _settings(cfg: TerrainSetConfig, kinds: tuple[str, ...]) -> dict[str, Any]:
+    """What defines the set: equal settings, the same terrains (the manifest's ``settings``)."""
     from vamos_sim import __version__
 
     return {
@@ -136,6 +157,7 @@ def _settings(cfg: TerrainSetConfig, kinds: tuple[str, ...]) -> dict[str, Any]:
         "difficulty": cfg.difficulty,
         "shard_size": cfg.shard_size,
         "package_version": __version__,
+        "generators": generator_fingerprint(cfg, kinds),
     }
 
 
@@ -155,6 +177,7 @@ def _plan(cfg: TerrainSetConfig, kinds: tuple[str, ...]) -> list[dict[str, Any]]
 def _manifest(
     cfg: TerrainSetConfig,
     kinds: tuple[str, ...],
+    settings: dict[str, Any],
     terrains: list[dict[str, Any]],
     shards: list[dict[str, Any]],
     complete: bool,
@@ -167,7 +190,7 @@ def _manifest(
         "format_version": MANIFEST_VERSION,
         "package_version": __version__,
         "complete": complete,
-        "settings": _settings(cfg, kinds),
+        "settings": settings,
         "config": _shards.json_safe(dataclasses.asdict(cfg)),
         "kinds": list(kinds),
         "count": cfg.count,
@@ -204,6 +227,13 @@ def _prepare_out(cfg: TerrainSetConfig, settings: dict[str, Any]) -> list[dict[s
         diff = ", ".join(
             f"{k}: {before.get(k)!r} -> {v!r}" for k, v in settings.items() if before.get(k) != v
         )
+        old_prints = before.get("generators") or {}
+        changed = [
+            k for k, v in settings["generators"].items() if old_prints.get(k, v) != v
+        ]  # fmt: skip
+        same_inputs = all(before.get(k) == settings[k] for k in ("difficulty", "cell_size"))
+        if changed and same_inputs:
+            diff += f"; the {', '.join(changed)} generator(s) changed since the set was made"
         if not cfg.force:
             raise ValueError(
                 f"--out {str(out)!r} holds a terrain set made with other settings ({diff}); "
@@ -292,7 +322,7 @@ def _generate_locked(
     plan = _plan(cfg, kinds)
     manifest_path = cfg.out / MANIFEST
     # Keep the digests an earlier run recorded, so a second interruption still checks against them.
-    _shards.write_json(manifest_path, _manifest(cfg, kinds, plan, known, complete=False))
+    _shards.write_json(manifest_path, _manifest(cfg, kinds, settings, plan, known, complete=False))
     known_sha = {s["file"]: s["sha256"] for s in known}
 
     files = sorted({p["shard"] for p in plan})
@@ -338,7 +368,9 @@ def _generate_locked(
                     "params": r["params"],
                 }
             )
-    _shards.write_json(manifest_path, _manifest(cfg, kinds, terrains, shards, complete=True))
+    _shards.write_json(
+        manifest_path, _manifest(cfg, kinds, settings, terrains, shards, complete=True)
+    )
     seconds = time.perf_counter() - t0
     log.info(
         "terrain set %s: %d terrains, %d shards built, %d reused, %.1f s",
