@@ -10,7 +10,7 @@ Public API::
     IrregularStairsConfig
     add_hfield, to_mjspec        terrain -> MuJoCo heightfield (MjSpec)
     to_mesh, export_mesh         terrain -> trimesh.Trimesh / .obj .ply .stl
-    save_preview,                PNG previews (hillshade + contours)
+    save_preview,                PNG previews (hillshade, cast shadows, contours)
     save_contact_sheet
     generate_set, load_set,      terrain sets on disk (sharded, resumable, lazy, one writer
     regenerate, TerrainSetConfig at a time: TerrainSetBusy)

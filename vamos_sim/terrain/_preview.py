@@ -34,7 +34,9 @@ def _title(terrain: Terrain, label: str | None) -> str:
     return f"{head}{terrain.kind} (seed {seed})"
 
 
-#: The sun of the hillshade: from the north-west (the cartographic convention), 40 degrees up.
+#: The sun of the hillshade: from the north-east (+x, +y), 30 degrees up. Not the cartographic
+#: north-west: stairs climbing +x (the paper's layout) then face away from the sun, so every
+#: tread carries its riser's shadow (0.17 m for a 0.1 m rise) and a staircase reads as steps.
 SUN_AZIMUTH_DEG = 45.0
 SUN_ALTITUDE_DEG = 30.0
 #: Vertical exaggeration of the shading (slopes shade as if twice as steep; shadows are true).
