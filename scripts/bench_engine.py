@@ -10,6 +10,11 @@ For each robot on a flat 10 m x 10 m heightfield (200 x 200 cells) it times, in 
 - ``raw held-ctrl``: the same call with the controller's first output held for the whole horizon
   (Spot's stand-pose PD targets, Hound's straight-line drive): the same physics workload as the
   engine without the controller in the loop, the fair ceiling;
+- ``raw replay``: the same call replaying, per physics step, the controls the engine applied
+  (recorded in one untimed engine run). The engine carries the solver warm start across control
+  steps, so the replay's trajectories are bit-identical to the engine's (asserted): exactly the
+  engine's physics, and engine / replay is the engine's own overhead (controller, Python,
+  thread hand-offs). This is the fair ceiling for a controller whose output changes (a gait);
 - ``engine``: ``vamos_sim.sim.simulate`` with the robot's own controller evaluated every
   ``control_dt`` (same environments, same number of physics steps, no early stop);
 
@@ -77,6 +82,28 @@ def first_control(model: mujoco.MjModel, s0: np.ndarray, cmd: np.ndarray, spec) 
     return np.asarray(ctrl(s0[:, lay.qpos].copy(), s0[:, lay.qvel].copy(), 0.0))
 
 
+class Recording:
+    """Wraps a ``BatchController`` and keeps every control it returns."""
+
+    def __init__(self, inner) -> None:
+        self.inner, self.control_dt, self.log = inner, inner.control_dt, []
+
+    def reset(self, qpos: np.ndarray, commands: np.ndarray) -> None:
+        self.inner.reset(qpos, commands)
+
+    def __call__(self, qpos: np.ndarray, qvel: np.ndarray, time_s: float) -> np.ndarray:
+        u = np.asarray(self.inner(qpos, qvel, time_s))
+        self.log.append(u.copy())
+        return u
+
+
+def engine_controls(model: mujoco.MjModel, s0: np.ndarray, cmd: np.ndarray, spec, horizon: float):
+    """(N, T * nsub, nu) the controls the engine applies, per physics step (one untimed run)."""
+    rec = Recording(spec.make_controller(model))
+    simulate(model, s0, rec, cmd, horizon_s=horizon, base_body=spec.base_body)
+    return np.repeat(np.stack(rec.log, axis=1), substeps(model, rec.control_dt), axis=1)
+
+
 def bench_threads(
     model: mujoco.MjModel,
     s0: np.ndarray,
@@ -85,23 +112,25 @@ def bench_threads(
     horizon: float,
     threads: int,
     reps: int,
+    replay: np.ndarray,
 ) -> dict[str, float]:
-    """Best steps/s of raw rollouts (zero / held control) and of the engine, runs interleaved so
-    that load from other processes hits all three alike."""
+    """Best steps/s of raw rollouts (zero / held / replayed control) and of the engine, runs
+    interleaved so that load from other processes hits all of them alike."""
     n = len(s0)
     dt = spec.make_controller(model).control_dt
     nstep = round(horizon / dt) * substeps(model, dt)
     datas = [mujoco.MjData(model) for _ in range(threads)]
     zero = np.zeros((n, nstep, model.nu))
     held = np.repeat(first_control(model, s0, cmd, spec)[:, None, :], nstep, axis=1)
+    assert replay.shape == zero.shape, (replay.shape, zero.shape)
     state = np.empty((n, nstep, s0.shape[1]))
-    best = {"raw_zero": 0.0, "raw_held": 0.0, "engine": 0.0}
+    best = {"raw_zero": 0.0, "raw_held": 0.0, "raw_replay": 0.0, "engine": 0.0}
     with (
         mj_rollout.Rollout(nthread=0 if threads == 1 else threads) as pool,
         make_backend("native", model, num_threads=threads, max_batch=n) as be,
     ):
         for _ in range(reps):
-            for key, control in (("raw_zero", zero), ("raw_held", held)):
+            for key, control in (("raw_zero", zero), ("raw_held", held), ("raw_replay", replay)):
                 t = time.perf_counter()
                 pool.rollout(
                     [model] * n, datas, s0, control, state=state, skip_checks=True, nstep=nstep
@@ -114,6 +143,8 @@ def bench_threads(
             )
             best["engine"] = max(best["engine"], tr.env_steps / (time.perf_counter() - t))
             assert tr.env_steps == n * nstep, (tr.env_steps, n * nstep)
+            # the replay is the engine's physics exactly (the engine carries the warm start)
+            assert np.array_equal(tr.final_state, state[:, -1])
     return best
 
 
@@ -203,7 +234,11 @@ def main() -> None:
     print(
         "ceilings: 'raw zero' = one mujoco.rollout call, zero control (the issue's baseline);\n"
         "          'raw held' = the same call with the controller's first output held (the same\n"
-        "          physics workload as the engine, so engine/held is the engine's own overhead).\n"
+        "          physics as the engine only while the controller's output stays constant:\n"
+        "          Hound driving straight, not a walking Spot, whose gait changes every step);\n"
+        "          'raw replay' = the same call replaying the controls the engine applied, step\n"
+        "          by step (bit-identical trajectories: exactly the engine's physics, so\n"
+        "          engine/replay is the engine's own overhead: controller, Python, threads).\n"
         "target: engine+controller >= 75% of raw on 2 threads."
     )
     for robot in a.robots:
@@ -218,13 +253,15 @@ def main() -> None:
                 f"  physics with {name} control: {c:5.2f} contacts, {r:5.1f} constraint rows, "
                 f"{it:5.2f} solver iterations per step"
             )
+        replay = engine_controls(model, s0, cmd, spec, a.horizon)
         for threads in (1, 2):
-            b = bench_threads(model, s0, cmd, spec, a.horizon, threads, a.repeats)
+            b = bench_threads(model, s0, cmd, spec, a.horizon, threads, a.repeats, replay)
             e = b["engine"]
             print(
                 f"  {threads} thread(s): engine+controller {e:8,.0f} steps/s | raw zero "
                 f"{b['raw_zero']:8,.0f} -> {verdict(e / b['raw_zero'])} | raw held "
-                f"{b['raw_held']:8,.0f} -> {verdict(e / b['raw_held'])}"
+                f"{b['raw_held']:8,.0f} -> {verdict(e / b['raw_held'])} | raw replay "
+                f"{b['raw_replay']:8,.0f} -> {e / b['raw_replay']:6.1%}"
                 + ("" if threads == 2 else "   (target is for 2 threads)")
             )
         if not a.no_mjx:
