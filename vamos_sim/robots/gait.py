@@ -79,6 +79,9 @@ class TrotGaitConfig:
     """Stance feedback on the yaw-rate error, dimensionless."""
     attitude_gain: float = 0.5
     """Fraction of the measured roll / pitch the legs undo each step, dimensionless (0..1)."""
+    attitude_integral_gain: float = 3.0
+    """Roll / pitch integral feedback, 1/s: on a slope the proportional term alone settles at
+    ``slope / attitude_gain``; the integral (clipped to +-0.4 rad) levels the body there."""
     attitude_rate_gain: float = 0.02
     """Roll / pitch rate damping, seconds (rad of correction per rad/s)."""
     max_speed_mps: float = 1.2
@@ -189,6 +192,7 @@ class TrotGait:
     def __post_init__(self) -> None:
         self._feet: NDArray[np.float64] | None = None  # (N, 4, 3) current targets, level frame
         self._liftoff = np.zeros((0, 4, 3))  # (N, 4, 3) where each swing started
+        self._att_int = np.zeros((0, 2))  # (N, 2) integrated roll / pitch, rad s
         self._was_stance = np.ones(4, dtype=bool)
         self._v_cmd = np.zeros((0, 2))  # (N, 2) rate-limited planar command, level frame
         self._v_int = np.zeros((0, 2))  # (N, 2) integrated velocity error, metres
@@ -205,6 +209,7 @@ class TrotGait:
         self._was_stance = np.ones(4, dtype=bool)
         self._v_cmd = np.zeros((num_envs, 2))
         self._v_int = np.zeros((num_envs, 2))
+        self._att_int = np.zeros((num_envs, 2))
 
     def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
         """command: (N, 3) body-frame (vx m/s, vy m/s, yaw rate rad/s) -> (N, 12) targets, rad."""
@@ -218,6 +223,7 @@ class TrotGait:
             feet_b = spot_foot_fk(state.joint_pos)
             self._feet = np.einsum("nij,nkj->nki", tilt, feet_b)
             self._liftoff = self._feet.copy()
+            self._att_int = np.zeros((n, 2))
             self._v_cmd = np.zeros((n, 2))
             self._v_int = np.zeros((n, 2))
         v_goal, w_cmd = _clip_command(cmd, cfg)
@@ -271,10 +277,11 @@ class TrotGait:
         horiz, height = swing_profile(s_sw)
         start = self._liftoff[:, :, :2]
         swing_xy = start + horiz[None, :, None] * (target - start)
-        swing_z = nominal[:, 2] + cfg.step_height_m * height
-        # A swing that lifts off from a foot lower or higher than nominal lands at nominal height.
+        # Height: from the lift-off height to the nominal flat-ground one (the gait is blind),
+        # plus the step-height bump.
         z0 = self._liftoff[:, :, 2]
-        swing_z = swing_z[None, :] + (1.0 - horiz[None, :]) * (z0 - nominal[None, :, 2])
+        ground = nominal[None, :, 2]
+        swing_z = z0 + horiz[None, :] * (ground - z0) + cfg.step_height_m * height[None, :]
 
         new = feet.copy()
         new[:, stance, :2] = moved[:, stance]
@@ -284,6 +291,10 @@ class TrotGait:
 
         # Level frame -> base frame with the attitude correction, then the leg IK.
         corr = (1.0 - cfg.attitude_gain) * rp - cfg.attitude_rate_gain * state.ang_vel_body[:, :2]
+        if cfg.attitude_integral_gain > 0:
+            lim = 0.4 / cfg.attitude_integral_gain
+            self._att_int = np.clip(self._att_int + dt * rp, -lim, lim)
+            corr = corr - cfg.attitude_integral_gain * self._att_int
         rot = tilt_matrix(corr[:, 0], corr[:, 1])
         # Lead the planned foot motion (not the attitude correction) to cancel the damping lag.
         led = new + (cfg.target_lead_s / dt) * (new - feet)
