@@ -3,15 +3,13 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
-JOBS ?= 2
 
-.PHONY: install demo test lint format typecheck bench clean
+.PHONY: install demo test lint format bench clean
 
 # Idempotent: reinstalls only when pyproject.toml changes (the stamp is older than it).
 install: $(STAMP)
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet "torch==2.13.0" -e ".[test,mjx,vlm]"
 	@touch $(STAMP)
 
