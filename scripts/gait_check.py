@@ -1,11 +1,15 @@
 """Spot-proxy trot (``vamos_sim.robots.gait``) through ``label_rollouts``: labels per terrain.
 
-Rolls ``--count`` Spot rollouts per terrain with the registry's default controller (the trot)
-and prints the success rate and the termination causes next to the default-pose PD baseline
-(a robot that only stands: every rollout a wall at 0.5 s). Terrains: flat ground, a 0.6 m wall,
-a 0.15 m step, a ramp of slope 0.2 (all 8 x 8 m, the feature at x = 2.5 m across the terrain,
-starts at x = 1 m, headings within +-0.5 rad of +x), and ``mounds`` terrains at the paper
-default (random starts and headings, one terrain per seed).
+Part 1, speed tracking: ``--count`` robots on flat ground (0.05 m cells) for 10 s at 0.5 and
+1.0 m/s, facing the command ("forward") or at a random angle to it ("any direction"); the speed
+along the command over 1..10 s as a fraction of the command, and the largest roll / pitch.
+
+Part 2, labels: ``--count`` rollouts per terrain through ``label_rollouts`` with the registry's
+default controller (the trot): success rate and termination causes, next to the default-pose PD
+baseline (a robot that only stands: every rollout a wall at 0.5 s). Terrains: flat ground, a
+0.6 m wall, steps of 0.1 / 0.15 m, ramps of slope 0.2 / 0.3 (all 8 x 8 m, the feature at
+x = 2.5 m across the terrain, starts at x = 1 m, headings within +-0.5 rad of +x), and ``mounds``
+terrains at the paper default (random starts and headings, 8 per terrain).
 
     .venv/bin/python scripts/gait_check.py --count 32
 """
@@ -23,7 +27,10 @@ from vamos_sim.data import label_rollouts
 from vamos_sim.data.labels import LabelConfig
 from vamos_sim.data.rollouts import RolloutLabels, label_states
 from vamos_sim.robots import DefaultPosePD, get_robot
+from vamos_sim.robots._frames import rotate_inverse
+from vamos_sim.robots.gait import roll_pitch
 from vamos_sim.robots.spot import make_spot_controller
+from vamos_sim.sim.engine import make_initial_state, simulate
 from vamos_sim.sim.scene import build_scene, initial_qpos
 from vamos_sim.terrain import Terrain, generate
 
@@ -61,6 +68,41 @@ def pd_baseline(terrain: Terrain, starts: np.ndarray, headings: np.ndarray) -> R
     )
 
 
+def speed_check(n: int, rng: np.random.Generator) -> None:
+    spec = get_robot("spot")
+    size = 24.0
+    ter = Terrain(np.zeros((round(size / CELL),) * 2, np.float32), CELL)
+    model = build_scene(ter, spec)
+    for speed in (0.5, 1.0):
+        for name, spread in (("forward", 0.0), ("any direction", np.pi)):
+            yaw = rng.uniform(-np.pi, np.pi, n)
+            heading = yaw + rng.uniform(-spread, spread, n)
+            qpos = initial_qpos(model, ter, spec, np.full(n, size / 2), np.full(n, size / 2), yaw)
+            cmd = speed * np.column_stack([np.cos(heading), np.sin(heading)])
+            t0 = time.perf_counter()
+            tr = simulate(
+                model,
+                make_initial_state(model, qpos),
+                spec.make_controller(model),
+                cmd,
+                horizon_s=10.0,
+                base_body="base",
+            )
+            k1 = round(1.0 / tr.control_dt)
+            d = tr.base_pos[:, -1, :2] - tr.base_pos[:, k1, :2]
+            ratio = np.einsum("ni,ni->n", d, cmd) / speed**2 / 9.0
+            quat = tr.base_quat.reshape(-1, 4)
+            g = rotate_inverse(quat, np.tile([0.0, 0.0, -1.0], (len(quat), 1)))
+            tilt = np.degrees(np.abs(roll_pitch(g))).max(axis=1).reshape(n, -1).max(axis=1)
+            print(
+                f"flat {speed:.1f} m/s {name:14s} speed/command min {ratio.min():.2f} median "
+                f"{np.median(ratio):.2f} max {ratio.max():.2f} | within 20 %: "
+                f"{np.mean(np.abs(ratio - 1) < 0.2):.2f} | fell (tilt > 45 deg): "
+                f"{int((tilt > 45).sum())} | max tilt {tilt.max():.1f} deg | "
+                f"{time.perf_counter() - t0:.1f} s"
+            )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=32, help="rollouts per terrain")
@@ -72,13 +114,16 @@ def main() -> None:
         f"machine: {platform.node()} {platform.processor() or platform.machine()}, "
         f"{n} rollouts per terrain, horizon {LabelConfig().horizon_s} s, command 1.0 m/s"
     )
+    speed_check(n, rng)
     starts = np.column_stack([np.full(n, 1.0), rng.uniform(1.5, 6.5, n)])
     headings = rng.uniform(-0.5, 0.5, n)
     cases = [
         ("flat", profile("step", 0.0)),
         ("wall 0.6 m", profile("step", 0.6)),
+        ("step 0.1 m", profile("step", 0.1)),
         ("step 0.15 m", profile("step", 0.15)),
         ("ramp 0.2", profile("ramp", 0.2)),
+        ("ramp 0.3", profile("ramp", 0.3)),
     ]
     base = pd_baseline(cases[0][1], starts, headings)
     print(f"{'flat, DefaultPosePD baseline':30s} {summary(base)}")

@@ -125,7 +125,15 @@ def _static_state(n: int, time_s: float) -> LocomotionState:
 
 def test_swing_apex_zero_command_stands_and_batches_are_independent() -> None:
     cmd = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.5, 0.3]])
-    gait = TrotGait()
+    cfg = TrotGaitConfig(
+        control_dt=0.01,
+        period_s=0.4,
+        duty_factor=0.5,
+        step_height_m=0.08,
+        body_height_m=0.5,
+        target_lead_s=0.01,
+    )
+    gait = TrotGait(cfg)
     gait.reset(3)
     steps = 10  # 0.09 s: FR / HL are at mid-swing (phase 0.725, swing progress 0.5 + dt/0.2)
     outs = [gait(_static_state(3, k * 0.01), cmd) for k in range(steps)]
@@ -146,7 +154,7 @@ def test_swing_apex_zero_command_stands_and_batches_are_independent() -> None:
     assert z[[1, 2]] == pytest.approx(-0.3913, abs=1e-3)  # about 9.4 cm above the stance feet
     # Each row is what that environment gets alone.
     for i in (1, 2):
-        alone = TrotGait()
+        alone = TrotGait(cfg)
         alone.reset(1)
         for k in range(steps):
             st = _static_state(1, k * 0.01)
@@ -226,3 +234,17 @@ def test_make_trot_controller_takes_a_config() -> None:
     assert slow.control_dt == 0.02
     assert isinstance(slow.policy, TrotGait)
     assert replace(slow.policy.config, control_dt=0.01) == TrotGaitConfig()
+
+
+def test_climbs_a_ramp_of_slope_0_2_mostly() -> None:
+    """The roll / pitch integral levels the body on a slope. scripts/gait_check.py measured 32 of
+    32 successes on a 0.2 ramp (18 of 32 without the integral); here 8 starts, of which at least
+    6 must climb and none may fall. Ramp from x = 2.5 m, starts at x = 1 m."""
+    n = round(6.0 / CELL)
+    xs = (np.arange(n) + 0.5) * CELL
+    ter = Terrain(np.tile((0.2 * np.clip(xs - 2.5, 0, None)).astype(np.float32), (n, 1)), CELL)
+    starts = np.column_stack([np.full(8, 1.0), np.linspace(1.5, 4.5, 8)])
+    lab = label_rollouts("spot", ter, starts, np.linspace(-0.3, 0.3, 8), seed=0)
+    assert lab.success.sum() >= 6 and not (lab.cause == "fall").any()
+    end = lab.path[np.arange(8), lab.path_len - 1]
+    assert np.all(end[lab.success, 0] > 3.0)  # on the ramp, 0.1 m and more above the flat

@@ -62,14 +62,17 @@ class TrotGaitConfig:
     """Fraction of the period a leg is in stance (0.5: one diagonal pair down at a time)."""
     step_height_m: float = 0.08
     """Apex of the swing foot above its nominal height, metres."""
-    body_height_m: float = 0.50
+    body_height_m: float = 0.48
     """Nominal height of the base origin above flat ground, metres."""
     stance_x_m: float = 0.0
     """Fore-aft offset of the nominal foot from its hip, metres (+ forward)."""
     stance_y_m: float = 0.22
     """Lateral distance of the nominal foot from the body centre line, metres."""
-    raibert_gain: float = 0.2
-    """Foot-placement gain on the velocity error ``v - v_cmd``, seconds (metres per m/s)."""
+    raibert_gain: float = 0.3
+    """Fore-aft foot-placement gain on the velocity error ``v - v_cmd``, seconds (metres per
+    m/s, level frame x)."""
+    raibert_gain_lateral: float = 0.3
+    """Sideways foot-placement gain on the velocity error, seconds (level frame y)."""
     velocity_gain: float = 0.3
     """Stance feedback on the velocity error: ``v_ref = v_cmd + k (v_cmd - v)``, dimensionless."""
     velocity_integral_gain: float = 1.0
@@ -267,7 +270,8 @@ class TrotGait:
         c, s = np.cos(half_turn)[:, None], np.sin(half_turn)[:, None]
         nom_x, nom_y = nominal[None, :, 0], nominal[None, :, 1]
         target = np.stack([c * nom_x - s * nom_y, s * nom_x + c * nom_y], axis=-1)
-        offset = 0.5 * t_stance * v_cmd + cfg.raibert_gain * (v - v_cmd)
+        gain = np.array([cfg.raibert_gain, cfg.raibert_gain_lateral])
+        offset = 0.5 * t_stance * v_cmd + gain * (v - v_cmd)
         target = target + offset[:, None, :] - nominal[None, :, :2]
         norm = np.linalg.norm(target, axis=-1, keepdims=True)
         target = nominal[None, :, :2] + target * np.minimum(1.0, cfg.max_step_m / (norm + 1e-12))
