@@ -9,18 +9,27 @@
   x along the base heading (yaw only). They are turned into the base frame with the measured roll
   and pitch (from ``LocomotionState.projected_gravity``), less an attitude correction, and then
   into joint targets by the closed-form leg IK ``spot_foot_ik``.
-- **Stance.** A stance foot moves backwards in H at the reference body velocity
-  ``v_ref = v_cmd + velocity_gain * (v_cmd - v)`` and turns about the base at
-  ``w_ref = w_cmd + yaw_rate_gain * (w_cmd - w)``: with the foot on the ground, the body moves
-  forward at ``v_ref``. Its height is the one it touched down at.
+- **Command.** The body-frame planar command is clipped to ``max_speed_mps`` and rate-limited
+  to ``max_accel`` (a step from rest would kick the body over); ``v`` is the measured base
+  velocity in H (from ``LocomotionState.lin_vel_body``).
+- **Stance.** A stance foot starts where the foot really is at touchdown (FK of the measured
+  joints: the swing lags its target, and a stance target ahead of the foot would brake the
+  body), then moves backwards in H at the reference body velocity
+  ``v_ref = v_cmd + velocity_gain * (v_cmd - v) + velocity_integral_gain * int(v_cmd - v) dt``
+  and turns about the base at ``w_ref = w_cmd + yaw_rate_gain * (w_cmd - w)``: with the foot on
+  the ground the body moves at ``v_ref``; the integral removes the servo-lag speed deficit.
 - **Swing.** From the lift-off point to a Raibert touchdown point
-  ``p_hip + v_cmd * T_stance / 2 + raibert_gain * (v - v_cmd)`` (plus the turn of the stance
-  half-period), re-aimed every step; horizontal progress along a cycloid (zero velocity at both
-  ends), height ``step_height * (1 - cos 2 pi s) / 2`` over the nominal foot height.
+  ``p_nominal + v_cmd * T_stance / 2 + raibert_gain * (v - v_cmd)`` (plus the turn of half a
+  stance), re-aimed every step; horizontal progress along a cycloid (zero velocity at both ends),
+  height from the lift-off height to the nominal flat-ground one plus
+  ``step_height * (1 - cos 2 pi s) / 2``. The gait is blind: no terrain, no contact sensing.
 - **Attitude.** The joint targets place the feet at ``R(roll_c, pitch_c)^T p_H`` in the base
-  frame with ``roll_c = (1 - attitude_gain) * roll - attitude_rate_gain * roll_rate`` (pitch
-  alike): the stance legs push the body back toward level, and the swing feet follow a path that
-  is level in the world.
+  frame with ``roll_c = (1 - attitude_gain) * roll - attitude_integral_gain * int(roll) dt -
+  attitude_rate_gain * roll_rate`` (pitch alike): the stance legs push the body back toward
+  level (the integral levels it on a slope), and the swing feet follow a path level in the
+  world.
+- **Servo lead.** The foot targets lead the planned foot motion by ``target_lead_s`` to make up
+  for the damping term of MuJoCo's position actuators (the asset's kp / kv are unchanged).
 - **Standing.** An environment whose planar command is below ``stand_speed`` holds
   ``SPOT_STAND_POSE`` (the ``DefaultPosePD`` pose), so a zero command stands still.
 """
@@ -51,11 +60,12 @@ FOOT_RADIUS = 0.035
 
 @dataclass(frozen=True, kw_only=True)
 class TrotGaitConfig:
-    """Parameters of ``TrotGait`` (tuned on flat ground in MuJoCo; see ``assets/README.md``)."""
+    """Parameters of ``TrotGait``, tuned in MuJoCo on 0.05 m-cell heightfields (flat ground and
+    ramps; measured figures in ``assets/README.md``)."""
 
     control_dt: float = 0.01
     """Seconds between policy evaluations (100 Hz, 2 physics steps of 5 ms; at 50 Hz the trot
-    still walks but side-stepping at 1 m/s tips over now and then)."""
+    walked too, but side-stepping at 1 m/s tipped over more often)."""
     period_s: float = 0.4
     """Gait cycle, seconds (one stance plus one swing per leg)."""
     duty_factor: float = 0.5
@@ -96,7 +106,9 @@ class TrotGaitConfig:
     target_lead_s: float = 0.01
     """Foot targets lead the planned foot motion by this many seconds,
     ``p_target = p_plan + lead * dp_plan/dt``: with MuJoCo's position actuators
-    (``kp (q_target - q) - kv dq``) a lead of ``kv / kp`` (10 / 400 s) cancels the damping lag."""
+    (``kp (q_target - q) - kv dq``) a lead of ``kv / kp`` (10 / 400 = 0.025 s) would cancel
+    the damping lag; above about 0.01 s the swing feet strike the ground hard on 0.05 m-cell
+    heightfields and the trot stumbles."""
     max_accel: float = 3.0
     """Rate limit on the planar command the gait follows, m/s^2 (a step command from rest
     would otherwise kick the body over)."""
@@ -112,6 +124,8 @@ class TrotGaitConfig:
             "body_height_m": 0.3 <= self.body_height_m <= 0.65,
             "stance_y_m": 0.1 <= self.stance_y_m <= 0.35,
             "attitude_gain": 0 <= self.attitude_gain <= 1,
+            "velocity_integral_gain": self.velocity_integral_gain >= 0,
+            "attitude_integral_gain": self.attitude_integral_gain >= 0,
             "max_speed_mps": self.max_speed_mps > 0,
             "max_yaw_rate": self.max_yaw_rate >= 0,
             "max_step_m": self.max_step_m > 0,
@@ -125,7 +139,8 @@ class TrotGaitConfig:
                     f"TrotGaitConfig.{name}={value!r} is out of range: see the field's docstring "
                     "(control_dt in (0, 0.1] s, period_s in [0.1, 2] s, duty_factor in [0.3, 0.8],"
                     " step_height_m in [0, 0.3] m, body_height_m in [0.3, 0.65] m, stance_y_m in "
-                    "[0.1, 0.35] m, attitude_gain in [0, 1], speeds and steps > 0)."
+                    "[0.1, 0.35] m, attitude_gain in [0, 1], integral gains >= 0, speeds and "
+                    "steps > 0)."
                 )
 
     @property

@@ -274,6 +274,7 @@ class SpotController:
 def make_spot_controller(
     model: mujoco.MjModel, policy: LocomotionPolicy | None = None
 ) -> SpotController:
-    """The registry's Spot controller around ``policy`` (default ``DefaultPosePD``: the robot
-    stands still; a learned velocity-tracking policy replaces it once one ships)."""
+    """A Spot controller around ``policy`` (default ``DefaultPosePD``: the robot stands still).
+    The registry's default is ``vamos_sim.robots.gait.make_trot_controller`` (the walking trot)
+    until a learned velocity-tracking policy ships."""
     return SpotController(model, DefaultPosePD() if policy is None else policy)
