@@ -392,14 +392,29 @@ def test_cli_count_10_interrupted_then_resumed(
 def test_demo_writes_a_set_previews_and_a_sheet(tmp_path: Path) -> None:
     from vamos_sim.demo import DemoConfig, run
 
-    cfg = DemoConfig(out=tmp_path / "demo", workers=1, progress=False, count=3)
+    cfg = DemoConfig(
+        out=tmp_path / "demo", workers=1, progress=False, count=3, rollouts_per_terrain=3
+    )
     assert run(cfg) == 0
     assert len(load_set(tmp_path / "demo" / "terrains")) == 3
     previews = sorted((tmp_path / "demo" / "previews").glob("terrain_*.png"))
     assert [p.name for p in previews] == [f"terrain_{i:04d}.png" for i in range(3)]
     assert (tmp_path / "demo" / "terrains.png").read_bytes()[:4] == b"\x89PNG"
+    # Labels: one row per terrain and robot; every rollout has exactly one cause.
+    labels = json.loads((tmp_path / "demo" / "labels.json").read_text())
+    assert [(r["terrain"], r["robot"]) for r in labels["rows"]] == [
+        (i, robot) for i in range(3) for robot in ("spot", "hound")
+    ]
+    for row in labels["rows"]:
+        assert sum(row["causes"].values()) == 3
+        assert set(row["causes"]) <= {"timeout", "wall", "fall", "invalid"}
+        valid = 3 - row["causes"].get("invalid", 0)
+        assert row["success_rate"] == pytest.approx(row["causes"].get("timeout", 0) / valid)
     # Run again with other settings: the demo owns its folder and replaces the set.
-    assert run(DemoConfig(out=tmp_path / "demo", workers=1, progress=False, count=4)) == 0
+    again = DemoConfig(
+        out=tmp_path / "demo", workers=1, progress=False, count=4, rollouts_per_terrain=0
+    )
+    assert run(again) == 0
     assert json.loads((tmp_path / "demo" / "terrains" / "manifest.json").read_text())["count"] == 4
     assert os.path.getsize(tmp_path / "demo" / "terrains.png") > 10_000
 

@@ -1,7 +1,10 @@
 """``vamos-sim demo``: the main job of vamos-sim on a small default, end to end.
 
 For now: a small terrain set (the ``demo`` preset, 10 terrains of the five kinds), a PNG preview
-of each terrain and a contact sheet of all of them. The demo grows with the pipeline: each stage
+of each terrain, a contact sheet of all of them, and traversability labels: each robot's own
+controller rolled out in MuJoCo from random starts and headings on every terrain, labelled the
+paper's way (``labels.json``, a success-rate table per kind and robot on stdout). The demo grows
+with the pipeline: each stage
 is one function ``stage(cfg, ctx) -> None`` in ``STAGES``, run in order; ``ctx`` carries what the
 earlier stages made (paths, objects) to the later ones.
 """
@@ -35,6 +38,11 @@ class DemoConfig:
     """Worker processes."""
     progress: bool = True
     """Show progress bars."""
+    robots: tuple[str, ...] = ("spot", "hound")
+    """Robots whose controllers are rolled out on every terrain (``vamos_sim.robots`` names)."""
+    rollouts_per_terrain: int = 16
+    """Rollouts per terrain and robot: starts uniform in the terrain's interior (1 m margin),
+    headings uniform in [0, 2 pi); 0 skips the labels stage."""
 
 
 Stage = Callable[[DemoConfig, dict[str, Any]], None]
@@ -56,6 +64,7 @@ def stage_terrains(cfg: DemoConfig, ctx: dict[str, Any]) -> None:
     )
     report = generate_set(set_cfg)
     ctx["terrain_set"] = report
+    ctx["set_seed"] = set_cfg.seed
     ctx["terrains"] = load_set(report.out)
 
 
@@ -76,8 +85,74 @@ def stage_previews(cfg: DemoConfig, ctx: dict[str, Any]) -> None:
     ctx["contact_sheet"] = sheet
 
 
+def stage_labels(cfg: DemoConfig, ctx: dict[str, Any]) -> None:
+    """Label random rollouts of every robot on every terrain; writes ``out/labels.json``.
+
+    Starts and headings are drawn from ``np.random.default_rng([set seed, terrain index])`` so
+    the same demo gives the same labels; ``ctx["labels"]`` = the JSON document.
+    """
+    import json
+    import os
+
+    import numpy as np
+
+    from vamos_sim.data import label_rollouts
+
+    n = cfg.rollouts_per_terrain
+    if n < 0:
+        raise ValueError(f"rollouts_per_terrain must be >= 0, got {n}")
+    if n == 0:
+        return
+    terrains = ctx["terrains"]
+    set_seed = int(ctx["set_seed"])
+    rows = []
+    for i, terrain in enumerate(terrains):
+        rng = np.random.default_rng([set_seed, i])
+        sx, sy = terrain.size
+        starts = rng.uniform((1.0, 1.0), (sx - 1.0, sy - 1.0), size=(n, 2))
+        headings = rng.uniform(0.0, 2.0 * np.pi, size=n)
+        for robot in cfg.robots:
+            lab = label_rollouts(robot, terrain, starts, headings, seed=i)
+            causes = {c: int(np.count_nonzero(lab.cause == c)) for c in sorted(set(lab.cause))}
+            rows.append(
+                {
+                    "terrain": i,
+                    "kind": terrain.kind,
+                    "robot": robot,
+                    "rollouts": n,
+                    "success_rate": float(np.mean(lab.success[lab.valid]))
+                    if lab.valid.any()
+                    else None,
+                    "causes": causes,
+                    "mean_distance_m": float(np.nanmean(lab.distance_m)),
+                }
+            )
+    doc = {"horizon_s": float(lab.horizon_s), "rows": rows}
+    path = cfg.out / "labels.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(doc, indent=1))
+    os.replace(tmp, path)
+    ctx["labels"] = doc
+    ctx["labels_path"] = path
+
+
+def _label_table(doc: dict[str, Any], robots: tuple[str, ...]) -> str:
+    """Success rate per terrain kind (rows) and robot (columns), pooled over terrains."""
+    kinds = list(dict.fromkeys(r["kind"] for r in doc["rows"]))
+    lines = [f"{'kind':<18}" + "".join(f"{r:>10}" for r in robots)]
+    for kind in kinds:
+        cells = []
+        for robot in robots:
+            sel = [r for r in doc["rows"] if r["kind"] == kind and r["robot"] == robot]
+            ok = sum(r["causes"].get("timeout", 0) for r in sel)
+            valid = sum(r["rollouts"] - r["causes"].get("invalid", 0) for r in sel)
+            cells.append(f"{ok:>4}/{valid:<4}" if valid else f"{'-':>9}")
+        lines.append(f"{kind:<18}" + "".join(f"{c:>10}" for c in cells))
+    return "\n".join(lines)
+
+
 #: The demo's stages, in order; each pipeline stage that lands adds its function to this list.
-STAGES: list[Stage] = [stage_terrains, stage_previews]
+STAGES: list[Stage] = [stage_terrains, stage_previews, stage_labels]
 
 
 def run(cfg: DemoConfig) -> int:
@@ -101,5 +176,12 @@ def run(cfg: DemoConfig) -> int:
     n = len(ctx["terrains"])
     print(f"demo: {n} terrains in {cfg.out / 'terrains'}")
     print(f"demo: previews in {cfg.out / 'previews'}, contact sheet {ctx['contact_sheet']}")
+    if "labels" in ctx:
+        print(
+            f"demo: {cfg.rollouts_per_terrain} rollouts per terrain and robot, "
+            f"{ctx['labels']['horizon_s']:g} s horizon, in {ctx['labels_path']}; "
+            "successes / valid rollouts:"
+        )
+        print(_label_table(ctx["labels"], cfg.robots))
     print(f"demo: done in {time.perf_counter() - t0:.1f} s")
     return 0
