@@ -4,14 +4,19 @@ Part 1, speed tracking: ``--count`` robots on flat ground (0.05 m cells) for 10 
 1.0 m/s, facing the command ("forward") or at a random angle to it ("any direction"); the speed
 along the command over 1..10 s as a fraction of the command, and the largest roll / pitch.
 
-Part 2, labels: ``--count`` rollouts per terrain through ``label_rollouts`` with the registry's
-default controller (the trot): success rate and termination causes, next to the default-pose PD
-baseline (a robot that only stands: every rollout a wall at 0.5 s). Terrains: flat ground, a
-0.6 m wall, steps of 0.1 / 0.15 m, ramps of slope 0.2 / 0.3 (all 8 x 8 m, the feature at
-x = 2.5 m across the terrain, starts at x = 1 m, headings within +-0.5 rad of +x), and ``mounds``
-terrains at the paper default (random starts and headings, 8 per terrain).
+Part 2, labels: ``--count`` rollouts per terrain, as ``label_rollouts`` makes them (seed 0, no
+yaw jitter: build_scene, initial_qpos, label_states), for the perceptive trot (the registry
+default, ``make_trot_controller``) and the blind one (``make_blind_trot_controller``) in the same
+run, next to the default-pose PD baseline (a robot that only stands: every rollout a wall at
+0.5 s): success rate and termination causes. Terrains: flat ground, a 0.6 m wall, steps of 0.1 /
+0.15 m, ramps of slope 0.2 / 0.3 (all 8 x 8 m, the feature at x = 2.5 m across the terrain, starts
+at x = 1 m, headings within +-0.5 rad of +x, and the steps also straight at +x), the ``stairs``
+generator at rise 0.15 m (seed 0: 0.4 m treads from x = 2 m; starts on the bottom flat at
+x = 1 m heading +x or within +-0.5 rad of it, and starts on the staircase x in [3, 7] m at
+uniformly random headings), and ``mounds`` terrains at the paper default (random starts and
+headings, 8 per terrain).
 
-    .venv/bin/python scripts/gait_check.py --count 32
+    .venv/bin/python scripts/gait_check.py --count 64
 """
 
 from __future__ import annotations
@@ -23,12 +28,11 @@ import time
 
 import numpy as np
 
-from vamos_sim.data import label_rollouts
 from vamos_sim.data.labels import LabelConfig
 from vamos_sim.data.rollouts import RolloutLabels, label_states
 from vamos_sim.robots import DefaultPosePD, get_robot
 from vamos_sim.robots._frames import rotate_inverse
-from vamos_sim.robots.gait import roll_pitch
+from vamos_sim.robots.gait import make_blind_trot_controller, make_trot_controller, roll_pitch
 from vamos_sim.robots.spot import make_spot_controller
 from vamos_sim.sim.engine import make_initial_state, simulate
 from vamos_sim.sim.scene import build_scene, initial_qpos
@@ -56,10 +60,18 @@ def summary(lab: RolloutLabels) -> str:
     )
 
 
-def pd_baseline(terrain: Terrain, starts: np.ndarray, headings: np.ndarray) -> RolloutLabels:
-    spec = dataclasses.replace(
-        get_robot("spot"), make_controller=lambda m: make_spot_controller(m, DefaultPosePD())
-    )
+CONTROLLERS = {
+    "perceptive": make_trot_controller,
+    "blind": make_blind_trot_controller,
+    "PD stand": lambda m: make_spot_controller(m, DefaultPosePD()),
+}
+
+
+def rollouts(
+    terrain: Terrain, starts: np.ndarray, headings: np.ndarray, controller: str = "perceptive"
+) -> RolloutLabels:
+    """``label_rollouts("spot", ...)`` (seed 0, no jitter) with the named controller."""
+    spec = dataclasses.replace(get_robot("spot"), make_controller=CONTROLLERS[controller])
     model = build_scene(terrain, spec)
     qpos = initial_qpos(model, terrain, spec, starts[:, 0], starts[:, 1], headings)
     cmd = spec.command_speed * np.column_stack([np.cos(headings), np.sin(headings)])
@@ -103,6 +115,56 @@ def speed_check(n: int, rng: np.random.Generator) -> None:
             )
 
 
+def label_check(n: int, rng: np.random.Generator, seed: int) -> None:
+    starts = np.column_stack([np.full(n, 1.0), rng.uniform(1.5, 6.5, n)])
+    headings = rng.uniform(-0.5, 0.5, n)
+    straight = np.zeros(n)
+    stairs = generate("stairs", seed=seed, step_rise=(0.15, 0.15))
+    st_starts = np.column_stack([np.full(n, 1.0), rng.uniform(1.5, 8.5, n)])
+    on_stairs = np.column_stack([rng.uniform(3.0, 7.0, n), rng.uniform(1.5, 8.5, n)])
+    any_heading = rng.uniform(-np.pi, np.pi, n)
+    cases = [
+        ("flat", profile("step", 0.0), starts, headings),
+        ("wall 0.6 m", profile("step", 0.6), starts, headings),
+        ("step 0.1 m", profile("step", 0.1), starts, headings),
+        ("step 0.1 m, +x", profile("step", 0.1), starts, straight),
+        ("step 0.15 m", profile("step", 0.15), starts, headings),
+        ("step 0.15 m, +x", profile("step", 0.15), starts, straight),
+        ("stairs 0.15 m", stairs, st_starts, headings),
+        ("stairs 0.15 m, +x", stairs, st_starts, straight),
+        ("stairs 0.15 m, on, any dir", stairs, on_stairs, any_heading),
+        ("ramp 0.2", profile("ramp", 0.2), starts, headings),
+        ("ramp 0.3", profile("ramp", 0.3), starts, headings),
+    ]
+    base = rollouts(cases[0][1], starts, headings, "PD stand")
+    print(f"{'flat, DefaultPosePD baseline':38s} {summary(base)}")
+    for name, ter, s, h in cases:
+        for ctl in ("blind", "perceptive"):
+            t0 = time.perf_counter()
+            lab = rollouts(ter, s, h, ctl)
+            print(f"{name + ', ' + ctl:38s} {summary(lab)} | {time.perf_counter() - t0:.1f} s")
+    per = 8
+    mounds = []
+    for k in range((n + per - 1) // per):
+        ter = generate("mounds", seed=seed + k)
+        sx, sy = ter.size
+        m = min(per, n - k * per)
+        s = np.column_stack([rng.uniform(1.5, sx - 1.5, m), rng.uniform(1.5, sy - 1.5, m)])
+        mounds.append((ter, s, rng.uniform(-np.pi, np.pi, m)))
+    for ctl in ("blind", "perceptive"):
+        t0 = time.perf_counter()
+        labs = [rollouts(ter, s, h, ctl) for ter, s, h in mounds]
+        succ = np.concatenate([lab.success for lab in labs])
+        cause = np.concatenate([lab.cause for lab in labs])
+        cells = " ".join(
+            f"{c} {int((cause == c).sum()):2d}" for c in ("timeout", "wall", "fall", "invalid")
+        )
+        print(
+            f"{'mounds (paper default), ' + ctl:38s} success {succ.mean():5.2f} | {cells} | "
+            f"{time.perf_counter() - t0:.1f} s"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--count", type=int, default=32, help="rollouts per terrain")
@@ -115,40 +177,7 @@ def main() -> None:
         f"{n} rollouts per terrain, horizon {LabelConfig().horizon_s} s, command 1.0 m/s"
     )
     speed_check(n, rng)
-    starts = np.column_stack([np.full(n, 1.0), rng.uniform(1.5, 6.5, n)])
-    headings = rng.uniform(-0.5, 0.5, n)
-    cases = [
-        ("flat", profile("step", 0.0)),
-        ("wall 0.6 m", profile("step", 0.6)),
-        ("step 0.1 m", profile("step", 0.1)),
-        ("step 0.15 m", profile("step", 0.15)),
-        ("ramp 0.2", profile("ramp", 0.2)),
-        ("ramp 0.3", profile("ramp", 0.3)),
-    ]
-    base = pd_baseline(cases[0][1], starts, headings)
-    print(f"{'flat, DefaultPosePD baseline':30s} {summary(base)}")
-    for name, ter in cases:
-        t0 = time.perf_counter()
-        lab = label_rollouts("spot", ter, starts, headings, seed=args.seed)
-        print(f"{name:30s} {summary(lab)} | {time.perf_counter() - t0:.1f} s")
-    labs = []
-    t0 = time.perf_counter()
-    per = 8
-    for k in range((n + per - 1) // per):
-        ter = generate("mounds", seed=args.seed + k)
-        sx, sy = ter.size
-        m = min(per, n - k * per)
-        s = np.column_stack([rng.uniform(1.5, sx - 1.5, m), rng.uniform(1.5, sy - 1.5, m)])
-        labs.append(label_rollouts("spot", ter, s, rng.uniform(-np.pi, np.pi, m), seed=args.seed))
-    succ = np.concatenate([lab.success for lab in labs])
-    cause = np.concatenate([lab.cause for lab in labs])
-    cells = " ".join(
-        f"{c} {int((cause == c).sum()):2d}" for c in ("timeout", "wall", "fall", "invalid")
-    )
-    print(
-        f"{'mounds (paper default)':30s} success {succ.mean():5.2f} | {cells} | "
-        f"{time.perf_counter() - t0:.1f} s"
-    )
+    label_check(n, rng, args.seed)
 
 
 if __name__ == "__main__":

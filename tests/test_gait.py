@@ -9,21 +9,25 @@ import numpy as np
 import pytest
 
 from vamos_sim.data import label_rollouts
+from vamos_sim.data.labels import LabelConfig
+from vamos_sim.data.rollouts import label_states
 from vamos_sim.robots import SPOT_REST_POSE, SPOT_STAND_POSE, get_robot
 from vamos_sim.robots._frames import rotate_inverse
 from vamos_sim.robots.gait import (
     TrotGait,
     TrotGaitConfig,
     leg_phase,
+    make_blind_trot_controller,
     make_trot_controller,
     roll_pitch,
     swing_profile,
+    terrain_from_model,
     tilt_matrix,
 )
 from vamos_sim.robots.spot import LocomotionState, spot_foot_fk, spot_foot_ik
 from vamos_sim.sim import build_scene, initial_qpos
 from vamos_sim.sim.engine import make_initial_state, simulate
-from vamos_sim.terrain import Terrain
+from vamos_sim.terrain import Terrain, generate
 
 CELL = 0.05  # the data set's cell size: foot-hfield contacts differ with it (0.1 m is easier)
 
@@ -234,6 +238,66 @@ def test_make_trot_controller_takes_a_config() -> None:
     assert slow.control_dt == 0.02
     assert isinstance(slow.policy, TrotGait)
     assert replace(slow.policy.config, control_dt=0.01) == TrotGaitConfig()
+    assert slow.policy.terrain is not None  # the scene's hfield: perceptive
+    assert make_blind_trot_controller(m).policy.terrain is None
+    # A model with no "terrain" hfield (the bare asset) gets the blind trot.
+    bare = mujoco.MjModel.from_xml_path(str(get_robot("spot").mjcf_path))
+    assert make_trot_controller(bare).policy.terrain is None
+
+
+def test_terrain_from_model_reads_back_the_height_map() -> None:
+    """The hfield of a built scene, as a Terrain: the same heights (float32 round trip), the
+    same cell size, origin at the world origin; so height_at at a cell centre is that cell."""
+    rng = np.random.default_rng(3)
+    heights = rng.uniform(-0.2, 0.4, (30, 40)).astype(np.float32)
+    ter = Terrain(heights, 0.05)
+    got, origin = terrain_from_model(build_scene(ter, "spot"))
+    assert got.shape == (30, 40) and got.cell_size == pytest.approx(0.05)
+    assert origin == pytest.approx((0.0, 0.0), abs=1e-12)
+    np.testing.assert_allclose(got.heights, heights, atol=1e-6)
+    # Cell (row 7, col 11) has its centre at (11.5, 7.5) * 0.05 m.
+    assert got.height_at([0.575, 0.375]) == pytest.approx(float(heights[7, 11]), abs=1e-6)
+
+
+def _spot_labels(terrain: Terrain, starts: np.ndarray, headings: np.ndarray, factory):  # type: ignore[no-untyped-def]
+    """label_rollouts("spot", ...) (seed 0, no jitter) with the controller ``factory``."""
+    spec = replace(get_robot("spot"), make_controller=factory)
+    m = build_scene(terrain, spec)
+    q = np.asarray(initial_qpos(m, terrain, spec, starts[:, 0], starts[:, 1], headings))
+    cmd = spec.command_speed * np.column_stack([np.cos(headings), np.sin(headings)])
+    return label_states(m, spec, q.reshape(len(starts), -1), cmd, config=LabelConfig())
+
+
+def test_perceptive_trot_climbs_a_0_15_m_step_the_blind_one_does_not() -> None:
+    """A 0.15 m step across the way at x = 2.5 m, 8 starts at x = 1 m within +-0.3 rad of +x,
+    1 m/s, 3 s. scripts/gait_check.py measured (64 rollouts, +-0.5 rad) 0.00 blind and about 0.9
+    perceptive; here the perceptive (registry) trot must climb at least 6 of 8 and stand on top
+    (x > 2.8 m, ground 0.15 m), the blind one at most 2."""
+    ter = _wall(0.15)
+    starts = np.column_stack([np.full(8, 1.0), np.linspace(1.5, 4.5, 8)])
+    headings = np.linspace(-0.3, 0.3, 8)
+    lab = label_rollouts("spot", ter, starts, headings, seed=0)
+    assert lab.success.sum() >= 6, lab.cause
+    end = lab.path[np.arange(8), lab.path_len - 1]
+    assert np.all(end[lab.success, 0] > 2.8)
+    np.testing.assert_allclose(ter.height_at(end[lab.success]), 0.15, atol=1e-6)
+    blind = _spot_labels(ter, starts, headings, make_blind_trot_controller)
+    assert blind.success.sum() <= 2, blind.cause
+
+
+def test_perceptive_trot_climbs_stairs_of_0_15_m_rise() -> None:
+    """The ``stairs`` generator at rise 0.15 m (0.4 m treads from x = 2 m), 8 starts on the
+    bottom flat at x = 1 m heading +x, 1 m/s, 3 s: at least 6 of 8 time out having climbed at
+    least 3 steps (ground >= 0.45 m under the end point); the blind trot climbs none."""
+    ter = generate("stairs", seed=0, step_rise=(0.15, 0.15))
+    starts = np.column_stack([np.full(8, 1.0), np.linspace(2.0, 8.0, 8)])
+    headings = np.zeros(8)
+    lab = label_rollouts("spot", ter, starts, headings, seed=0)
+    assert lab.success.sum() >= 6, lab.cause
+    end = lab.path[np.arange(8), lab.path_len - 1]
+    assert np.all(ter.height_at(end[lab.success]) >= 0.45 - 1e-6)
+    blind = _spot_labels(ter, starts, headings, make_blind_trot_controller)
+    assert not blind.success.any(), blind.cause
 
 
 def test_climbs_a_ramp_of_slope_0_2_mostly() -> None:

@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
+from scipy.ndimage import maximum_filter, minimum_filter
 
 from vamos_sim.robots.spot import (
     HIP_POSITIONS,
@@ -51,6 +52,7 @@ from vamos_sim.robots.spot import (
     spot_foot_fk,
     spot_foot_ik,
 )
+from vamos_sim.terrain import Terrain, heights_from_model
 
 #: Phase offsets of FL, FR, HL, HR (fraction of a period): diagonal pairs in phase.
 TROT_OFFSETS: tuple[float, ...] = (0.0, 0.5, 0.5, 0.0)
@@ -114,6 +116,21 @@ class TrotGaitConfig:
     would otherwise kick the body over)."""
     stand_speed: float = 0.05
     """Planar commands slower than this stand still in ``SPOT_STAND_POSE``, m/s."""
+    swing_clearance_m: float = 0.06
+    """Perceptive only: least height of the foot sphere's bottom above the terrain along the
+    swing path (sampled ahead of the foot), metres."""
+    max_swing_apex_m: float = 0.15
+    """Perceptive only: cap on the swing bump above the lift-off / touchdown line, metres."""
+    edge_margin_m: float = 0.06
+    """Perceptive only: a touchdown point within this distance (fore-aft along the heading) of
+    a height change of more than ``edge_drop_m`` moves to the nearest flat spot, metres."""
+    edge_drop_m: float = 0.03
+    """Perceptive only: height change that marks a riser edge, metres."""
+    terrain_attitude_gain: float = 1.0
+    """Perceptive only: fraction of the terrain's slope under the feet (front-hind, left-right
+    height differences) the body pitches / rolls to, dimensionless (0..1)."""
+    body_height_rate: float = 0.6
+    """Perceptive only: rate limit of the body-height reference, m/s."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -131,6 +148,12 @@ class TrotGaitConfig:
             "max_step_m": self.max_step_m > 0,
             "max_accel": self.max_accel > 0,
             "stand_speed": self.stand_speed >= 0,
+            "swing_clearance_m": 0 <= self.swing_clearance_m <= 0.3,
+            "max_swing_apex_m": 0 <= self.max_swing_apex_m <= 0.5,
+            "edge_margin_m": 0 <= self.edge_margin_m <= 0.2,
+            "edge_drop_m": self.edge_drop_m > 0,
+            "terrain_attitude_gain": 0 <= self.terrain_attitude_gain <= 1,
+            "body_height_rate": self.body_height_rate > 0,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -206,6 +229,12 @@ class TrotGait:
 
     config: TrotGaitConfig = field(default_factory=TrotGaitConfig)
     """The gait's parameters."""
+    terrain: Terrain | None = None
+    """The ground, for the perceptive trot (``None``: blind, flat-ground targets): its
+    ``height_at`` in the world frame shifted by ``terrain_origin`` is the height map a
+    perceptive controller samples around the feet."""
+    terrain_origin: tuple[float, float] = (0.0, 0.0)
+    """World (x, y) of the terrain frame's origin, metres."""
 
     def __post_init__(self) -> None:
         self._feet: NDArray[np.float64] | None = None  # (N, 4, 3) current targets, level frame
@@ -214,6 +243,21 @@ class TrotGait:
         self._was_stance = np.ones(4, dtype=bool)
         self._v_cmd = np.zeros((0, 2))  # (N, 2) rate-limited planar command, level frame
         self._v_int = np.zeros((0, 2))  # (N, 2) integrated velocity error, metres
+        self._ground = np.zeros((0, 4))  # (N, 4) terrain height under each stance foot, world
+        self._amp = np.zeros((0, 4))  # (N, 4) swing bump of the current swing, metres
+        self._z_des = np.zeros(0)  # (N,) body-height reference, world z, metres
+        if self.terrain is not None:
+            # Height maps derived once: the highest ground within a foot radius (swing
+            # clearance) and "no riser within edge_margin_m" (touchdown), per cell.
+            h = self.terrain.heights
+            cell = self.terrain.cell_size
+            reach = 1 + 2 * math.ceil(FOOT_RADIUS / cell - 1e-9)
+            self._dilated = Terrain(maximum_filter(h, size=reach, mode="nearest"), cell)
+            k = 1 + 2 * max(1, round(self.config.edge_margin_m / cell))
+            span = maximum_filter(h, size=k, mode="nearest") - minimum_filter(
+                h, size=k, mode="nearest"
+            )
+            self._flat_ok = span < self.config.edge_drop_m
 
     @property
     def control_dt(self) -> float:
@@ -228,6 +272,9 @@ class TrotGait:
         self._v_cmd = np.zeros((num_envs, 2))
         self._v_int = np.zeros((num_envs, 2))
         self._att_int = np.zeros((num_envs, 2))
+        self._ground = np.zeros((num_envs, 4))
+        self._amp = np.zeros((num_envs, 4))
+        self._z_des = np.zeros(num_envs)
 
     def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
         """command: (N, 3) body-frame (vx m/s, vy m/s, yaw rate rad/s) -> (N, 12) targets, rad."""
@@ -244,6 +291,16 @@ class TrotGait:
             self._att_int = np.zeros((n, 2))
             self._v_cmd = np.zeros((n, 2))
             self._v_int = np.zeros((n, 2))
+            self._amp = np.zeros((n, 4))
+            if self.terrain is not None:
+                yaw0 = _yaw(state.base_quat)
+                self._ground = self._height(state.base_pos, yaw0, self._feet[:, :, :2])
+                self._z_des = state.base_pos[:, 2].astype(np.float64).copy()
+        perceptive = self.terrain is not None
+        att_des = np.zeros((n, 2))
+        if perceptive:
+            yaw = _yaw(state.base_quat)
+            att_des = self._body_reference(state.base_pos, yaw)
         v_goal, w_cmd = _clip_command(cmd, cfg)
         dv = v_goal - self._v_cmd
         dv_norm = np.linalg.norm(dv, axis=1, keepdims=True)
@@ -265,12 +322,16 @@ class TrotGait:
         feet = self._feet
         lifting = ~stance & self._was_stance
         self._liftoff[:, lifting] = feet[:, lifting]
+        self._amp[:, lifting] = 0.0
         # Touchdown: stance starts where the foot really is (the swing lags its target; a stance
         # target ahead of the foot would push the body backwards).
         landing = stance & ~self._was_stance
         if landing.any():
             actual = np.einsum("nij,nkj->nki", tilt, spot_foot_fk(state.joint_pos))
             feet[:, landing, :2] = actual[:, landing, :2]
+            if perceptive:
+                g_act = self._height(state.base_pos, yaw, actual[:, :, :2])
+                self._ground[:, landing] = g_act[:, landing]
         self._was_stance = stance
 
         dt = cfg.control_dt
@@ -290,9 +351,17 @@ class TrotGait:
         target = target + offset[:, None, :] - nominal[None, :, :2]
         norm = np.linalg.norm(target, axis=-1, keepdims=True)
         target = nominal[None, :, :2] + target * np.minimum(1.0, cfg.max_step_m / (norm + 1e-12))
-        # Targets are held for the next dt: aim at where the swing should be at its end.
         swing_s = (1.0 - cfg.duty_factor) * cfg.period_s
         s_sw = np.clip((phase - cfg.duty_factor) * cfg.period_s / swing_s + dt / swing_s, 0.0, 1.0)
+        if perceptive:
+            # The body moves on until touchdown: look where the foot will land in the world.
+            ahead = ((1.0 - s_sw) * swing_s)[None, :, None] * v_cmd[:, None, :]
+            swing_legs = np.flatnonzero(~stance)
+            sl = target[:, swing_legs] + ahead[:, swing_legs]
+            target[:, swing_legs] = (
+                self._avoid_edges(state.base_pos, yaw, sl) - ahead[:, swing_legs]
+            )
+        # Targets are held for the next dt: aim at where the swing should be at its end.
         horiz, height = swing_profile(s_sw)
         start = self._liftoff[:, :, :2]
         swing_xy = start + horiz[None, :, None] * (target - start)
@@ -301,18 +370,26 @@ class TrotGait:
         z0 = self._liftoff[:, :, 2]
         ground = nominal[None, :, 2]
         swing_z = z0 + horiz[None, :] * (ground - z0) + cfg.step_height_m * height[None, :]
+        if perceptive:
+            swing_z[:, swing_legs] = self._terrain_swing(
+                state.base_pos, yaw, v_cmd, s_sw, start, target, swing_legs
+            )
 
         new = feet.copy()
         new[:, stance, :2] = moved[:, stance]
         new[:, ~stance, :2] = swing_xy[:, ~stance]
         new[:, ~stance, 2] = swing_z[:, ~stance]
+        if perceptive:
+            stance_z = self._ground + FOOT_RADIUS - self._z_des[:, None]
+            new[:, stance, 2] = stance_z[:, stance]
         self._feet = new
 
         # Level frame -> base frame with the attitude correction, then the leg IK.
-        corr = (1.0 - cfg.attitude_gain) * rp - cfg.attitude_rate_gain * state.ang_vel_body[:, :2]
+        err = rp - att_des
+        corr = rp - cfg.attitude_gain * err - cfg.attitude_rate_gain * state.ang_vel_body[:, :2]
         if cfg.attitude_integral_gain > 0:
             lim = 0.4 / cfg.attitude_integral_gain
-            self._att_int = np.clip(self._att_int + dt * rp, -lim, lim)
+            self._att_int = np.clip(self._att_int + dt * err, -lim, lim)
             corr = corr - cfg.attitude_integral_gain * self._att_int
         rot = tilt_matrix(corr[:, 0], corr[:, 1])
         # Lead the planned foot motion (not the attitude correction) to cancel the damping lag.
@@ -322,6 +399,148 @@ class TrotGait:
         standing = np.linalg.norm(cmd[:, :2], axis=1) < cfg.stand_speed
         joints[standing] = np.asarray(SPOT_STAND_POSE)
         return joints
+
+    # --- perception: terrain samples around the feet ------------------------------------------
+
+    def _world(
+        self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], xy: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Level-frame points ``xy`` (N, ..., 2) -> (N, ..., 2) terrain-frame points, metres."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        shape = (-1,) + (1,) * (xy.ndim - 2)
+        c, s = c.reshape(shape), s.reshape(shape)
+        bx = base_pos[:, 0].reshape(shape) - self.terrain_origin[0]
+        by = base_pos[:, 1].reshape(shape) - self.terrain_origin[1]
+        wx = bx + c * xy[..., 0] - s * xy[..., 1]
+        wy = by + s * xy[..., 0] + c * xy[..., 1]
+        return np.stack([wx, wy], axis=-1)
+
+    def _height(
+        self,
+        base_pos: NDArray[np.float64],
+        yaw: NDArray[np.float64],
+        xy: NDArray[np.float64],
+        terrain: Terrain | None = None,
+    ) -> NDArray[np.float64]:
+        """Height, world z, of ``terrain`` (default: the gait's) under level-frame points ``xy``
+        (N, ..., 2) -> (N, ...)."""
+        ter = terrain or self.terrain
+        assert ter is not None
+        return ter.height_at(self._world(base_pos, yaw, xy))
+
+    def _body_reference(
+        self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Update the body-height reference from the terrain under the nominal feet (each
+        averaged over +-0.1 m fore-aft); return the (N, 2) roll / pitch the body follows."""
+        cfg = self.config
+        nominal = cfg.nominal_feet[:, :2]
+        pts = nominal[None, :, None, :] + np.array([[-0.1, 0.0], [0.0, 0.0], [0.1, 0.0]])[None]
+        pts = np.broadcast_to(pts, (len(yaw), 4, 3, 2))
+        g = self._height(base_pos, yaw, pts).mean(axis=2)  # (N, 4): FL, FR, HL, HR
+        z_target = g.mean(axis=1) + cfg.body_height_m
+        step = cfg.body_height_rate * cfg.control_dt
+        self._z_des = self._z_des + np.clip(z_target - self._z_des, -step, step)
+        dx = nominal[0, 0] - nominal[2, 0]
+        dy = nominal[0, 1] - nominal[1, 1]
+        slope_x = 0.5 * (g[:, 0] + g[:, 1] - g[:, 2] - g[:, 3]) / dx
+        slope_y = 0.5 * (g[:, 0] + g[:, 2] - g[:, 1] - g[:, 3]) / dy
+        k = cfg.terrain_attitude_gain
+        return np.column_stack([k * np.arctan(slope_y), -k * np.arctan(slope_x)])
+
+    def _avoid_edges(
+        self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], target: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """(N, L, 2) level-frame touchdown points, moved fore-aft (up to 0.12 m, the smallest
+        shift that works) off any riser edge: a cell whose +-edge_margin_m neighbourhood spans
+        ``edge_drop_m`` of height or more. A point with no flat cell in reach stays."""
+        assert self.terrain is not None
+        shifts = np.linspace(-0.12, 0.12, 13)
+        shifts = shifts[np.argsort(np.abs(shifts), kind="stable")]
+        pts = np.repeat(target[:, :, None, :], len(shifts), axis=2)
+        pts[..., 0] += shifts
+        w = self._world(base_pos, yaw, pts)
+        rows, cols = self._flat_ok.shape
+        cell = self.terrain.cell_size
+        ci = np.clip((w[..., 0] / cell).astype(np.intp), 0, cols - 1)
+        ri = np.clip((w[..., 1] / cell).astype(np.intp), 0, rows - 1)
+        flat = self._flat_ok[ri, ci]  # (N, L, 13)
+        first = np.argmax(flat, axis=-1)  # the smallest shift that is flat (0 if none)
+        shift = np.where(flat.any(axis=-1), shifts[first], 0.0)
+        out = target.copy()
+        out[..., 0] += shift
+        return out
+
+    def _terrain_swing(
+        self,
+        base_pos: NDArray[np.float64],
+        yaw: NDArray[np.float64],
+        v_cmd: NDArray[np.float64],
+        s_now: NDArray[np.float64],
+        start: NDArray[np.float64],
+        target: NDArray[np.float64],
+        legs: NDArray[np.intp],
+    ) -> NDArray[np.float64]:
+        """(N, L) heights of the swing feet ``legs`` (L,), level frame: from the lift-off
+        ground to the touchdown ground (rising ahead of the fore-aft motion on a step up), with
+        a bump that keeps the foot ``swing_clearance_m`` above the highest ground within a foot
+        radius, sampled along the rest of the path."""
+        cfg = self.config
+        s_now, start, target = s_now[legs], start[:, legs], target[:, legs]
+        swing_s = (1.0 - cfg.duty_factor) * cfg.period_s
+        z_des = self._z_des[:, None]
+        z0 = self._ground[:, legs] + FOOT_RADIUS - z_des
+        ahead = ((1.0 - s_now) * swing_s)[None, :, None] * v_cmd[:, None, :]
+        z1 = self._height(base_pos, yaw, target + ahead) + FOOT_RADIUS - z_des
+        up = (z1 - z0) > 0.02
+
+        def base_line(s: NDArray[np.float64]) -> NDArray[np.float64]:
+            """(N, 4, ...) lift-off -> touchdown line at swing progress s (4, ...)."""
+            plain, _ = swing_profile(s)
+            lead, _ = swing_profile(np.clip(s / 0.7, 0.0, 1.0))
+            shape = z0.shape + (1,) * (np.ndim(s) - 1)
+            frac = np.where(up.reshape(shape), lead, plain)
+            return z0.reshape(shape) + frac * (z1 - z0).reshape(shape)
+
+        s_k = np.linspace(0.15, 0.85, 8)
+        horiz_k, height_k = swing_profile(s_k)
+        drift = np.clip(s_k[None, :] - s_now[:, None], 0.0, None) * swing_s  # (L, 8) seconds
+        path = start[:, :, None, :] + horiz_k[None, None, :, None] * (target - start)[:, :, None]
+        path = path + drift[None, :, :, None] * v_cmd[:, None, None, :]
+        g_k = self._height(base_pos, yaw, path, self._dilated)  # (N, L, 8)
+        # Terrain poking above the lift-off -> touchdown line needs the bump to clear it.
+        line_k = base_line(np.broadcast_to(s_k, (len(legs), 8)))
+        excess = g_k + FOOT_RADIUS - z_des[..., None] - line_k
+        need = np.where(excess > 0.01, excess + cfg.swing_clearance_m, 0.0)
+        amp = (need / height_k).max(axis=-1)
+        amp = np.clip(np.maximum(amp, cfg.step_height_m), 0.0, cfg.max_swing_apex_m)
+        amp = np.maximum(self._amp[:, legs], amp)
+        self._amp[:, legs] = amp
+        _, height = swing_profile(s_now)
+        return base_line(s_now) + amp * height[None, :]
+
+
+def _yaw(quat: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, 4) unit quaternions (w, x, y, z) -> (N,) yaw about world z, rad."""
+    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def terrain_from_model(
+    model: mujoco.MjModel, *, name: str = "terrain"
+) -> tuple[Terrain, tuple[float, float]]:
+    """The hfield ``name`` of a compiled scene as a ``Terrain`` plus the world (x, y) of its
+    origin (vertices at cell centres, as ``vamos_sim.terrain.add_hfield`` lays them out)."""
+    heights = heights_from_model(model, name=name)
+    hid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, name)
+    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+    _rows, cols = heights.shape
+    radius_x = float(model.hfield_size[hid, 0])
+    cell = 2.0 * radius_x / (cols - 1)
+    pos = model.geom_pos[gid] if gid >= 0 else np.zeros(3)
+    origin_x = float(pos[0]) - radius_x - 0.5 * cell
+    origin_y = float(pos[1]) - float(model.hfield_size[hid, 1]) - 0.5 * cell
+    return Terrain(heights.astype(np.float32), cell), (origin_x, origin_y)
 
 
 def _clip_command(
@@ -335,12 +554,27 @@ def _clip_command(
 
 
 def make_trot_controller(
-    model: mujoco.MjModel, config: TrotGaitConfig | None = None
+    model: mujoco.MjModel, config: TrotGaitConfig | None = None, *, perceptive: bool = True
 ) -> SpotController:
     """The registry's default Spot controller: ``TrotGait`` behind the world-command wrapper.
 
     model: a compiled scene holding the Spot-proxy; config: gait parameters (default
-    ``TrotGaitConfig()``). For a robot that only stands, use
-    ``make_spot_controller(model, DefaultPosePD())``.
+    ``TrotGaitConfig()``); perceptive: give the gait the scene's terrain (the hfield named
+    "terrain", read once here) as its height map. A model without that hfield, or
+    ``perceptive=False``, gets the blind trot (flat-ground targets). For a robot that only
+    stands, use ``make_spot_controller(model, DefaultPosePD())``.
     """
-    return SpotController(model, TrotGait(config or TrotGaitConfig()))
+    cfg = config or TrotGaitConfig()
+    has_terrain = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, "terrain") >= 0
+    if not (perceptive and has_terrain):
+        return SpotController(model, TrotGait(cfg))
+    terrain, origin = terrain_from_model(model)
+    return SpotController(model, TrotGait(cfg, terrain=terrain, terrain_origin=origin))
+
+
+def make_blind_trot_controller(
+    model: mujoco.MjModel, config: TrotGaitConfig | None = None
+) -> SpotController:
+    """The blind trot (no height map: swing and touchdown aimed at flat ground under the
+    body), as the Spot default was before the perceptive trot."""
+    return make_trot_controller(model, config, perceptive=False)
