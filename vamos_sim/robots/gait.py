@@ -22,7 +22,21 @@
   ``p_nominal + v_cmd * T_stance / 2 + raibert_gain * (v - v_cmd)`` (plus the turn of half a
   stance), re-aimed every step; horizontal progress along a cycloid (zero velocity at both ends),
   height from the lift-off height to the nominal flat-ground one plus
-  ``step_height * (1 - cos 2 pi s) / 2``. The gait is blind: no terrain, no contact sensing.
+  ``step_height * (1 - cos 2 pi s) / 2`` (blind; the perceptive trot below replaces the
+  heights). No contact sensing.
+- **Perception** (``TrotGait(terrain=...)``, what ``make_trot_controller`` builds from the
+  scene's hfield "terrain": the simulated equivalent of the height samples a perceptive
+  controller gets). Positions are predicted in the world from the base pose plus the planned
+  body motion until touchdown. (1) Body: the height reference is the mean terrain height
+  under the 4 nominal feet (each averaged over +-0.1 m fore-aft) plus ``body_height_m``,
+  rate-limited; the attitude loop levels the body to the pitch / roll of that terrain
+  (``terrain_attitude_gain``) instead of to zero. Stance feet hold the ground height measured
+  at touchdown. (2) Touchdown: the Raibert point moves fore-aft by the smallest shift
+  (<= 0.12 m) that lands on a cell with no riser within ``edge_margin_m``. (3) Swing: from the
+  lift-off ground to the touchdown ground, rising ahead of the fore-aft motion when it steps
+  up (done at 70 % of the swing), with a bump of at least ``step_height_m`` raised (up to
+  ``max_swing_apex_m``) until the foot clears, by ``swing_clearance_m``, the highest ground
+  within a foot radius at 8 points along the rest of its path.
 - **Attitude.** The joint targets place the feet at ``R(roll_c, pitch_c)^T p_H`` in the base
   frame with ``roll_c = (1 - attitude_gain) * roll - attitude_integral_gain * int(roll) dt -
   attitude_rate_gain * roll_rate`` (pitch alike): the stance legs push the body back toward
