@@ -24,6 +24,7 @@ from vamos_sim.robots.gait import (
     terrain_from_model,
     tilt_matrix,
 )
+from vamos_sim.robots.gait_terrain import HeightMap
 from vamos_sim.robots.spot import LocomotionState, spot_foot_fk, spot_foot_ik
 from vamos_sim.sim import build_scene, initial_qpos
 from vamos_sim.sim.engine import make_initial_state, simulate
@@ -312,3 +313,29 @@ def test_climbs_a_ramp_of_slope_0_2_mostly() -> None:
     assert lab.success.sum() >= 6 and not (lab.cause == "fall").any()
     end = lab.path[np.arange(8), lab.path_len - 1]
     assert np.all(end[lab.success, 0] > 3.0)  # on the ramp, 0.1 m and more above the flat
+
+
+def test_height_map_samples_and_moves_touchdowns_off_riser_edges() -> None:
+    """Hand-worked on a 0.15 m step at x = 2.5 m (0.05 m cells: centres 2.475 at 0, 2.525 at
+    0.15): with the edge window of +-1 cell, cells 2.45..2.55 are not flat; a touchdown point
+    at x = 2.50 (robot at x = 2.0 facing +x, point 0.5 m ahead) moves by the smallest shift
+    that reaches a flat cell, -0.06 m (to 2.44: the -0.04 m shift lands on cell 2.45..2.50), a
+    point on flat ground stays (a tie goes to the shorter step). Facing -x (yaw pi) the same
+    world point is 0.5 m ahead too."""
+    ter = _wall(0.15)
+    hm = HeightMap(terrain=ter, edge_margin_m=0.06, edge_drop_m=0.03)
+    base = np.array([[2.0, 3.0, 0.5], [3.0, 3.0, 0.6]])
+    yaw = np.array([0.0, np.pi])
+    pts = np.array([[[0.5, 0.0], [-0.5, 0.1]], [[0.5, 0.0], [1.5, 0.0]]])  # (N=2, L=2, 2)
+    np.testing.assert_allclose(hm.world(base, yaw, pts)[0], [[2.5, 3.0], [1.5, 3.1]], atol=1e-12)
+    np.testing.assert_allclose(hm.world(base, yaw, pts)[1], [[2.5, 3.0], [1.5, 3.0]], atol=1e-12)
+    moved = hm.avoid_edges(base, yaw, pts)
+    np.testing.assert_allclose(moved[0], [[0.44, 0.0], [-0.5, 0.1]], atol=1e-12)
+    # Facing -x the same -0.06 m shift along the heading (ties go short, toward the body) is
+    # +0.06 m in the world: to 2.56, on the step.
+    np.testing.assert_allclose(moved[1], [[0.44, 0.0], [1.5, 0.0]], atol=1e-12)
+    # Heights: bilinear between the cell centres; the dilated map is the step a cell early.
+    h = hm.height(base[:1], yaw[:1], np.array([[[0.49, 0.0], [0.0, 0.0]]]))
+    np.testing.assert_allclose(h, [[0.15 * 0.3, 0.0]], atol=1e-6)
+    hd = hm.height(base[:1], yaw[:1], np.array([[[0.45, 0.0], [0.40, 0.0]]]), dilated=True)
+    np.testing.assert_allclose(hd, [[0.075, 0.0]], atol=1e-6)

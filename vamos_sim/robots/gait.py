@@ -56,8 +56,8 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import maximum_filter, minimum_filter
 
+from vamos_sim.robots.gait_terrain import HeightMap, terrain_from_model, yaw_of_quat
 from vamos_sim.robots.spot import (
     HIP_POSITIONS,
     SPOT_STAND_POSE,
@@ -66,7 +66,7 @@ from vamos_sim.robots.spot import (
     spot_foot_fk,
     spot_foot_ik,
 )
-from vamos_sim.terrain import Terrain, heights_from_model
+from vamos_sim.terrain import Terrain
 
 #: Phase offsets of FL, FR, HL, HR (fraction of a period): diagonal pairs in phase.
 TROT_OFFSETS: tuple[float, ...] = (0.0, 0.5, 0.5, 0.0)
@@ -260,18 +260,15 @@ class TrotGait:
         self._ground = np.zeros((0, 4))  # (N, 4) terrain height under each stance foot, world
         self._amp = np.zeros((0, 4))  # (N, 4) swing bump of the current swing, metres
         self._z_des = np.zeros(0)  # (N,) body-height reference, world z, metres
+        self._map: HeightMap | None = None
         if self.terrain is not None:
-            # Height maps derived once: the highest ground within a foot radius (swing
-            # clearance) and "no riser within edge_margin_m" (touchdown), per cell.
-            h = self.terrain.heights
-            cell = self.terrain.cell_size
-            reach = 1 + 2 * math.ceil(FOOT_RADIUS / cell - 1e-9)
-            self._dilated = Terrain(maximum_filter(h, size=reach, mode="nearest"), cell)
-            k = 1 + 2 * max(1, round(self.config.edge_margin_m / cell))
-            span = maximum_filter(h, size=k, mode="nearest") - minimum_filter(
-                h, size=k, mode="nearest"
+            self._map = HeightMap(
+                terrain=self.terrain,
+                origin=self.terrain_origin,
+                foot_radius_m=FOOT_RADIUS,
+                edge_margin_m=self.config.edge_margin_m,
+                edge_drop_m=self.config.edge_drop_m,
             )
-            self._flat_ok = span < self.config.edge_drop_m
 
     @property
     def control_dt(self) -> float:
@@ -307,13 +304,13 @@ class TrotGait:
             self._v_int = np.zeros((n, 2))
             self._amp = np.zeros((n, 4))
             if self.terrain is not None:
-                yaw0 = _yaw(state.base_quat)
-                self._ground = self._height(state.base_pos, yaw0, self._feet[:, :, :2])
+                yaw0 = yaw_of_quat(state.base_quat)
+                self._ground = self._hmap.height(state.base_pos, yaw0, self._feet[:, :, :2])
                 self._z_des = state.base_pos[:, 2].astype(np.float64).copy()
         perceptive = self.terrain is not None
         att_des = np.zeros((n, 2))
         if perceptive:
-            yaw = _yaw(state.base_quat)
+            yaw = yaw_of_quat(state.base_quat)
             att_des = self._body_reference(state.base_pos, yaw)
         v_goal, w_cmd = _clip_command(cmd, cfg)
         dv = v_goal - self._v_cmd
@@ -344,7 +341,7 @@ class TrotGait:
             actual = np.einsum("nij,nkj->nki", tilt, spot_foot_fk(state.joint_pos))
             feet[:, landing, :2] = actual[:, landing, :2]
             if perceptive:
-                g_act = self._height(state.base_pos, yaw, actual[:, :, :2])
+                g_act = self._hmap.height(state.base_pos, yaw, actual[:, :, :2])
                 self._ground[:, landing] = g_act[:, landing]
         self._was_stance = stance
 
@@ -373,7 +370,7 @@ class TrotGait:
             swing_legs = np.flatnonzero(~stance)
             sl = target[:, swing_legs] + ahead[:, swing_legs]
             target[:, swing_legs] = (
-                self._avoid_edges(state.base_pos, yaw, sl) - ahead[:, swing_legs]
+                self._hmap.avoid_edges(state.base_pos, yaw, sl) - ahead[:, swing_legs]
             )
         # Targets are held for the next dt: aim at where the swing should be at its end.
         horiz, height = swing_profile(s_sw)
@@ -416,31 +413,10 @@ class TrotGait:
 
     # --- perception: terrain samples around the feet ------------------------------------------
 
-    def _world(
-        self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], xy: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """Level-frame points ``xy`` (N, ..., 2) -> (N, ..., 2) terrain-frame points, metres."""
-        c, s = np.cos(yaw), np.sin(yaw)
-        shape = (-1,) + (1,) * (xy.ndim - 2)
-        c, s = c.reshape(shape), s.reshape(shape)
-        bx = base_pos[:, 0].reshape(shape) - self.terrain_origin[0]
-        by = base_pos[:, 1].reshape(shape) - self.terrain_origin[1]
-        wx = bx + c * xy[..., 0] - s * xy[..., 1]
-        wy = by + s * xy[..., 0] + c * xy[..., 1]
-        return np.stack([wx, wy], axis=-1)
-
-    def _height(
-        self,
-        base_pos: NDArray[np.float64],
-        yaw: NDArray[np.float64],
-        xy: NDArray[np.float64],
-        terrain: Terrain | None = None,
-    ) -> NDArray[np.float64]:
-        """Height, world z, of ``terrain`` (default: the gait's) under level-frame points ``xy``
-        (N, ..., 2) -> (N, ...)."""
-        ter = terrain or self.terrain
-        assert ter is not None
-        return ter.height_at(self._world(base_pos, yaw, xy))
+    @property
+    def _hmap(self) -> HeightMap:
+        assert self._map is not None, "perceptive step without a terrain"
+        return self._map
 
     def _body_reference(
         self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64]
@@ -451,7 +427,7 @@ class TrotGait:
         nominal = cfg.nominal_feet[:, :2]
         pts = nominal[None, :, None, :] + np.array([[-0.1, 0.0], [0.0, 0.0], [0.1, 0.0]])[None]
         pts = np.broadcast_to(pts, (len(yaw), 4, 3, 2))
-        g = self._height(base_pos, yaw, pts).mean(axis=2)  # (N, 4): FL, FR, HL, HR
+        g = self._hmap.height(base_pos, yaw, pts).mean(axis=2)  # (N, 4): FL, FR, HL, HR
         z_target = g.mean(axis=1) + cfg.body_height_m
         step = cfg.body_height_rate * cfg.control_dt
         self._z_des = self._z_des + np.clip(z_target - self._z_des, -step, step)
@@ -461,29 +437,6 @@ class TrotGait:
         slope_y = 0.5 * (g[:, 0] + g[:, 2] - g[:, 1] - g[:, 3]) / dy
         k = cfg.terrain_attitude_gain
         return np.column_stack([k * np.arctan(slope_y), -k * np.arctan(slope_x)])
-
-    def _avoid_edges(
-        self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], target: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
-        """(N, L, 2) level-frame touchdown points, moved fore-aft (up to 0.12 m, the smallest
-        shift that works) off any riser edge: a cell whose +-edge_margin_m neighbourhood spans
-        ``edge_drop_m`` of height or more. A point with no flat cell in reach stays."""
-        assert self.terrain is not None
-        shifts = np.linspace(-0.12, 0.12, 13)
-        shifts = shifts[np.argsort(np.abs(shifts), kind="stable")]
-        pts = np.repeat(target[:, :, None, :], len(shifts), axis=2)
-        pts[..., 0] += shifts
-        w = self._world(base_pos, yaw, pts)
-        rows, cols = self._flat_ok.shape
-        cell = self.terrain.cell_size
-        ci = np.clip((w[..., 0] / cell).astype(np.intp), 0, cols - 1)
-        ri = np.clip((w[..., 1] / cell).astype(np.intp), 0, rows - 1)
-        flat = self._flat_ok[ri, ci]  # (N, L, 13)
-        first = np.argmax(flat, axis=-1)  # the smallest shift that is flat (0 if none)
-        shift = np.where(flat.any(axis=-1), shifts[first], 0.0)
-        out = target.copy()
-        out[..., 0] += shift
-        return out
 
     def _terrain_swing(
         self,
@@ -505,7 +458,7 @@ class TrotGait:
         z_des = self._z_des[:, None]
         z0 = self._ground[:, legs] + FOOT_RADIUS - z_des
         ahead = ((1.0 - s_now) * swing_s)[None, :, None] * v_cmd[:, None, :]
-        z1 = self._height(base_pos, yaw, target + ahead) + FOOT_RADIUS - z_des
+        z1 = self._hmap.height(base_pos, yaw, target + ahead) + FOOT_RADIUS - z_des
         up = (z1 - z0) > 0.02
 
         def base_line(s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -521,7 +474,7 @@ class TrotGait:
         drift = np.clip(s_k[None, :] - s_now[:, None], 0.0, None) * swing_s  # (L, 8) seconds
         path = start[:, :, None, :] + horiz_k[None, None, :, None] * (target - start)[:, :, None]
         path = path + drift[None, :, :, None] * v_cmd[:, None, None, :]
-        g_k = self._height(base_pos, yaw, path, self._dilated)  # (N, L, 8)
+        g_k = self._hmap.height(base_pos, yaw, path, dilated=True)  # (N, L, 8)
         # Terrain poking above the lift-off -> touchdown line needs the bump to clear it.
         line_k = base_line(np.broadcast_to(s_k, (len(legs), 8)))
         excess = g_k + FOOT_RADIUS - z_des[..., None] - line_k
@@ -532,29 +485,6 @@ class TrotGait:
         self._amp[:, legs] = amp
         _, height = swing_profile(s_now)
         return base_line(s_now) + amp * height[None, :]
-
-
-def _yaw(quat: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(N, 4) unit quaternions (w, x, y, z) -> (N,) yaw about world z, rad."""
-    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
-def terrain_from_model(
-    model: mujoco.MjModel, *, name: str = "terrain"
-) -> tuple[Terrain, tuple[float, float]]:
-    """The hfield ``name`` of a compiled scene as a ``Terrain`` plus the world (x, y) of its
-    origin (vertices at cell centres, as ``vamos_sim.terrain.add_hfield`` lays them out)."""
-    heights = heights_from_model(model, name=name)
-    hid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, name)
-    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
-    _rows, cols = heights.shape
-    radius_x = float(model.hfield_size[hid, 0])
-    cell = 2.0 * radius_x / (cols - 1)
-    pos = model.geom_pos[gid] if gid >= 0 else np.zeros(3)
-    origin_x = float(pos[0]) - radius_x - 0.5 * cell
-    origin_y = float(pos[1]) - float(model.hfield_size[hid, 1]) - 0.5 * cell
-    return Terrain(heights.astype(np.float32), cell), (origin_x, origin_y)
 
 
 def _clip_command(

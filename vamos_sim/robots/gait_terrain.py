@@ -1,0 +1,123 @@
+"""The perceptive trot's view of the ground: a scene's heightfield as height samples around feet.
+
+``terrain_from_model`` reads the hfield "terrain" of a compiled scene back into a ``Terrain``
+(vertices at cell centres, world frame = terrain frame up to an origin shift, as
+``vamos_sim.terrain.add_hfield`` lays it out). ``HeightMap`` wraps it with two maps derived once
+(the highest ground within a foot radius, and which cells have no riser nearby) and samples
+them at level-frame points of N robots, vectorised. ``TrotGait`` uses it when given a terrain.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import maximum_filter, minimum_filter
+
+from vamos_sim.terrain import Terrain, heights_from_model
+
+
+def terrain_from_model(
+    model: mujoco.MjModel, *, name: str = "terrain"
+) -> tuple[Terrain, tuple[float, float]]:
+    """The hfield ``name`` of a compiled scene as a ``Terrain`` plus the world (x, y), metres,
+    of its origin (the outer corner of cell (0, 0)). A model without it is an error."""
+    heights = heights_from_model(model, name=name)
+    hid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, name)
+    gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+    cols = heights.shape[1]
+    radius_x = float(model.hfield_size[hid, 0])
+    cell = 2.0 * radius_x / (cols - 1)
+    pos = model.geom_pos[gid] if gid >= 0 else np.zeros(3)
+    origin_x = float(pos[0]) - radius_x - 0.5 * cell
+    origin_y = float(pos[1]) - float(model.hfield_size[hid, 1]) - 0.5 * cell
+    return Terrain(heights.astype(np.float32), cell), (origin_x, origin_y)
+
+
+def yaw_of_quat(quat: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, 4) unit quaternions (w, x, y, z) -> (N,) yaw about world z, rad."""
+    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
+    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+@dataclass(frozen=True, eq=False, kw_only=True)
+class HeightMap:
+    """A terrain sampled at level-frame points (origin at a robot's base, x along its heading)."""
+
+    terrain: Terrain
+    """The ground; heights in metres, world z."""
+    origin: tuple[float, float] = (0.0, 0.0)
+    """World (x, y) of the terrain frame's origin, metres."""
+    foot_radius_m: float = 0.035
+    """Radius of the foot sphere, metres: ``dilated`` is the highest ground within it."""
+    edge_margin_m: float = 0.06
+    """A cell is ``flat`` when no height change of ``edge_drop_m`` lies within this distance
+    (a square window, rounded to whole cells, at least one), metres."""
+    edge_drop_m: float = 0.03
+    """Height change that marks a riser edge, metres."""
+    dilated: Terrain = field(init=False)
+    """Highest ground within ``foot_radius_m`` (whole cells, at least one) of each cell."""
+    flat: NDArray[np.bool_] = field(init=False)
+    """(rows, cols) cells with no riser within ``edge_margin_m``."""
+
+    def __post_init__(self) -> None:
+        h = self.terrain.heights
+        cell = self.terrain.cell_size
+        reach = 1 + 2 * math.ceil(self.foot_radius_m / cell - 1e-9)
+        object.__setattr__(
+            self, "dilated", Terrain(maximum_filter(h, size=reach, mode="nearest"), cell)
+        )
+        k = 1 + 2 * max(1, round(self.edge_margin_m / cell))
+        span = maximum_filter(h, size=k, mode="nearest") - minimum_filter(h, size=k, mode="nearest")
+        object.__setattr__(self, "flat", span < self.edge_drop_m)
+
+    def world(
+        self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], xy: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """Level-frame points ``xy`` (N, ..., 2) of robots at ``base_pos`` (N, 3) with ``yaw``
+        (N,) -> (N, ..., 2) terrain-frame points, metres."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        shape = (-1,) + (1,) * (xy.ndim - 2)
+        c, s = c.reshape(shape), s.reshape(shape)
+        bx = base_pos[:, 0].reshape(shape) - self.origin[0]
+        by = base_pos[:, 1].reshape(shape) - self.origin[1]
+        wx = bx + c * xy[..., 0] - s * xy[..., 1]
+        wy = by + s * xy[..., 0] + c * xy[..., 1]
+        return np.stack([wx, wy], axis=-1)
+
+    def height(
+        self,
+        base_pos: NDArray[np.float64],
+        yaw: NDArray[np.float64],
+        xy: NDArray[np.float64],
+        *,
+        dilated: bool = False,
+    ) -> NDArray[np.float64]:
+        """(N, ...) ground height, world z, metres, under level-frame points ``xy`` (N, ..., 2)
+        (bilinear; ``dilated``: the highest ground within a foot radius)."""
+        ter = self.dilated if dilated else self.terrain
+        return ter.height_at(self.world(base_pos, yaw, xy))
+
+    def avoid_edges(
+        self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], target: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """(N, L, 2) level-frame touchdown points, moved along x (the heading) by the smallest
+        shift in -0.12..0.12 m (0.02 m steps) that lands on a ``flat`` cell; a point with no
+        flat cell in reach stays where it is."""
+        shifts = np.linspace(-0.12, 0.12, 13)
+        shifts = shifts[np.argsort(np.abs(shifts), kind="stable")]
+        pts = np.repeat(target[:, :, None, :], len(shifts), axis=2)
+        pts[..., 0] += shifts
+        w = self.world(base_pos, yaw, pts)
+        rows, cols = self.flat.shape
+        cell = self.terrain.cell_size
+        ci = np.clip(np.floor(w[..., 0] / cell).astype(np.intp), 0, cols - 1)
+        ri = np.clip(np.floor(w[..., 1] / cell).astype(np.intp), 0, rows - 1)
+        ok = self.flat[ri, ci]  # (N, L, 13)
+        first = np.argmax(ok, axis=-1)  # the smallest shift that is flat (0 if none)
+        out = target.copy()
+        out[..., 0] += np.where(ok.any(axis=-1), shifts[first], 0.0)
+        return out
