@@ -12,9 +12,10 @@ run, next to the default-pose PD baseline (a robot that only stands: every rollo
 0.15 m, ramps of slope 0.2 / 0.3 (all 8 x 8 m, the feature at x = 2.5 m across the terrain, starts
 at x = 1 m, headings within +-0.5 rad of +x, and the steps also straight at +x), the ``stairs``
 generator at rise 0.15 m (seed 0: 0.4 m treads from x = 2 m; starts on the bottom flat at
-x = 1 m heading +x or within +-0.5 rad of it, and starts on the staircase x in [3, 7] m at
-uniformly random headings), and ``mounds`` terrains at the paper default (random starts and
-headings, 8 per terrain).
+x = 1 m heading +x or within +-0.5 rad of it, starts on the staircase x in [3, 7] m at
+uniformly random headings, and starts on the top flat at x = 9 m heading down, within +-0.5 rad
+of -x), the same at rises 0.1 and 0.05 m (bottom starts, +-0.5 rad), and ``mounds`` terrains
+at the paper default (random starts and headings, 8 per terrain).
 
     .venv/bin/python scripts/gait_check.py --count 64
 """
@@ -123,6 +124,10 @@ def label_check(n: int, rng: np.random.Generator, seed: int) -> None:
     st_starts = np.column_stack([np.full(n, 1.0), rng.uniform(1.5, 8.5, n)])
     on_stairs = np.column_stack([rng.uniform(3.0, 7.0, n), rng.uniform(1.5, 8.5, n)])
     any_heading = rng.uniform(-np.pi, np.pi, n)
+    down_starts = np.column_stack([np.full(n, 9.0), rng.uniform(1.5, 8.5, n)])
+    down_headings = np.pi + rng.uniform(-0.5, 0.5, n)
+    stairs_10 = generate("stairs", seed=seed, step_rise=(0.1, 0.1))
+    stairs_05 = generate("stairs", seed=seed, step_rise=(0.05, 0.05))
     cases = [
         ("flat", profile("step", 0.0), starts, headings),
         ("wall 0.6 m", profile("step", 0.6), starts, headings),
@@ -133,6 +138,9 @@ def label_check(n: int, rng: np.random.Generator, seed: int) -> None:
         ("stairs 0.15 m", stairs, st_starts, headings),
         ("stairs 0.15 m, +x", stairs, st_starts, straight),
         ("stairs 0.15 m, on, any dir", stairs, on_stairs, any_heading),
+        ("stairs 0.15 m, down", stairs, down_starts, down_headings),
+        ("stairs 0.1 m", stairs_10, st_starts, headings),
+        ("stairs 0.05 m", stairs_05, st_starts, headings),
         ("ramp 0.2", profile("ramp", 0.2), starts, headings),
         ("ramp 0.3", profile("ramp", 0.3), starts, headings),
     ]
