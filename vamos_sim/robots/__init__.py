@@ -6,13 +6,19 @@ Public API::
     RobotSpec, BatchController                   the engine contract (base.py)
     LocomotionPolicy, LocomotionState            Spot: velocity command -> joint targets
     DefaultPosePD, SpotController                Spot: stand-still policy, world-command wrapper
-    TrotGait, TrotGaitConfig, make_trot_controller   Spot: model-based trot (registry default)
+    TrotGait, TrotGaitConfig, make_trot_controller   Spot: perceptive model-based trot (default)
+    make_blind_trot_controller                       Spot: the blind trot (faster, no steps)
     PurePursuitController, PurePursuitConfig     Hound: pure pursuit on a kinematic bicycle
 """
 
 from vamos_sim.robots._registry import ASSETS, get_robot, robots
 from vamos_sim.robots.base import BatchController, RobotSpec
-from vamos_sim.robots.gait import TrotGait, TrotGaitConfig, make_trot_controller
+from vamos_sim.robots.gait import (
+    TrotGait,
+    TrotGaitConfig,
+    make_blind_trot_controller,
+    make_trot_controller,
+)
 from vamos_sim.robots.hound import (
     HOUND_DRIVE,
     HOUND_STEER,
@@ -48,6 +54,7 @@ __all__ = [
     "TrotGait",
     "TrotGaitConfig",
     "get_robot",
+    "make_blind_trot_controller",
     "make_trot_controller",
     "robots",
     "spot_leg_ik",
