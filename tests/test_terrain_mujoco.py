@@ -28,17 +28,22 @@ def test_flat_terrain_compiles() -> None:
     np.testing.assert_allclose(heights_from_model(model), 0.2, atol=1e-6)
 
 
-@pytest.mark.parametrize(("x", "expected"), [(0.5, 0.3), (1.6, 0.45)])
-def test_sphere_rests_at_terrain_height(x: float, expected: float) -> None:
-    t = _step_terrain()
-    spec = to_mjspec(t)
+def _add_ball(spec: mujoco.MjSpec, pos: list[float]) -> None:
+    """A free 1 kg sphere of radius 0.05 m at ``pos`` (metres, world frame)."""
     body = spec.worldbody.add_body()
-    body.pos = [x, 1.0, 1.0]
+    body.pos = pos
     body.add_freejoint()
     ball = body.add_geom()
     ball.type = mujoco.mjtGeom.mjGEOM_SPHERE
     ball.size = [0.05, 0, 0]
     ball.mass = 1.0
+
+
+@pytest.mark.parametrize(("x", "expected"), [(0.5, 0.3), (1.6, 0.45)])
+def test_sphere_rests_at_terrain_height(x: float, expected: float) -> None:
+    t = _step_terrain()
+    spec = to_mjspec(t)
+    _add_ball(spec, [x, 1.0, 1.0])
     model = spec.compile()
     data = mujoco.MjData(model)
     for _ in range(1500):
@@ -67,13 +72,7 @@ def test_spheres_rest_on_a_generated_staircase_at_its_heights() -> None:
     xs = [1.0, 2.2, 3.8, 7.8, 9.0]
     spec = to_mjspec(t)
     for i, x in enumerate(xs):
-        body = spec.worldbody.add_body()
-        body.pos = [x, 1.0 + 2.0 * i, float(t.height_at([x, 1.0])) + 0.3]
-        body.add_freejoint()
-        ball = body.add_geom()
-        ball.type = mujoco.mjtGeom.mjGEOM_SPHERE
-        ball.size = [0.05, 0, 0]
-        ball.mass = 1.0
+        _add_ball(spec, [x, 1.0 + 2.0 * i, float(t.height_at([x, 1.0])) + 0.3])
     model = spec.compile()
     data = mujoco.MjData(model)
     for _ in range(1500):
