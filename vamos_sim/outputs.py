@@ -1,0 +1,287 @@
+"""Output directories: one manifest each, and a ``--force`` that never damages another output.
+
+Every directory a vamos-sim command writes (terrain sets, vlm-data, data sets, trained models,
+benchmark reports) holds ``manifest.json``, a JSON object with at least
+
+- ``"format"``: a string naming the kind of output, e.g. ``"vamos-sim terrain set"``;
+- ``"format_version"``: an int, the version of that kind's layout.
+
+Write it **first** (with whatever says the output is unfinished, e.g. ``"complete": false``)
+and again at the end, so an interrupted output is still recognisable as its kind.
+
+A command of kind ``K`` prepares its output directory with :func:`prepare_output`:
+
+- missing or empty: created;
+- a file, another kind, or files with no vamos-sim manifest: refused, ``force`` or not, with a
+  one-line :class:`OutputError` naming what is there;
+- kind ``K`` made by the same job (``changes`` returns None): resumed, nothing removed;
+- kind ``K`` made by another job: refused unless ``force``; with ``force`` only the files
+  matching ``owned`` (the globs of the files ``K`` writes) are removed, never anything else.
+
+Files are written with :func:`atomic_write` / :func:`atomic_path` (temporary sibling, fsync,
+``os.replace``): a reader never sees half a file, and every output file gets the same mode,
+:func:`file_mode` (what a plain ``open`` gives under the process umask: 0644 under umask 022).
+
+Example, a command writing ``OUT/model.pt`` and ``OUT/metrics.json``::
+
+    FORMAT, VERSION = "vamos-sim affordance model", 1
+    prep = prepare_output(cfg.out, FORMAT, force=cfg.force, owned=["model.pt", "metrics.json"])
+    write_manifest(cfg.out, FORMAT, VERSION, complete=False, settings=settings)
+    with atomic_path(cfg.out / "model.pt") as tmp:
+        torch.save(state, tmp)
+    write_manifest(cfg.out, FORMAT, VERSION, complete=True, settings=settings)
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import json
+import logging
+import os
+import tempfile
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from vamos_sim.errors import UserError
+
+log = logging.getLogger(__name__)
+
+MANIFEST = "manifest.json"
+"""The manifest's file name in every output directory."""
+
+_TMP_SUFFIX = ".tmp"
+
+State = Literal["missing", "empty", "file", "kind", "foreign"]
+
+
+class OutputError(UserError):
+    """An output path that a command must not write: what is there, and what to do instead."""
+
+
+@dataclass(frozen=True)
+class Contents:
+    """What a path holds, as :func:`identify` sees it."""
+
+    path: Path
+    """The path looked at."""
+    state: State
+    """``missing``; ``empty`` (a directory with nothing but ignored names); ``file`` (not a
+    directory); ``kind`` (a directory whose manifest names a format); ``foreign`` (a non-empty
+    directory without a readable vamos-sim manifest)."""
+    format: str | None = None
+    """The manifest's ``format`` (``state == "kind"``)."""
+    format_version: Any = None
+    """The manifest's ``format_version`` (``state == "kind"``)."""
+    manifest: dict[str, Any] | None = None
+    """The whole manifest (``state == "kind"``)."""
+    sample: tuple[str, ...] = ()
+    """A few of the names found (``state == "foreign"``), for messages."""
+
+    def describe(self) -> str:
+        """What is there, in a few words: ``a vamos-sim terrain set (format 1)``."""
+        if self.state == "kind":
+            return f"a {self.format} (format {self.format_version!r})"
+        if self.state == "foreign":
+            names = ", ".join(repr(n) for n in self.sample)
+            return f"files that no vamos-sim command wrote (no vamos-sim {MANIFEST}: {names})"
+        return {"missing": "nothing", "empty": "an empty directory", "file": "a file"}[self.state]
+
+
+@dataclass(frozen=True)
+class Prepared:
+    """What :func:`prepare_output` found and did."""
+
+    path: Path
+    """The output directory (it exists now)."""
+    state: Literal["new", "resume", "replaced"]
+    """``new``: it was missing or empty; ``resume``: it holds this job's own unfinished or
+    finished output; ``replaced``: it held another job of this kind, whose files were removed."""
+    manifest: dict[str, Any] | None
+    """The manifest found there (``resume`` / ``replaced``), else None."""
+    removed: tuple[Path, ...] = ()
+    """Files removed (``replaced``)."""
+
+
+def read_manifest(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The manifest of output directory ``path`` if it has a readable one naming a format."""
+    try:
+        m = json.loads((Path(path) / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(m, dict) or not isinstance(m.get("format"), str):
+        return None
+    return m
+
+
+def identify(path: str | os.PathLike[str], *, ignore: Sequence[str] = ()) -> Contents:
+    """What ``path`` holds. ``ignore``: globs of names that do not make a directory non-empty
+    (a lock file, stale temporary files)."""
+    p = Path(path)
+    if not p.exists():
+        return Contents(p, "missing")
+    if not p.is_dir():
+        return Contents(p, "file")
+    m = read_manifest(p)
+    if m is not None:
+        return Contents(p, "kind", m["format"], m.get("format_version"), m)
+    names = sorted(c.name for c in p.iterdir() if not any(c.match(g) for g in ignore))
+    if not names:
+        return Contents(p, "empty")
+    return Contents(p, "foreign", sample=tuple(names[:3]) + (("...",) if len(names) > 3 else ()))
+
+
+def prepare_output(
+    path: str | os.PathLike[str],
+    kind: str,
+    *,
+    force: bool,
+    owned: Sequence[str],
+    changes: Callable[[dict[str, Any]], str | None] | None = None,
+    ignore: Sequence[str] = (),
+    option: str = "--out",
+) -> Prepared:
+    """Make ``path`` ready for an output of format ``kind``; refuse anything it must not touch.
+
+    kind: the ``format`` string of the output (its manifest's ``"format"``).
+    force: replace an output of the same kind made by another job.
+    owned: globs, relative to ``path`` (``"shard_*.npz"``, ``"images/*.png"``), of every file
+        this kind writes, ``manifest.json`` included or not (it always is); with ``force`` these
+        and only these are removed (files, never directories).
+    changes: given the manifest found, None if it is the same job (resume), else a short
+        description of what differs (``"seed: 1 -> 2"``). None: an output is never resumed.
+    ignore: globs of names that do not count as content (lock files, stale temporary files).
+    option: the option that named ``path``, for messages.
+
+    Raises :class:`OutputError` (one line) for a file, a directory of another kind or unknown
+    content (whatever ``force`` says), or the same kind made by another job without ``force``.
+    """
+    p = Path(path)
+    found = identify(p, ignore=ignore)
+    where = f"{option} {str(p)!r}"
+    if found.state == "file":
+        raise OutputError(f"{where} is a file, not a directory; give a directory")
+    if found.state in ("missing", "empty"):
+        p.mkdir(parents=True, exist_ok=True)
+        return Prepared(p, "new", None)
+    if found.state == "foreign" or found.format != kind:
+        raise OutputError(
+            f"{where} holds {found.describe()}, not a {kind}; --force replaces only a {kind}, "
+            f"so choose another {option}"
+        )
+    assert found.manifest is not None
+    diff = "it cannot be resumed" if changes is None else changes(found.manifest)
+    if diff is None:
+        return Prepared(p, "resume", found.manifest)
+    if not force:
+        raise OutputError(
+            f"{where} holds a {kind} made with other settings ({diff}); choose another {option}, "
+            "re-run with its settings to resume it, or pass --force to replace it"
+        )
+    removed = remove_owned(p, [*owned, MANIFEST])
+    log.warning(
+        "--force: replacing the %s in %s (%s; removed %d files)", kind, p, diff, len(removed)
+    )
+    return Prepared(p, "replaced", found.manifest, removed)
+
+
+def remove_owned(path: Path, owned: Sequence[str]) -> tuple[Path, ...]:
+    """Remove the files under ``path`` matching the globs ``owned`` (and the stale temporary
+    files of each, see :func:`remove_stale_temps`); directories are never removed."""
+    removed = []
+    for pattern in owned:
+        for f in sorted(path.glob(pattern)):
+            if f.is_file() or f.is_symlink():
+                f.unlink()
+                removed.append(f)
+    return tuple(removed) + remove_stale_temps(path, owned)
+
+
+def remove_stale_temps(path: Path, owned: Sequence[str]) -> tuple[Path, ...]:
+    """Remove the temporary files :func:`atomic_path` left for files matching ``owned`` (a run
+    killed mid-write leaves ``.NAME.XXXX.tmp``; never renamed, so never part of an output)."""
+    removed = []
+    for pattern in owned:
+        parent, _, name = pattern.rpartition("/")
+        for f in sorted((path / parent).glob(f".{name}.*{_TMP_SUFFIX}")):
+            if f.is_file():
+                f.unlink()
+                removed.append(f)
+    return tuple(removed)
+
+
+def write_manifest(
+    path: str | os.PathLike[str], kind: str, version: int, /, **fields: Any
+) -> dict[str, Any]:
+    """Write ``path/manifest.json`` atomically: ``{"format": kind, "format_version": version,
+    **fields}`` (fields JSON-ready). Returns what was written."""
+    doc = {"format": kind, "format_version": version, **fields}
+    write_json(Path(path) / MANIFEST, doc)
+    return doc
+
+
+def write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | None = 1) -> None:
+    """Write ``obj`` as strict JSON (no NaN) to ``path`` atomically, newline-terminated."""
+    atomic_write(path, json.dumps(obj, indent=indent, allow_nan=False) + "\n")
+
+
+def atomic_write(path: str | os.PathLike[str], data: bytes | str) -> None:
+    """Write ``data`` (``str`` as UTF-8) to ``path`` atomically, mode :func:`file_mode`."""
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """A temporary sibling of ``path`` to write; renamed onto ``path`` when the block ends.
+
+    On success the file is fsynced, given mode :func:`file_mode` and renamed onto ``path``
+    (``os.replace``: readers see the old file or the new one, never half of one). On an
+    exception it is deleted. For writers that need a path (``np.savez``, ``zipfile``,
+    ``savefig``, ``torch.save``); give them a file format explicitly, the name ends ``.tmp``.
+    """
+    dest = Path(path)
+    fd, name = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=_TMP_SUFFIX)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.chmod(tmp, file_mode())
+        os.replace(tmp, dest)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+@functools.cache
+def file_mode() -> int:
+    """The mode of every output file: ``0o666`` less the process umask (0644 under umask 022),
+    what ``open(path, "w")`` gives, so temporary-file writers match plain ones."""
+    with contextlib.suppress(OSError):  # Linux: read it without changing it
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return 0o666 & ~int(line.split()[1], 8)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def check_manifest(
+    manifest: Mapping[str, Any], kind: str, version: int, *, where: str
+) -> Mapping[str, Any]:
+    """``manifest`` if it is format ``kind`` version ``version``; else an :class:`OutputError`
+    naming what ``where`` holds instead (for readers of an output)."""
+    if manifest.get("format") != kind:
+        raise OutputError(
+            f"{where} is not a {kind}: its {MANIFEST} names format {manifest.get('format')!r}"
+        )
+    if manifest.get("format_version") != version:
+        raise OutputError(
+            f"{where} is a {kind} of format version {manifest.get('format_version')!r}; this "
+            f"vamos-sim reads version {version}: make it again with this version"
+        )
+    return manifest
