@@ -114,8 +114,13 @@ def test_placement_rests_without_penetration_or_drop(name: str, terrain: str) ->
     heading = np.stack([np.cos(yaws[:3]), np.sin(yaws[:3])], axis=1)
     ctrl.reset(q0, heading * 1e-6)  # hold still (Hound: near-zero speed; Spot: stands)
     _, qs, _ = drive(m, ctrl, q0, 1.0)
-    moved = np.linalg.norm(qs[-1, :, :3] - q0[:, :3], axis=1)
-    assert moved.max() < 0.06
+    # Spot is placed level at its rest height (0.52 m above the ground under its middle) and
+    # stands at the trot's 0.48 m above the mean ground under its feet: the body sinks by up
+    # to 0.07 m on the grade, the feet stay put.
+    slid = np.linalg.norm(qs[-1, :, :2] - q0[:, :2], axis=1)
+    sank = np.abs(qs[-1, :, 2] - q0[:, 2])
+    assert slid.max() < 0.06
+    assert sank.max() < 0.08
 
 
 def test_place_robot_into_data_and_array() -> None:
@@ -128,9 +133,14 @@ def test_place_robot_into_data_and_array() -> None:
     q = np.zeros(m.nq)
     place_robot(m, q, t, 3.0, 3.0, 0.5, robot="spot")
     np.testing.assert_allclose(d.qpos, q)
-    # Tilted with the slope: pitch = atan(0.2) about the body's y axis (nose up along +x).
+    # Spot is placed level (RobotSpec.placement_tilt = 0), its legs fitted to the slope.
     mat = d.xmat[m.body("base").id].reshape(3, 3)
-    up = mat[:, 2]
+    assert np.degrees(np.arccos(min(1.0, mat[2, 2]))) == pytest.approx(0.0, abs=0.1)
+    # Hound rests tilted with the slope: pitch = atan(0.2) about the body's y axis.
+    mh = build_scene(t, "hound")
+    dh = mujoco.MjData(mh)
+    place_robot(mh, dh, t, 3.0, 3.0, 0.5)
+    up = dh.xmat[mh.body("base").id].reshape(3, 3)[:, 2]
     assert np.degrees(np.arccos(up[2])) == pytest.approx(np.degrees(np.arctan(0.2)), abs=0.5)
 
 

@@ -33,6 +33,11 @@ _ROBOTS: dict[str, RobotSpec] = {
             (-0.2968, -0.1750, -0.5195),
         ),
         fit_legs=spot_leg_ik,
+        # Placed level, legs stretched or folded onto the ground: the trot stands that way
+        # (TrotGaitConfig.stand_attitude_gain), and the centre of mass stays over the feet on
+        # steep ground (scripts/stand_check.py: tilted with the ground, 60% of placements on
+        # mounds tip over; level, none).
+        placement_tilt=0.0,
     ),
     "hound": RobotSpec(
         name="hound",

@@ -71,3 +71,21 @@ class RobotSpec:
     up), so that every foot reaches uneven ground (the base itself is tilted to the plane fitted
     through the terrain under the contact points). ``None``: the joints keep
     ``default_joint_pos`` (wheeled robots; their suspension settles the rest)."""
+    placement_tilt: float = 1.0
+    """Fraction of the slope of the plane fitted under the contact points that the base is
+    tilted to when placed, dimensionless in [0, 1] (1: parallel to the ground, as a car rests;
+    a legged robot with ``fit_legs`` leans less and reaches the ground with its legs, which
+    keeps its centre of mass over its feet on steep ground)."""
+    settle_s: float = 0.5
+    """Seconds the robot is held by its own controller with a zero command after placement,
+    before a labelled rollout's clock starts (``vamos_sim.data.label_rollouts``)."""
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.placement_tilt <= 1.0):
+            raise ValueError(
+                f"RobotSpec {self.name!r}: placement_tilt={self.placement_tilt!r} must be in [0, 1]."
+            )
+        if not (self.settle_s >= 0.0 and self.settle_s < 60.0):
+            raise ValueError(
+                f"RobotSpec {self.name!r}: settle_s={self.settle_s!r} must be in [0, 60) seconds."
+            )

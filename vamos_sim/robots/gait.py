@@ -44,8 +44,11 @@
   world.
 - **Servo lead.** The foot targets lead the planned foot motion by ``target_lead_s`` to make up
   for the damping term of MuJoCo's position actuators (the asset's kp / kv are unchanged).
-- **Standing.** An environment whose planar command is below ``stand_speed`` holds
-  ``SPOT_STAND_POSE`` (the ``DefaultPosePD`` pose), so a zero command stands still.
+- **Standing.** An environment whose planar command is below ``stand_speed`` stands still.
+  Perceptive: every foot stays where it is on the ground, the body height follows the terrain
+  and the body leans ``stand_attitude_gain`` of its slope (default 0: level; feet fitted to
+  uneven ground at placement stay fitted; the settle phase of a data rollout is this). Blind: it holds
+  ``SPOT_STAND_POSE`` (the ``DefaultPosePD`` pose).
 """
 
 from __future__ import annotations
@@ -129,7 +132,7 @@ class TrotGaitConfig:
     """Rate limit on the planar command the gait follows, m/s^2 (a step command from rest
     would otherwise kick the body over)."""
     stand_speed: float = 0.05
-    """Planar commands slower than this stand still in ``SPOT_STAND_POSE``, m/s."""
+    """Planar commands slower than this stand still (see **Standing** above), m/s."""
     swing_clearance_m: float = 0.06
     """Perceptive only: least height of the foot sphere's bottom above the terrain along the
     swing path (sampled ahead of the foot), metres."""
@@ -145,6 +148,13 @@ class TrotGaitConfig:
     height differences) the body pitches / rolls to, dimensionless (0..1)."""
     body_height_rate: float = 0.6
     """Perceptive only: rate limit of the body-height reference, m/s."""
+    stand_attitude_gain: float = 0.0
+    """Perceptive only: fraction of the terrain's slope the body pitches / rolls to while
+    standing (planar command below ``stand_speed``), dimensionless (0..1). Standing holds the
+    feet where they are and keeps the body level over them: with the body parallel to a 0.4
+    side slope the centre of mass (0.5 m up) leaves the 0.35 m-wide support and the robot tips
+    over; level, it stays over the middle of its feet (``scripts/stand_check.py`` measures
+    both)."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -168,6 +178,7 @@ class TrotGaitConfig:
             "edge_drop_m": self.edge_drop_m > 0,
             "terrain_attitude_gain": 0 <= self.terrain_attitude_gain <= 1,
             "body_height_rate": self.body_height_rate > 0,
+            "stand_attitude_gain": 0 <= self.stand_attitude_gain <= 1,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -308,10 +319,12 @@ class TrotGait:
                 self._ground = self._hmap.height(state.base_pos, yaw0, self._feet[:, :, :2])
                 self._z_des = state.base_pos[:, 2].astype(np.float64).copy()
         perceptive = self.terrain is not None
+        standing = np.linalg.norm(cmd[:, :2], axis=1) < cfg.stand_speed
         att_des = np.zeros((n, 2))
         if perceptive:
             yaw = yaw_of_quat(state.base_quat)
-            att_des = self._body_reference(state.base_pos, yaw)
+            gain = np.where(standing, cfg.stand_attitude_gain, cfg.terrain_attitude_gain)
+            att_des = gain[:, None] * self._body_reference(state.base_pos, yaw)
         v_goal, w_cmd = _clip_command(cmd, cfg)
         dv = v_goal - self._v_cmd
         dv_norm = np.linalg.norm(dv, axis=1, keepdims=True)
@@ -339,10 +352,12 @@ class TrotGait:
         landing = stance & ~self._was_stance
         if landing.any():
             actual = np.einsum("nij,nkj->nki", tilt, spot_foot_fk(state.joint_pos))
-            feet[:, landing, :2] = actual[:, landing, :2]
+            walking = ~standing if perceptive else np.ones(n, dtype=bool)
+            land = walking[:, None] & landing[None, :]
+            feet[land, :2] = actual[land, :2]
             if perceptive:
                 g_act = self._hmap.height(state.base_pos, yaw, actual[:, :, :2])
-                self._ground[:, landing] = g_act[:, landing]
+                self._ground[land] = g_act[land]
         self._was_stance = stance
 
         dt = cfg.control_dt
@@ -393,6 +408,14 @@ class TrotGait:
         if perceptive:
             stance_z = self._ground + FOOT_RADIUS - self._z_des[:, None]
             new[:, stance, 2] = stance_z[:, stance]
+            if standing.any():
+                # Standing: every foot holds its place under the body (no touchdown re-aim, so
+                # nothing ratchets), the body height and attitude follow the terrain; a later
+                # swing lifts off from here.
+                new[standing, :, :2] = feet[standing, :, :2]
+                new[standing, :, 2] = stance_z[standing]
+                self._liftoff[standing] = new[standing]
+                self._v_int[standing] = 0.0
         self._feet = new
 
         # Level frame -> base frame with the attitude correction, then the leg IK.
@@ -407,8 +430,8 @@ class TrotGait:
         led = new + (cfg.target_lead_s / dt) * (new - feet)
         feet_b = np.einsum("nji,nkj->nki", rot, led)  # R^T p per foot
         joints = spot_foot_ik(feet_b)
-        standing = np.linalg.norm(cmd[:, :2], axis=1) < cfg.stand_speed
-        joints[standing] = np.asarray(SPOT_STAND_POSE)
+        if not perceptive:
+            joints[standing] = np.asarray(SPOT_STAND_POSE)
         return joints
 
     # --- perception: terrain samples around the feet ------------------------------------------
@@ -422,7 +445,8 @@ class TrotGait:
         self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64]
     ) -> NDArray[np.float64]:
         """Update the body-height reference from the terrain under the nominal feet (each
-        averaged over +-0.1 m fore-aft); return the (N, 2) roll / pitch the body follows."""
+        averaged over +-0.1 m fore-aft); return the (N, 2) roll / pitch of that terrain (the
+        body follows a fraction of it)."""
         cfg = self.config
         nominal = cfg.nominal_feet[:, :2]
         pts = nominal[None, :, None, :] + np.array([[-0.1, 0.0], [0.0, 0.0], [0.1, 0.0]])[None]
@@ -435,8 +459,7 @@ class TrotGait:
         dy = nominal[0, 1] - nominal[1, 1]
         slope_x = 0.5 * (g[:, 0] + g[:, 1] - g[:, 2] - g[:, 3]) / dx
         slope_y = 0.5 * (g[:, 0] + g[:, 2] - g[:, 1] - g[:, 3]) / dy
-        k = cfg.terrain_attitude_gain
-        return np.column_stack([k * np.arctan(slope_y), -k * np.arctan(slope_x)])
+        return np.column_stack([np.arctan(slope_y), -np.arctan(slope_x)])
 
     def _terrain_swing(
         self,

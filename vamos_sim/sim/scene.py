@@ -110,8 +110,9 @@ def _poses_on_terrain(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """(base positions (N, 3), base rotations (N, 3, 3), joint positions (N, J)) at rest.
 
-    starts: (N, 3) rows of (x, y, yaw). The base is tilted to the least-squares plane through
-    the terrain under the contact points at the requested yaw. A legged robot
+    starts: (N, 3) rows of (x, y, yaw). The base is tilted to ``spec.placement_tilt`` of the
+    slope of the least-squares plane through the terrain under the contact points at the
+    requested yaw. A legged robot
     (``spec.fit_legs``) then stretches or folds each leg onto the terrain under it.
     """
     pts = np.asarray(spec.contact_points, dtype=np.float64)  # (K, 3) base frame
@@ -129,7 +130,8 @@ def _poses_on_terrain(
     ata = np.einsum("nki,nkj->nij", a, a)
     atb = np.einsum("nki,nk->ni", a, h)
     h0, gx, gy = np.linalg.solve(ata, atb[..., None])[..., 0].T
-    normal = np.stack([-gx, -gy, np.ones_like(gx)], axis=1)
+    k = spec.placement_tilt
+    normal = np.stack([-k * gx, -k * gy, np.ones_like(gx)], axis=1)
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     ahead = np.stack([c, s, np.zeros_like(c)], axis=1)
     heading = ahead - np.sum(ahead * normal, axis=1, keepdims=True) * normal
