@@ -83,7 +83,8 @@ class RobotSpec:
     def __post_init__(self) -> None:
         if not (0.0 <= self.placement_tilt <= 1.0):
             raise ValueError(
-                f"RobotSpec {self.name!r}: placement_tilt={self.placement_tilt!r} must be in [0, 1]."
+                f"RobotSpec {self.name!r}: placement_tilt={self.placement_tilt!r} must be in "
+                "[0, 1]."
             )
         if not (self.settle_s >= 0.0 and self.settle_s < 60.0):
             raise ValueError(

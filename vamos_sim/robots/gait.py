@@ -47,8 +47,8 @@
 - **Standing.** An environment whose planar command is below ``stand_speed`` stands still.
   Perceptive: every foot stays where it is on the ground, the body height follows the terrain
   and the body leans ``stand_attitude_gain`` of its slope (default 0: level; feet fitted to
-  uneven ground at placement stay fitted; the settle phase of a data rollout is this). Blind: it holds
-  ``SPOT_STAND_POSE`` (the ``DefaultPosePD`` pose).
+  uneven ground at placement stay fitted; the settle phase of a data rollout is this).
+  Blind: it holds ``SPOT_STAND_POSE`` (the ``DefaultPosePD`` pose).
 """
 
 from __future__ import annotations
