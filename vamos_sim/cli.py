@@ -3,12 +3,18 @@
 Each command is one config dataclass (parsed by tyro, one docstring per field) and one
 ``run(cfg)``. Commands are imported lazily so that ``vamos-sim --help`` is fast and a command
 whose optional extra is missing fails alone, with the install hint, instead of breaking the rest.
+
+Errors: every command runs inside ``vamos_sim._cli_errors.guarded``, so a command only raises
+(``vamos_sim.errors.UserError`` or a ``ValueError`` naming the value and the fix): the user sees
+``vamos-sim CMD: error: MESSAGE`` on one line and exit status 2; tyro's parse errors are the same
+one line; ``VAMOS_SIM_DEBUG=1`` shows tracebacks. A new command needs nothing but its entry below.
 """
 
 from __future__ import annotations
 
+import functools
 import importlib
-import logging
+import itertools
 import sys
 from collections.abc import Sequence
 
@@ -48,37 +54,62 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
 }
 
 
-def _usage() -> str:
-    width = max((len(k) for k in COMMANDS), default=10)
-    lines = ["usage: vamos-sim COMMAND [options]   (vamos-sim COMMAND --help for options)", ""]
-    lines += [f"  {name:<{width}}  {help_}" for name, (_, _, _, help_) in COMMANDS.items()]
+def _usage(prefix: Sequence[str] = ()) -> str:
+    """The command list (those starting with the words ``prefix``, if given)."""
+    names = _names(prefix)
+    width = max((len(k) for k in names), default=10)
+    group = " ".join(prefix) or "COMMAND"
+    lines = [f"usage: vamos-sim {group} [options]   (vamos-sim COMMAND --help for options)", ""]
+    lines += [f"  {name:<{width}}  {COMMANDS[name][3]}" for name in names]
     return "\n".join(lines)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``vamos-sim`` console script."""
-    import tyro
+    from vamos_sim._cli_errors import guarded
+    from vamos_sim.logs import setup_cli_logging
 
     args = list(sys.argv[1:] if argv is None else argv)
-    logging.basicConfig(level=logging.INFO, format="%(levelname)s %(name)s: %(message)s")
+    setup_cli_logging()
     # Longest match first, so "terrains generate" wins over a hypothetical "terrains".
     for name in sorted(COMMANDS, key=lambda k: -len(k.split())):
-        words = name.split()
-        if args[: len(words)] == words:
-            module_name, cfg_name, run_name, help_ = COMMANDS[name]
-            module = importlib.import_module(module_name)
-            cfg_type = getattr(module, cfg_name)
-            cfg = tyro.cli(
-                cfg_type, args=args[len(words) :], prog=f"vamos-sim {name}", description=help_
+        if args[: len(name.split())] == name.split():
+            return guarded(
+                f"vamos-sim {name}", functools.partial(_run, name, args[len(name.split()) :])
             )
-            result = getattr(module, run_name)(cfg)
-            return int(result) if isinstance(result, int) else 0
-    if args and args[0] not in ("-h", "--help"):
-        print(f"vamos-sim: unknown command {' '.join(args[:2])!r}\n", file=sys.stderr)
-        print(_usage(), file=sys.stderr)
+    # "vamos-sim terrains" alone (or with --help) lists the terrains commands, as "vamos-sim" does.
+    words = list(itertools.takewhile(lambda a: not a.startswith("-"), args))
+    group = next((words[:n] for n in range(len(words), 0, -1) if _in_group(words[:n])), [])
+    if words != group or (len(args) > len(words) and args[len(words)] not in ("-h", "--help")):
+        bad = " ".join(words) if words != group else args[len(words)]
+        print(
+            f"vamos-sim: error: unknown {'command' if words != group else 'option'} {bad!r}; "
+            f"commands: {', '.join(_names(group))} (`vamos-sim COMMAND --help` for its options)",
+            file=sys.stderr,
+        )
         return 2
-    print(_usage())
+    print(_usage(group))
     return 0
+
+
+def _run(name: str, args: list[str]) -> object:
+    """Import command ``name``, parse ``args`` into its config and run it."""
+    from vamos_sim._cli_errors import parse
+
+    module_name, cfg_name, run_name, help_ = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    cfg = parse(getattr(module, cfg_name), args, prog=f"vamos-sim {name}", description=help_)
+    return getattr(module, run_name)(cfg)
+
+
+def _names(prefix: Sequence[str]) -> list[str]:
+    """The commands starting with the words ``prefix``."""
+    return [k for k in COMMANDS if k.split()[: len(prefix)] == list(prefix)]
+
+
+def _in_group(words: Sequence[str]) -> bool:
+    """Whether some command starts with ``words`` (and is longer)."""
+    return any(k.split()[: len(words)] == list(words) for k in COMMANDS)
 
 
 if __name__ == "__main__":
