@@ -120,14 +120,14 @@ def label_check(n: int, rng: np.random.Generator, seed: int) -> None:
     starts = np.column_stack([np.full(n, 1.0), rng.uniform(1.5, 6.5, n)])
     headings = rng.uniform(-0.5, 0.5, n)
     straight = np.zeros(n)
-    stairs = generate("stairs", seed=seed, step_rise=(0.15, 0.15))
+    stairs = generate("stairs", seed=seed, step_rise=(0.15, 0.15), direction="+x")
     st_starts = np.column_stack([np.full(n, 1.0), rng.uniform(1.5, 8.5, n)])
     on_stairs = np.column_stack([rng.uniform(3.0, 7.0, n), rng.uniform(1.5, 8.5, n)])
     any_heading = rng.uniform(-np.pi, np.pi, n)
     down_starts = np.column_stack([np.full(n, 9.0), rng.uniform(1.5, 8.5, n)])
     down_headings = np.pi + rng.uniform(-0.5, 0.5, n)
-    stairs_10 = generate("stairs", seed=seed, step_rise=(0.1, 0.1))
-    stairs_05 = generate("stairs", seed=seed, step_rise=(0.05, 0.05))
+    stairs_10 = generate("stairs", seed=seed, step_rise=(0.1, 0.1), direction="+x")
+    stairs_05 = generate("stairs", seed=seed, step_rise=(0.05, 0.05), direction="+x")
     cases = [
         ("flat", profile("step", 0.0), starts, headings),
         ("wall 0.6 m", profile("step", 0.6), starts, headings),

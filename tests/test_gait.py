@@ -290,7 +290,7 @@ def test_perceptive_trot_climbs_stairs_of_0_15_m_rise() -> None:
     """The ``stairs`` generator at rise 0.15 m (0.4 m treads from x = 2 m), 8 starts on the
     bottom flat at x = 1 m heading +x, 1 m/s, 3 s: at least 6 of 8 time out having climbed at
     least 3 steps (ground >= 0.45 m under the end point); the blind trot climbs none."""
-    ter = generate("stairs", seed=0, step_rise=(0.15, 0.15))
+    ter = generate("stairs", seed=0, step_rise=(0.15, 0.15), direction="+x")
     starts = np.column_stack([np.full(8, 1.0), np.linspace(2.0, 8.0, 8)])
     headings = np.zeros(8)
     lab = label_rollouts("spot", ter, starts, headings, seed=0)

@@ -117,7 +117,7 @@ def _png(path: Path) -> np.ndarray:
 
 
 def test_preview_is_a_real_image_of_the_terrain(tmp_path: Path) -> None:
-    stairs = generate("stairs", seed=0, cell_size=0.1)
+    stairs = generate("stairs", seed=0, cell_size=0.1, direction="+x")
     mounds = generate("mounds", seed=0, cell_size=0.1)
     a = _png(save_preview(stairs, tmp_path / "a.png", title="#0"))
     b = _png(save_preview(mounds, tmp_path / "b.png"))

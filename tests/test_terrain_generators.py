@@ -32,9 +32,21 @@ SEEDS = range(50)
 CELL = 0.05
 
 
+#: Heights of a stairs / ramp terrain going up along ``direction`` -> the same going up along +x.
+_TO_PLUS_X: dict[str, Callable[[np.ndarray], np.ndarray]] = {
+    "+x": lambda h: h,
+    "-x": lambda h: h[:, ::-1],
+    "+y": lambda h: h.T,
+    "-y": lambda h: h[::-1, :].T,
+}
+
+
 def _profile(t: Terrain) -> np.ndarray:
-    """The height profile along +x, after checking every row (the full width) is the same."""
+    """The height profile along the direction of travel (the terrain turned to +x), after
+    checking every row across it (the full width) is the same."""
     h = t.heights.astype(np.float64)
+    if "direction" in t.params:
+        h = _TO_PLUS_X[t.params["direction"]](h)
     assert np.array_equal(h, np.broadcast_to(h[0], h.shape)), "not constant across the width"
     return h[0]
 
@@ -97,15 +109,33 @@ def test_stairs_and_ramp_directions_are_the_plus_x_terrain_turned(
     direction: str, turn: Callable[[np.ndarray], np.ndarray]
 ) -> None:
     for kind in ("stairs", "ramp"):
-        gen, cfg = get_kind(kind).generate, make_config(kind)
+        gen, cfg = get_kind(kind).generate, make_config(kind, direction="+x")
         ref = gen(cfg, np.random.default_rng(5)).heights
         cfg_turned = dataclasses.replace(cfg, direction=direction)
         np.testing.assert_array_equal(gen(cfg_turned, np.random.default_rng(5)).heights, turn(ref))
 
 
+def test_random_direction_draws_all_four_after_the_rise_or_slope() -> None:
+    """The default direction is drawn per terrain (all four over 40 seeds), after the rise or
+    slope: the same seed gives the same rise as a fixed direction, on the terrain turned."""
+    for kind, key in (("stairs", "step_rise"), ("ramp", "slope")):
+        seen = set()
+        for seed in range(40):
+            t = generate(kind, seed=seed)
+            d = t.params["direction"]
+            seen.add(d)
+            fixed = generate(kind, seed=seed, direction=d)
+            assert fixed.params[key] == t.params[key]
+            np.testing.assert_array_equal(fixed.heights, t.heights)
+            plus_x = generate(kind, seed=seed, direction="+x")
+            assert plus_x.params[key] == t.params[key]
+            np.testing.assert_array_equal(_TO_PLUS_X[d](t.heights), plus_x.heights)
+        assert seen == {"+x", "-x", "+y", "-y"}
+
+
 def test_longer_terrain_gets_a_longer_top_flat() -> None:
     for kind in ("stairs", "ramp"):
-        t = generate(kind, seed=0, size_x=12.0, size_y=4.0)
+        t = generate(kind, seed=0, size_x=12.0, size_y=4.0, direction="+x")
         assert t.shape == (80, 240) and t.size == pytest.approx((12.0, 4.0))
         p = _profile(t)
         assert np.count_nonzero(p == p[0]) * CELL == pytest.approx(2.0)

@@ -66,7 +66,9 @@ def test_generated_terrain_round_trip(kind: str) -> None:
 def test_spheres_rest_on_a_generated_staircase_at_its_heights() -> None:
     from vamos_sim.terrain import generate
 
-    t = generate("stairs", seed=5)  # rise drawn from U(0.05, 0.15) m, 0.4 m treads from x = 2 m
+    t = generate(
+        "stairs", seed=5, direction="+x"
+    )  # rise drawn from U(0.05, 0.15) m, 0.4 m treads from x = 2 m
     rise = t.params["step_rise"]
     # Bottom flat, the middle of treads 1, 5 and 15, and the top flat.
     xs = [1.0, 2.2, 3.8, 7.8, 9.0]

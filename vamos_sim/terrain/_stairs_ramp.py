@@ -41,7 +41,7 @@ from vamos_sim.terrain._checks import (
 from vamos_sim.terrain._registry import TerrainKind, register
 from vamos_sim.terrain._terrain import Terrain
 
-Direction = Literal["+x", "-x", "+y", "-y"]
+Direction = Literal["+x", "-x", "+y", "-y", "random"]
 _DIRECTIONS: tuple[str, ...] = ("+x", "-x", "+y", "-y")
 
 #: Largest step rise a config accepts, metres (the paper draws up to 0.15 m).
@@ -78,8 +78,10 @@ class StairsConfig:
     within [0, 0.5]. Paper: U(0.05, 0.15) m."""
     base_height: float = 0.0
     """Height of the bottom flat, metres, within [-1000, 1000]. Default 0 m."""
-    direction: Direction = "+x"
-    """Direction of travel up the stairs: ``"+x"`` (paper), ``"-x"``, ``"+y"`` or ``"-y"``."""
+    direction: Direction = "random"
+    """Direction of travel up the stairs: ``"+x"``, ``"-x"``, ``"+y"``, ``"-y"``, or
+    ``"random"`` (default: one of the four drawn uniformly, after the rise, so that no direction
+    is special to a model trained on the set; the paper does not say)."""
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -122,8 +124,9 @@ class RampConfig:
     metre (dimensionless), within [0, 1]. Paper: U(0.01, 0.3)."""
     base_height: float = 0.0
     """Height of the bottom flat, metres, within [-1000, 1000]. Default 0 m."""
-    direction: Direction = "+x"
-    """Direction of travel up the ramp: ``"+x"`` (paper), ``"-x"``, ``"+y"`` or ``"-y"``."""
+    direction: Direction = "random"
+    """Direction of travel up the ramp: ``"+x"``, ``"-x"``, ``"+y"``, ``"-y"``, or ``"random"``
+    (default: one of the four drawn uniformly, after the slope)."""
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -145,11 +148,17 @@ class RampConfig:
 
 
 def check_direction(owner: str, direction: str) -> None:
-    """``direction`` must be one of ``+x, -x, +y, -y``."""
-    if direction not in _DIRECTIONS:
+    """``direction`` must be one of ``+x, -x, +y, -y, random``."""
+    if direction not in (*_DIRECTIONS, "random"):
         raise ValueError(
-            f"{owner}.direction must be one of {', '.join(_DIRECTIONS)}, got {direction!r}"
+            f"{owner}.direction must be one of {', '.join(_DIRECTIONS)} or random, got "
+            f"{direction!r}"
         )
+
+
+def draw_direction(direction: str, rng: np.random.Generator) -> str:
+    """``direction``, or for ``"random"`` one of the four axis directions drawn from ``rng``."""
+    return _DIRECTIONS[int(rng.integers(4))] if direction == "random" else direction
 
 
 def check_layout(
@@ -161,8 +170,11 @@ def check_layout(
     flat_length: float,
     section_length: float,
 ) -> None:
-    """Both flats (at least ``flat_length`` each) and the section must fit along the travel axis."""
+    """Both flats (at least ``flat_length`` each) and the section must fit along the travel axis
+    (along both axes for ``"random"``)."""
     axis = "size_x" if direction in ("+x", "-x") else "size_y"
+    if direction == "random":  # the shorter axis decides
+        axis = "size_x" if size_x <= size_y else "size_y"
     along = float(size_x if axis == "size_x" else size_y)
     need = 2.0 * float(flat_length) + float(section_length)
     if need > along * (1.0 + 1e-9):
@@ -222,7 +234,8 @@ def generate_stairs(cfg: StairsConfig, rng: np.random.Generator) -> Terrain:
     n_treads = whole_count(
         "StairsConfig", "stairs_length", cfg.stairs_length, "step_run", cfg.step_run
     )
-    s, axis = _along(cfg.direction, rows, cols, cfg.cell_size)
+    direction = draw_direction(cfg.direction, rng)
+    s, axis = _along(direction, rows, cols, cfg.cell_size)
     levels = stair_levels(s, float(cfg.flat_length), float(cfg.step_run), n_treads)
     heights = _spread(cfg.base_height + rise * levels.astype(np.float64), axis, rows, cols)
     params = {
@@ -232,7 +245,7 @@ def generate_stairs(cfg: StairsConfig, rng: np.random.Generator) -> Terrain:
         "n_risers": n_treads + 1,
         "flat_length": float(cfg.flat_length),
         "stairs_length": float(cfg.stairs_length),
-        "direction": cfg.direction,
+        "direction": direction,
         "base_height": float(cfg.base_height),
         "top_height": float(cfg.base_height) + rise * (n_treads + 1),
     }
@@ -249,14 +262,15 @@ def generate_ramp(cfg: RampConfig, rng: np.random.Generator) -> Terrain:
     rows, cols = grid_shape("RampConfig", cfg.size_x, cfg.size_y, cfg.cell_size)
     lo, hi = (float(v) for v in cfg.slope)
     slope = float(rng.uniform(lo, hi))
-    s, axis = _along(cfg.direction, rows, cols, cfg.cell_size)
+    direction = draw_direction(cfg.direction, rng)
+    s, axis = _along(direction, rows, cols, cfg.cell_size)
     climb = np.clip(s - float(cfg.flat_length), 0.0, float(cfg.ramp_length))
     heights = _spread(cfg.base_height + slope * climb, axis, rows, cols)
     params = {
         "slope": slope,
         "ramp_length": float(cfg.ramp_length),
         "flat_length": float(cfg.flat_length),
-        "direction": cfg.direction,
+        "direction": direction,
         "base_height": float(cfg.base_height),
         "top_height": float(cfg.base_height) + slope * float(cfg.ramp_length),
     }
