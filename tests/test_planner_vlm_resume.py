@@ -60,7 +60,8 @@ def test_interrupted_run_resumes_to_identical_bytes(tmp_path: Path, monkeypatch)
         "trajectories/terrain_0000.npz",
         "trajectories/terrain_0001.npz",
     ]
-    assert "data.jsonl" not in done and "manifest.json" not in done  # nothing half-made
+    assert "data.jsonl" not in done  # nothing half-made; the manifest says so
+    assert json.loads(done["manifest.json"])["complete"] is False
     for k in ("trajectories/terrain_0000.npz", "trajectories/terrain_0001.npz"):
         assert done[k] == want[k]
 
@@ -113,5 +114,5 @@ def test_other_settings_are_refused_unless_forced(tmp_path: Path) -> None:
     other = tmp_path / "other"
     other.mkdir()
     (other / "x.txt").write_text("x")
-    with pytest.raises(ValueError, match="not a vlm-data set"):
+    with pytest.raises(ValueError, match="files that no vamos-sim command wrote.*x.txt"):
         run(_cfg(other, terrains=1, images=False))

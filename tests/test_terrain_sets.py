@@ -208,10 +208,10 @@ def test_out_with_other_settings_is_refused_unless_forced(
     foreign = tmp_path / "foreign"
     foreign.mkdir()
     (foreign / "notes.txt").write_text("mine")
-    with pytest.raises(ValueError, match="not empty and holds no terrain-set manifest"):
-        generate_set(_cfg(foreign))
-    generate_set(_cfg(foreign, force=True))
-    assert (foreign / "notes.txt").read_text() == "mine" and len(load_set(foreign)) == 10
+    for force in (False, True):  # --force replaces only a terrain set, never files of yours
+        with pytest.raises(ValueError, match="files that no vamos-sim command wrote.*'notes.txt'"):
+            generate_set(_cfg(foreign, force=force))
+    assert [p.name for p in foreign.iterdir()] == ["notes.txt"]
 
     argv = ["terrains", "generate", "--out", str(out), "--count", "3", "--no-progress"]
     assert cli.main(argv) == 2

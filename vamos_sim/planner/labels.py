@@ -31,7 +31,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -41,6 +40,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vamos_sim.outputs import atomic_path
 from vamos_sim.planner.camera import CameraRig, RobotPose, pose_on_terrain
 from vamos_sim.planner.tokens import encode_path, goal_prompt, to_normalised
 from vamos_sim.terrain import Terrain
@@ -311,16 +311,8 @@ def write_jsonl(path: str | os.PathLike[str], records: Iterable[dict[str, Any]])
     dest = Path(path)
     dest.parent.mkdir(parents=True, exist_ok=True)
     n = 0
-    fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            for rec in records:
-                f.write(json.dumps(rec, sort_keys=False, allow_nan=False) + "\n")
-                n += 1
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, dest)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_path(dest) as tmp, open(tmp, "w", encoding="utf-8") as f:
+        for rec in records:
+            f.write(json.dumps(rec, sort_keys=False, allow_nan=False) + "\n")
+            n += 1
     return n

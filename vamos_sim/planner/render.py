@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import logging
 import os
-import tempfile
 from types import TracebackType
 from typing import Any
 
@@ -28,6 +27,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vamos_sim.outputs import atomic_path
 from vamos_sim.planner.camera import CameraRig, RobotPose
 from vamos_sim.terrain import Terrain, to_mjspec
 
@@ -206,14 +206,5 @@ def save_png(path: str | os.PathLike[str], image: NDArray[np.uint8]) -> None:
     """Write an RGB uint8 image as PNG, atomically (temporary file, then ``os.replace``)."""
     from PIL import Image  # pillow: a dependency of matplotlib, so always installed
 
-    dest = os.fspath(path)
-    fd, tmp = tempfile.mkstemp(
-        dir=os.path.dirname(dest) or ".", prefix=f".{os.path.basename(dest)}.", suffix=".tmp"
-    )
-    try:
-        with os.fdopen(fd, "wb") as f:
-            Image.fromarray(image).save(f, format="PNG")
-        os.replace(tmp, dest)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_path(path) as tmp:
+        Image.fromarray(image).save(tmp, format="PNG")

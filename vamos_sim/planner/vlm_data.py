@@ -42,8 +42,6 @@ import itertools
 import json
 import logging
 import math
-import os
-import tempfile
 import zipfile
 from collections import Counter
 from dataclasses import dataclass, field
@@ -52,6 +50,14 @@ from typing import Any, Literal
 
 import numpy as np
 
+from vamos_sim.errors import UserError
+from vamos_sim.outputs import (
+    atomic_write,
+    prepare_output,
+    remove_stale_temps,
+    write_json,
+    write_manifest,
+)
 from vamos_sim.planner.camera import CameraMount, CameraRig, PinholeCamera
 from vamos_sim.planner.labels import (
     HindsightConfig,
@@ -76,9 +82,21 @@ log = logging.getLogger(__name__)
 SHARD_FORMAT = 1
 """Version of the trajectory shard layout (stored in each shard and in settings.json)."""
 
+FORMAT = "vamos-sim vlm-data set"
+"""The manifest's ``format`` (``vamos_sim.outputs``)."""
+FORMAT_VERSION = 1
+"""The manifest's ``format_version``."""
+
 _TRAJ_DIR = "trajectories"
 _IMAGE_DIR = "images"
-_OWN_FILES = ("settings.json", "data.jsonl", "manifest.json")
+#: Every file this command writes in ``--out`` (``--force`` removes these and nothing else).
+OWNED = (
+    "settings.json",
+    "data.jsonl",
+    "manifest.json",
+    f"{_TRAJ_DIR}/terrain_*.npz",
+    f"{_IMAGE_DIR}/*.png",
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -130,8 +148,11 @@ class VlmDataConfig:
 
     def __post_init__(self) -> None:
         for name in ("terrains", "trajectories_per_terrain", "image_width", "image_height"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)!r}.")
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be a whole number >= 1, got {v!r}.")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be a whole number >= 0, got {self.seed!r}.")
         unknown = sorted(set(self.terrain_kinds) - set(kinds()))
         if unknown:
             raise ValueError(f"unknown terrain kinds {unknown}; known: {', '.join(kinds())}.")
@@ -212,19 +233,6 @@ def _make_trajectories(cfg: VlmDataConfig, terrain: Terrain, i: int) -> list[Tra
     )
 
 
-def _atomic_bytes(dest: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, dest)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _save_shard(path: Path, terrain: Terrain, trajs: list[Trajectory]) -> None:
     buf = io.BytesIO()
     lengths = np.array([len(t.times) for t in trajs], dtype=np.int64)
@@ -237,7 +245,7 @@ def _save_shard(path: Path, terrain: Terrain, trajs: list[Trajectory]) -> None:
         times=np.concatenate([t.times for t in trajs]) if trajs else np.zeros(0),
         poses=np.concatenate([t.poses for t in trajs]) if trajs else np.zeros((0, 3)),
     )
-    _atomic_bytes(path, buf.getvalue())
+    atomic_write(path, buf.getvalue())
 
 
 def _load_shard(path: Path, terrain: Terrain, index: int) -> list[Trajectory]:
@@ -263,48 +271,47 @@ def _load_shard(path: Path, terrain: Terrain, index: int) -> list[Trajectory]:
 
 
 def _prepare_out(cfg: VlmDataConfig) -> None:
-    """Check ``cfg.out`` holds nothing or a set with the same settings (or clean it with
-    ``force``), remove stale temporary files, and write ``settings.json``."""
-    out = cfg.out
+    """Refuse an ``out`` holding anything but a vlm-data set (another set too, unless
+    ``force``: then only this command's files are removed), and write ``settings.json`` and a
+    first manifest (``complete: false``) for a new set."""
     settings = cfg.settings()
-    path = out / "settings.json"
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} is a file; give a directory.")
-    if out.is_dir() and any(out.iterdir()):
-        old = json.loads(path.read_text()) if path.exists() else None
-        if old != settings and not cfg.force:
-            if old is None:
-                why = "holds files but no settings.json (not a vlm-data set)"
-            else:
-                diff = sorted(
-                    k for k in settings.keys() | old.keys() if settings.get(k) != old.get(k)
-                )
-                why = f"was made with other settings (differ: {', '.join(diff)})"
-            raise ValueError(
-                f"--out {out} {why}; use another directory, the same options to resume, or "
-                "--force to delete this command's files there and start again."
-            )
-        if old != settings:  # force: delete our own files only
-            for name in _OWN_FILES:
-                (out / name).unlink(missing_ok=True)
-            for sub, pattern in ((_TRAJ_DIR, "terrain_*.npz"), (_IMAGE_DIR, "*.png")):
-                for p in (out / sub).glob(pattern):
-                    p.unlink()
-            log.info("--force: removed the previous set in %s", out)
+
+    def changes(old: dict[str, Any]) -> str | None:
+        before = old.get("settings")
+        if old.get("format_version") == FORMAT_VERSION and before == settings:
+            return None
+        if not isinstance(before, dict):
+            return f"format version {old.get('format_version')!r} -> {FORMAT_VERSION}"
+        diff = sorted(
+            k for k in settings.keys() | before.keys() if settings.get(k) != before.get(k)
+        )
+        return f"differ: {', '.join(diff)}"
+
+    prep = prepare_output(
+        cfg.out, FORMAT, force=cfg.force, owned=OWNED, changes=changes, ignore=(".*.tmp",)
+    )
     for sub in (_TRAJ_DIR, _IMAGE_DIR):
-        (out / sub).mkdir(parents=True, exist_ok=True)
-        for p in (out / sub).glob(".*.tmp"):  # left by a run killed mid-write
-            p.unlink()
-    if not path.exists():
-        _atomic_bytes(path, (json.dumps(settings, indent=2) + "\n").encode())
+        (cfg.out / sub).mkdir(parents=True, exist_ok=True)
+    remove_stale_temps(cfg.out, OWNED)  # left by a run killed mid-write
+    if prep.state != "resume":
+        write_json(cfg.out / "settings.json", settings, indent=2)
+        write_manifest(cfg.out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)
 
 
 def _image_name(lab: PathLabel, terrain: int) -> str:
     return f"{_IMAGE_DIR}/t{terrain:03d}_r{lab.trajectory:04d}_{round(lab.time_s * 1000):07d}ms.png"
 
 
+class EmptyResult(UserError):
+    """The options gave a set with no records (every label candidate was rejected)."""
+
+
 def run(cfg: VlmDataConfig) -> int:
-    """Build (or resume) the data set in ``cfg.out``; returns 0 (the CLI exit status)."""
+    """Build (or resume) the data set in ``cfg.out``; returns 0 (the CLI exit status).
+
+    Raises :class:`EmptyResult` (after writing the manifest, which says why) when no record
+    survives the filters: an empty set is not a success.
+    """
     _prepare_out(cfg)
     rig = cfg.rig()
     terrains: list[Terrain] = []
@@ -342,9 +349,11 @@ def run(cfg: VlmDataConfig) -> int:
             pools[horizon] += labels
             rejected.update({f"{horizon}/{k}": v for k, v in rej.items()})
     kept = mix_horizons(pools["short"], pools["long"], cfg.labels)
-    image_status = "not requested (images=False)"
+    image_status = "not requested (--no-images)"
     names: dict[tuple[int, float], str | None] = {}
-    if cfg.images and kept:
+    if cfg.images and not kept:
+        image_status = "requested; none rendered: no records were kept"
+    elif cfg.images:
         image_status = _render_images(cfg, rig, terrains, trajectories, kept, names)
     records = []
     for lab in kept:
@@ -361,7 +370,7 @@ def run(cfg: VlmDataConfig) -> int:
         }
         records.append(rec)
     n = write_jsonl(cfg.out / "data.jsonl", records)
-    manifest = {
+    manifest: dict[str, Any] = {
         "complete": True,
         "records": n,
         "short": sum(lab.horizon == "short" for lab in kept),
@@ -377,7 +386,16 @@ def run(cfg: VlmDataConfig) -> int:
         "camera": _camera_manifest(rig),
         "settings": cfg.settings(),
     }
-    _atomic_bytes(cfg.out / "manifest.json", (json.dumps(manifest, indent=2) + "\n").encode())
+    write_manifest(cfg.out, FORMAT, FORMAT_VERSION, **manifest)
+    if n == 0:
+        why = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items())) or "none"
+        cand = ", ".join(f"{len(p)} {h}" for h, p in pools.items())
+        raise EmptyResult(
+            f"--out {str(cfg.out)!r} has no records: {len(trajectories)} trajectories on "
+            f"{cfg.terrains} terrains gave {cand}-horizon label candidates (rejected: {why}) and "
+            "the 50/50 horizon mix keeps as many of each as the smaller pool has; give more "
+            "--terrains or --trajectories-per-terrain and another --out (or --force)"
+        )
     log.info("wrote %d records (%s) to %s; images: %s", n, cfg.source, cfg.out, image_status)
     return 0
 

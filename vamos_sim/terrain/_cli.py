@@ -19,7 +19,7 @@ import tyro
 from vamos_sim.terrain._lock import TerrainSetBusy
 from vamos_sim.terrain._mesh import export_mesh
 from vamos_sim.terrain._preview import save_contact_sheet, save_preview
-from vamos_sim.terrain._set_load import load_set
+from vamos_sim.terrain._set_load import TerrainSet, load_set
 from vamos_sim.terrain._sets import TerrainSetConfig, generate_set, preset_config
 
 T = TypeVar("T")
@@ -33,6 +33,17 @@ def _guard(prog: str, fn: Callable[[], T]) -> T | int:
     except (ValueError, FileNotFoundError, IndexError, TerrainSetBusy) as e:
         print(f"vamos-sim {prog}: error: {e}", file=sys.stderr)
         return 2
+
+
+def _index(terrains: TerrainSet, index: int, option: str = "--index") -> int:
+    """``index`` if it is a terrain of ``terrains`` (0 .. len - 1; negative ones are refused)."""
+    n = len(terrains)
+    if not 0 <= index < n:
+        raise IndexError(
+            f"{option} {index} is out of range: the set in {str(terrains.root)!r} has {n} "
+            f"terrains, 0..{n - 1}"
+        )
+    return index
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -115,7 +126,9 @@ class ShowArgs:
 def run_show(args: ShowArgs) -> int:
     def go() -> int:
         terrains = load_set(args.dir)
-        path = save_preview(terrains[args.index], args.out, title=f"#{args.index}")
+        path = save_preview(
+            terrains[_index(terrains, args.index)], args.out, title=f"#{args.index}"
+        )
         print(f"wrote {path}")
         return 0
 
@@ -138,9 +151,15 @@ class SheetArgs:
 
 def run_sheet(args: SheetArgs) -> int:
     def go() -> int:
+        if args.ncols < 1:
+            raise ValueError(f"--ncols must be >= 1 panels per row, got {args.ncols}")
+        if args.indices is not None and not args.indices:
+            raise ValueError(
+                "--indices needs at least one terrain index (or leave it out for the first 20)"
+            )
         terrains = load_set(args.dir)
         idx = list(range(min(20, len(terrains)))) if args.indices is None else list(args.indices)
-        chosen = [terrains[i] for i in idx]
+        chosen = [terrains[_index(terrains, i, "--indices")] for i in idx]
         path = save_contact_sheet(chosen, args.out, ncols=args.ncols, labels=[f"#{i}" for i in idx])
         print(f"wrote {path} ({len(idx)} terrains)")
         return 0
@@ -157,7 +176,7 @@ class ExportArgs:
     out: Path
     """Mesh file to write: .obj, .ply or .stl."""
     index: int = 0
-    """Index of the terrain in the set."""
+    """Index of the terrain in the set, 0 .. count - 1."""
     base: float | None = 0.5
     """Depth in metres of the solid base under the lowest cell (watertight mesh); None: the
     open surface only."""
@@ -166,7 +185,7 @@ class ExportArgs:
 def run_export(args: ExportArgs) -> int:
     def go() -> int:
         terrains = load_set(args.dir)
-        path = export_mesh(terrains[args.index], args.out, base=args.base)
+        path = export_mesh(terrains[_index(terrains, args.index)], args.out, base=args.base)
         print(f"wrote {path}")
         return 0
 

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.outputs import atomic_path
 from vamos_sim.terrain._terrain import Terrain
 
 if TYPE_CHECKING:  # trimesh takes ~1 s to import: only when a mesh is made
@@ -107,7 +108,6 @@ def export_mesh(terrain: Terrain, path: str | PathLike[str], *, base: float | No
         )
     mesh = to_mesh(terrain, base=base)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    mesh.export(tmp, file_type=suffix[1:])
-    tmp.replace(out)
+    with atomic_path(out) as tmp:
+        mesh.export(tmp, file_type=suffix[1:])
     return out

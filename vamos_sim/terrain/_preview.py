@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.outputs import atomic_path
 from vamos_sim.terrain._terrain import Terrain
 
 if TYPE_CHECKING:  # matplotlib takes ~1 s to import: only when a preview is drawn
@@ -246,7 +247,6 @@ def _check_png(path: str | PathLike[str]) -> None:
 def _save(fig: Figure, path: str | PathLike[str]) -> Path:
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    fig.savefig(tmp, format="png")
-    tmp.replace(out)
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, format="png")
     return out

@@ -28,9 +28,19 @@ def read_manifest(path: str | PathLike[str]) -> dict[str, Any]:
             f"no terrain set at {str(path)!r}: {str(p)!r} does not exist; make one with "
             "`vamos-sim terrains generate --out DIR`"
         )
-    m = json.loads(p.read_text(encoding="utf-8"))
+    try:
+        m = json.loads(p.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, ValueError) as e:
+        raise ValueError(
+            f"{str(path)!r} is not a terrain set: {str(p)!r} is not a JSON manifest ({e}); give "
+            "the directory `vamos-sim terrains generate --out DIR` made"
+        ) from None
     if not isinstance(m, dict) or m.get("format") != MANIFEST_FORMAT:
-        raise ValueError(f"{str(p)!r} is not a terrain-set manifest")
+        what = m.get("format") if isinstance(m, dict) else None
+        raise ValueError(
+            f"{str(path)!r} is not a terrain set: {str(p)!r} "
+            + (f"is the manifest of a {what}" if isinstance(what, str) else "names no format")
+        )
     if m.get("format_version") != MANIFEST_VERSION:
         raise ValueError(
             f"{str(p)!r} has manifest format {m.get('format_version')!r}; this vamos-sim reads "

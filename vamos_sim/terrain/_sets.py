@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from vamos_sim.outputs import identify, prepare_output, remove_stale_temps
 from vamos_sim.terrain import _shards
 from vamos_sim.terrain._checks import check_difficulty
 from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
@@ -70,8 +71,9 @@ class TerrainSetConfig:
     workers: int = 2
     """Worker processes (>= 1); 1 builds in this process."""
     force: bool = False
-    """Replace a set in ``out`` made with other settings (or write into a non-empty folder that
-    holds no set). Without it such an ``out`` is refused."""
+    """Replace a terrain set in ``out`` made with other settings (only its shards and manifest
+    are removed). Without it such an ``out`` is refused; anything else in ``out`` (another
+    kind of output, files of your own) is refused whatever ``force`` says."""
     progress: bool = True
     """Show a progress bar (tqdm, on stderr)."""
 
@@ -202,27 +204,28 @@ def _manifest(
     }
 
 
-def _read_manifest_or_none(path: Path) -> dict[str, Any] | None:
-    try:
-        m = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    return m if isinstance(m, dict) and m.get("format") == MANIFEST_FORMAT else None
+#: What a terrain set writes in its directory (``--force`` removes these and nothing else).
+OWNED = ("shard_*.npz", MANIFEST)
+#: Names that do not make a directory non-empty: the writer lock, temporary files of a killed run.
+_IGNORED = (LOCK_NAME, ".shard_*.npz.*", f".{MANIFEST}.*")
 
 
 def _prepare_out(cfg: TerrainSetConfig, settings: dict[str, Any]) -> list[dict[str, Any]]:
-    """Refuse an ``out`` that holds something else (unless ``force``); clear it for a new set.
+    """Refuse an ``out`` that holds anything but this set (another set too, unless ``force``);
+    clear this kind's files for a new set (``vamos_sim.outputs.prepare_output``).
 
     Returns the shard entries (with sha256) an earlier run of the same set recorded.
     """
     out = cfg.out
     for stale in [*out.glob(".shard_*.npz.tmp-*"), *out.glob(f".{MANIFEST}.tmp-*")]:
-        stale.unlink()  # left by an interrupted run; never renamed, so never part of the set
-    manifest_path = out / MANIFEST
-    old = _read_manifest_or_none(manifest_path)
-    if old is not None and old.get("settings") == settings:
-        return list(old.get("shards", []))  # same set: resume / re-check
-    if old is not None:
+        stale.unlink()  # temporary names of vamos-sim <= 0.1.0 writers
+    remove_stale_temps(out, OWNED)  # left by an interrupted run; never renamed into the set
+
+    def changes(old: dict[str, Any]) -> str | None:
+        if old.get("format_version") != MANIFEST_VERSION:
+            return f"format version {old.get('format_version')!r} -> {MANIFEST_VERSION}"
+        if old.get("settings") == settings:
+            return None  # same set: resume / re-check
         before = old.get("settings") or {}
         diff = ", ".join(
             f"{k}: {before.get(k)!r} -> {v!r}" for k, v in settings.items() if before.get(k) != v
@@ -234,21 +237,13 @@ def _prepare_out(cfg: TerrainSetConfig, settings: dict[str, Any]) -> list[dict[s
         same_inputs = all(before.get(k) == settings[k] for k in ("difficulty", "cell_size"))
         if changed and same_inputs:
             diff += f"; the {', '.join(changed)} generator(s) changed since the set was made"
-        if not cfg.force:
-            raise ValueError(
-                f"--out {str(out)!r} holds a terrain set made with other settings ({diff}); "
-                "choose another --out, or pass --force to replace it"
-            )
-        log.warning("replacing the terrain set in %s (%s)", out, diff)
-    elif any(p.name != LOCK_NAME for p in out.iterdir()):
-        if not cfg.force:
-            raise ValueError(
-                f"--out {str(out)!r} is not empty and holds no terrain-set manifest; "
-                "choose an empty or new --out, or pass --force to write the set into it"
-            )
-        log.warning("writing a terrain set into the non-empty folder %s (--force)", out)
-    for old_file in [*out.glob("shard_*.npz"), manifest_path]:
-        old_file.unlink(missing_ok=True)
+        return diff
+
+    prep = prepare_output(
+        out, MANIFEST_FORMAT, force=cfg.force, owned=OWNED, changes=changes, ignore=_IGNORED
+    )
+    if prep.state == "resume" and prep.manifest is not None:
+        return list(prep.manifest.get("shards", []))
     return []
 
 
@@ -297,18 +292,21 @@ def _run_jobs(jobs: list[dict[str, Any]], workers: int) -> Iterator[dict[str, An
 def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
     """Generate (or finish, or re-check) the terrain set ``cfg`` describes in ``cfg.out``.
 
-    Refuses an ``out`` holding a set with other settings, or a non-empty folder with no set,
-    unless ``cfg.force``. Shards already there are checked (every member decompressed, records as
-    planned, sha256 as an earlier run recorded) and kept; missing or broken ones are built, in
-    ``cfg.workers`` processes. The manifest is written first (``complete: false``) and again,
-    complete, at the end. One writer at a time: a second ``generate_set`` into the same ``out``
-    while the first runs raises :class:`TerrainSetBusy` (see ``_lock.py``).
+    Refuses an ``out`` holding a set with other settings unless ``cfg.force``, and one holding
+    anything else (a file, another kind of output, files with no manifest) always. Shards already
+    there are checked (every member decompressed, records as planned, sha256 as an earlier run
+    recorded) and kept; missing or broken ones are built, in ``cfg.workers`` processes. The
+    manifest is written first (``complete: false``) and again, complete, at the end. One writer
+    at a time: a second ``generate_set`` into the same ``out`` while the first runs raises
+    :class:`TerrainSetBusy` (see ``_lock.py``).
     """
     t0 = time.perf_counter()
     kinds = validate_config(cfg)
     settings = _settings(cfg, kinds)
-    if cfg.out.exists() and not cfg.out.is_dir():
-        raise ValueError(f"--out {str(cfg.out)!r} is a file, not a directory; choose another --out")
+    # Refuse anything that is not a terrain set before the lock file is made in it.
+    found = identify(cfg.out, ignore=_IGNORED)
+    if found.state in ("file", "foreign") or found.format not in (None, MANIFEST_FORMAT):
+        prepare_output(cfg.out, MANIFEST_FORMAT, force=False, owned=OWNED)  # raises, one line
     cfg.out.mkdir(parents=True, exist_ok=True)
     with writer_lock(cfg.out):
         return _generate_locked(cfg, kinds, settings, t0)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.outputs import atomic_path, atomic_write
 from vamos_sim.terrain._terrain import Terrain
 
 SHARD_FORMAT_VERSION = 1
@@ -53,25 +53,10 @@ def json_safe(value: Any) -> Any:
     return json.loads(json.dumps(value, default=default))
 
 
-def _fsync_replace(tmp: Path, path: Path) -> None:
-    fd = os.open(tmp, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-    os.replace(tmp, path)
-
-
-def tmp_name(path: Path) -> Path:
-    """A temporary sibling of ``path`` (hidden, unique per process), renamed onto ``path``."""
-    return path.with_name(f".{path.name}.tmp-{os.getpid()}")
-
-
 def write_json(path: Path, obj: Any) -> None:
-    """Write ``obj`` as indented JSON to ``path`` atomically (temporary file, fsync, rename)."""
-    tmp = tmp_name(path)
-    tmp.write_text(json.dumps(obj, indent=1) + "\n", encoding="utf-8")
-    _fsync_replace(tmp, path)
+    """Write ``obj`` as indented JSON to ``path`` atomically (``vamos_sim.outputs.atomic_write``:
+    temporary file, fsync, rename, the one output file mode)."""
+    atomic_write(path, json.dumps(obj, indent=1) + "\n")
 
 
 def write_shard(
@@ -98,16 +83,15 @@ def write_shard(
         heights_key(i): np.ascontiguousarray(t.heights, dtype=np.float32) for i, t in terrains
     }
     members["meta"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
-    tmp = tmp_name(path)
-    with zipfile.ZipFile(tmp, "w", allowZip64=True) as zf:
-        for name, arr in members.items():
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_EPOCH)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            setattr(info, _LEVEL_ATTR, _COMPRESS_LEVEL)
-            with zf.open(info, "w", force_zip64=True) as f:
-                np.lib.format.write_array(f, arr, allow_pickle=False)
-    digest = file_sha256(tmp)
-    _fsync_replace(tmp, path)
+    with atomic_path(path) as tmp:
+        with zipfile.ZipFile(tmp, "w", allowZip64=True) as zf:
+            for name, arr in members.items():
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=_EPOCH)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                setattr(info, _LEVEL_ATTR, _COMPRESS_LEVEL)
+                with zf.open(info, "w", force_zip64=True) as f:
+                    np.lib.format.write_array(f, arr, allow_pickle=False)
+        digest = file_sha256(tmp)
     return digest, meta["terrains"]
 
 
