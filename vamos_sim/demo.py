@@ -92,11 +92,11 @@ def stage_labels(cfg: DemoConfig, ctx: dict[str, Any]) -> None:
     the same demo gives the same labels; ``ctx["labels"]`` = the JSON document.
     """
     import json
-    import os
 
     import numpy as np
 
     from vamos_sim.data import label_rollouts
+    from vamos_sim.outputs import atomic_write
 
     n = cfg.rollouts_per_terrain
     if n < 0:
@@ -129,9 +129,7 @@ def stage_labels(cfg: DemoConfig, ctx: dict[str, Any]) -> None:
             )
     doc = {"horizon_s": float(lab.horizon_s), "rows": rows}
     path = cfg.out / "labels.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(doc, indent=1))
-    os.replace(tmp, path)
+    atomic_write(path, json.dumps(doc, indent=1))  # NaN allowed: a robot with no valid rollout
     ctx["labels"] = doc
     ctx["labels_path"] = path
 
@@ -151,6 +149,24 @@ def _label_table(doc: dict[str, Any], robots: tuple[str, ...]) -> str:
     return "\n".join(lines)
 
 
+FORMAT = "vamos-sim demo"
+"""The manifest's ``format`` in the demo's ``out`` (``vamos_sim.outputs``)."""
+#: What an ``out`` of a demo made before it had a manifest holds (it is taken over).
+_LEGACY = {"terrains", "previews", "terrains.png", "labels.json"}
+
+
+def _prepare_out(out: Path) -> None:
+    """The demo owns ``out``: a demo's output is reused (each stage replaces its own files); a
+    file, another kind of output or files the demo did not write are refused (one line)."""
+    from vamos_sim.outputs import identify, prepare_output, write_manifest
+
+    found = identify(out)
+    legacy = found.state == "foreign" and {p.name for p in out.iterdir()} <= _LEGACY
+    if not legacy:
+        prepare_output(out, FORMAT, force=False, owned=(), changes=lambda m: None)
+    write_manifest(out, FORMAT, 1, stages=[s.__name__ for s in STAGES])
+
+
 #: The demo's stages, in order; each pipeline stage that lands adds its function to this list.
 STAGES: list[Stage] = [stage_terrains, stage_previews, stage_labels]
 
@@ -163,7 +179,7 @@ def run(cfg: DemoConfig) -> int:
     from vamos_sim.terrain import TerrainSetBusy
 
     t0 = time.perf_counter()
-    cfg.out.mkdir(parents=True, exist_ok=True)
+    _prepare_out(cfg.out)
     ctx: dict[str, Any] = {}
     for stage in STAGES:
         ts = time.perf_counter()
