@@ -52,7 +52,7 @@ def best_ms(fn: Callable[[], object], repeats: int) -> float:
 
 
 class Flat:
-    def score(self, m: object, points: np.ndarray, headings: np.ndarray) -> np.ndarray:
+    def score(self, m: object, c: float, points: np.ndarray, headings: np.ndarray) -> np.ndarray:
         return np.clip(1.0 - 0.01 * np.abs(points[:, 0]), 0.0, 1.0)
 
 
@@ -100,7 +100,7 @@ def main() -> None:
     )
 
     paths = [np.nan_to_num(pts[i * 5 : i * 5 + 5, :2], nan=5.0) for i in range(k)]
-    print(f"rerank {k} paths: {best_ms(lambda: rerank(paths, Flat(), terrain), reps):.3f} ms")
+    print(f"rerank {k} paths: {best_ms(lambda: rerank(paths, Flat(), terrain.heights, terrain.cell_size), reps):.3f} ms")
 
     pred = rng.normal(size=(1024, 5, 2))
     target = rng.normal(size=(1024, 100, 2))

@@ -5,10 +5,14 @@ scored by the affordance F at the path's heading there, a path's score is its mi
 blocked if even one of its elements is blocked"), and one path is chosen greedily (argmax) or by
 sampling from ``softmax(F / beta)``.
 
-The affordance is anything with a ``score`` method (:class:`Affordance`); the trained MLP arrives
-with the affordance issue. ``elevation_map`` is passed to it unchanged: for now a
-:class:`vamos_sim.terrain.Terrain` in the world frame (the same frame as the candidate points);
-a local, robot-centred map type may replace it, and this module does not look inside it.
+The affordance is anything with the signature of
+:meth:`vamos_sim.affordance.AffordanceModel.score` (:class:`Affordance`), so a trained model is
+passed as it is: ``rerank(candidates, vamos_sim.affordance.load("hound"), heights, cell_size)``.
+The elevation map is ``heights`` (rows, cols) metres, row = y, column = x, origin at the corner of
+cell (0, 0) (the :class:`vamos_sim.terrain.Terrain` convention; ``terrain.heights,
+terrain.cell_size`` for a simulated scene), NaN = unknown; candidate points are in that map's
+frame. Densified points outside the map score 0 (nothing is known there) and are not passed to
+the affordance.
 """
 
 from __future__ import annotations
@@ -16,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal, Protocol
+from typing import Literal, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -29,11 +33,15 @@ class Affordance(Protocol):
     """F(M, x, y, a) -> [0, 1]: how likely the robot's controller is to traverse a point."""
 
     def score(
-        self, elevation_map: Any, points: NDArray[np.float64], headings: NDArray[np.float64]
+        self,
+        heights: NDArray[np.floating],
+        cell_size: float,
+        points: NDArray[np.float64],
+        headings: NDArray[np.float64],
     ) -> NDArray[np.float64]:
-        """elevation_map: the map (see module docstring). points: (N, 2) metres, world frame.
-        headings: (N,) radians, counter-clockwise from world +x. Returns (N,) in [0, 1]
-        (1 = traversable)."""
+        """heights: (rows, cols) metres, NaN = unknown (module docstring). cell_size: metres.
+        points: (N, 2) metres, map frame, inside the map. headings: (N,) radians,
+        counter-clockwise from the map's +x. Returns (N,) in [0, 1] (1 = traversable)."""
         ...
 
 
@@ -48,7 +56,7 @@ class RerankResult:
     bound_index: NDArray[np.int64]
     """(P,) index, into the densified path, of the point that bounds each score (first argmin)."""
     bound_points: NDArray[np.float64]
-    """(P, 2) metres, world frame: those bounding points."""
+    """(P, 2) metres, map frame: those bounding points."""
     probabilities: NDArray[np.float64] | None
     """(P,) ``softmax(scores / beta)`` in softmax mode; None in greedy mode."""
     dense_paths: list[NDArray[np.float64]]
@@ -122,26 +130,42 @@ def _check_candidates(candidates: Sequence[ArrayLike]) -> list[NDArray[np.float6
     return out
 
 
+def _check_map(heights: ArrayLike, cell_size: float) -> NDArray[np.floating]:
+    h = np.asarray(heights)
+    if h.ndim != 2 or not np.issubdtype(h.dtype, np.floating):
+        raise ValueError(
+            f"heights must be a 2-D float (rows, cols) elevation map in metres, got shape "
+            f"{h.shape} dtype {h.dtype}; e.g. terrain.heights."
+        )
+    if not (math.isfinite(cell_size) and cell_size > 0):
+        raise ValueError(f"cell_size must be a positive number of metres, got {cell_size!r}.")
+    return h
+
+
 def rerank(
     candidates: Sequence[ArrayLike],
     affordance: Affordance,
-    elevation_map: Any,
+    heights: ArrayLike,
+    cell_size: float,
     *,
     mode: Literal["greedy", "softmax"] = "greedy",
     beta: float = 0.1,
     rng: np.random.Generator | None = None,
     points_per_segment: int = RELEASE_POINTS_PER_SEGMENT,
 ) -> RerankResult:
-    """Score candidate world paths by affordance and choose one.
+    """Score candidate paths by affordance and choose one.
 
-    candidates: P paths, each (k_i, 2) metres, world frame (the frame of ``elevation_map``).
-    affordance: any :class:`Affordance`; it is called once, on all densified points together.
+    candidates: P paths, each (k_i, 2) metres, in the frame of the map.
+    affordance: any :class:`Affordance` (e.g. a :class:`vamos_sim.affordance.AffordanceModel`);
+    it is called once, on all densified points inside the map together.
+    heights: (rows, cols) float metres, NaN = unknown; cell_size: metres (module docstring).
     mode: ``"greedy"`` chooses the argmax (first on ties); ``"softmax"`` samples from
     ``softmax(scores / beta)`` with ``rng``. beta: softmax temperature (> 0; the paper gives no
     value, 0.1 here). rng: required in softmax mode (no global random state).
     points_per_segment: densification (the release: 20).
     """
     paths = _check_candidates(candidates)
+    h = _check_map(heights, cell_size)
     if mode not in ("greedy", "softmax"):
         raise ValueError(f"mode must be 'greedy' or 'softmax', got {mode!r}.")
     if int(points_per_segment) != points_per_segment or points_per_segment < 1:
@@ -158,12 +182,22 @@ def rerank(
     sizes = [len(pts) for pts, _ in dense]
     all_pts = np.concatenate([pts for pts, _ in dense])
     all_hd = np.concatenate([hd for _, hd in dense])
-    f = np.asarray(affordance.score(elevation_map, all_pts, all_hd), dtype=np.float64)
-    if f.shape != (len(all_pts),):
-        raise ValueError(
-            f"affordance.score returned shape {f.shape} for {len(all_pts)} points; it must "
-            "return one score per point, shape (N,)."
+    size_x, size_y = h.shape[1] * cell_size, h.shape[0] * cell_size
+    inside = (all_pts[:, 0] >= 0) & (all_pts[:, 0] <= size_x)
+    inside &= (all_pts[:, 1] >= 0) & (all_pts[:, 1] <= size_y)
+    f = np.zeros(len(all_pts))
+    if inside.any():
+        n_in = int(inside.sum())
+        f_in = np.asarray(
+            affordance.score(h, float(cell_size), all_pts[inside], all_hd[inside]),
+            dtype=np.float64,
         )
+        if f_in.shape != (n_in,):
+            raise ValueError(
+                f"affordance.score returned shape {f_in.shape} for {n_in} points; it must "
+                "return one score per point, shape (N,)."
+            )
+        f[inside] = f_in
     if not np.all(np.isfinite(f)) or f.min() < 0.0 or f.max() > 1.0:
         raise ValueError(
             f"affordance.score must return finite values in [0, 1], got range "

@@ -1,0 +1,198 @@
+"""The deployable affordance model: ``load(name_or_path)`` and ``model.score(...)``.
+
+A model directory holds ``manifest.json`` (format ``"vamos-sim affordance model"``, version 1:
+the robot, the crop geometry, the architecture, how it was trained and its test metrics) and
+``weights.npz`` (the MLP's arrays ``w0, b0, w1, b1, ...``); ``model.onnx`` (per-query network)
+and ``deploy_21x21.onnx`` (the deployment stack's value-map graph, ``_export.py``) sit beside
+them when exported.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from numpy.typing import ArrayLike, NDArray
+
+from vamos_sim.affordance._crop import (
+    CropConfig,
+    check_map,
+    check_queries,
+    crop_inputs,
+    split_known,
+)
+from vamos_sim.affordance._net import AffordanceNet
+from vamos_sim.outputs import (
+    OutputError,
+    atomic_path,
+    check_manifest,
+    read_manifest,
+    write_manifest,
+)
+
+log = logging.getLogger(__name__)
+
+FORMAT = "vamos-sim affordance model"
+"""The ``format`` of a model directory's manifest."""
+FORMAT_VERSION = 1
+"""The layout version this code reads and writes."""
+WEIGHTS = "weights.npz"
+"""The weights' file name inside a model directory."""
+POLICIES = Path(__file__).resolve().parents[2] / "policies"
+"""Where the shipped models live (the repository's ``policies/``)."""
+SHIPPED = {"spot": "spot_affordance", "hound": "hound_affordance"}
+"""Robot name -> shipped model directory under :data:`POLICIES`."""
+
+Backend = Literal["torch", "onnx"]
+
+
+class AffordanceModel:
+    """F(M, x, y, a) -> [0, 1] for one robot: the probability that its controller traverses a
+    query, from the local elevation map around it (crop geometry: :class:`CropConfig`)."""
+
+    def __init__(
+        self,
+        net: AffordanceNet,
+        crop: CropConfig,
+        *,
+        robot: str,
+        objective: Literal["classification", "regression"] = "classification",
+        manifest: Mapping[str, Any] | None = None,
+    ) -> None:
+        if net.n_inputs != 2 * crop.n_samples:
+            raise ValueError(
+                f"network takes {net.n_inputs} inputs but the crop has 2 x {crop.n_samples}; "
+                "the weights and the crop geometry come from different models."
+            )
+        self.net = net.eval()
+        self.crop = crop
+        self.robot = robot
+        self.objective = objective
+        self.manifest: dict[str, Any] = dict(manifest or {})
+        self._onnx: Any = None
+
+    def score(
+        self,
+        heights: ArrayLike,
+        cell_size: float,
+        points: ArrayLike,
+        headings: ArrayLike,
+        *,
+        backend: Backend = "torch",
+    ) -> NDArray[np.float64]:
+        """Affordance of N queries on one elevation map.
+
+        heights: (rows, cols) float metres, row = y, column = x, origin at the corner of cell
+        (0, 0) (the :class:`~vamos_sim.terrain.Terrain` convention); NaN = unknown (module doc of
+        ``_crop``). cell_size: metres (> 0; any: the map is resampled to the model's resolution).
+        points: (N, 2) metres, map frame, inside the map. headings: (N,) radians, direction of
+        travel, 0 = +x, counter-clockwise. backend: ``"torch"`` or ``"onnx"`` (onnxruntime; the
+        same numbers within 1e-5). Returns (N,) float64 in [0, 1], 1 = traversable.
+        """
+        h, cs = check_map(heights, cell_size)
+        p, a = check_queries(h.shape, cs, points, headings)
+        if len(p) == 0:
+            return np.zeros(0)
+        x, g = crop_inputs(self.crop, split_known(h), cs, p, a)
+        return self._probabilities(x, backend) * g
+
+    def _probabilities(self, x: NDArray[np.float32], backend: Backend) -> NDArray[np.float64]:
+        if backend == "torch":
+            with torch.no_grad():
+                z = self.net(torch.from_numpy(x)).numpy()
+        elif backend == "onnx":
+            z = self.onnx_session().run(None, {"inputs": x})[0].reshape(-1)
+        else:
+            raise ValueError(f"backend must be 'torch' or 'onnx', got {backend!r}.")
+        return np.asarray(1.0 / (1.0 + np.exp(-z.astype(np.float64))))
+
+    def onnx_session(self) -> Any:
+        """An onnxruntime session of the per-query network (exported in memory, then cached)."""
+        if self._onnx is None:
+            from vamos_sim.affordance.export import onnx_session, query_onnx_bytes
+
+            self._onnx = onnx_session(query_onnx_bytes(self))
+        return self._onnx
+
+    def dense(
+        self, heights: ArrayLike, cell_size: float, headings: ArrayLike | None = None
+    ) -> NDArray[np.float32]:
+        """Affordance at every cell centre for each heading: (H, rows, cols) float32.
+
+        headings: (H,) radians (default the 8 bins ``b * 45 deg``). Equals :meth:`score` at
+        the cell centres (within float32 rounding) at a fraction of its cost (``_dense.py``).
+        """
+        from vamos_sim.affordance._dense import dense_map
+
+        return dense_map(self, heights, cell_size, headings)
+
+    def save(self, path: str | os.PathLike[str], **fields: Any) -> Path:
+        """Write ``weights.npz`` and ``manifest.json`` (``fields`` merged into the manifest)."""
+        out = Path(path)
+        out.mkdir(parents=True, exist_ok=True)
+        with atomic_path(out / WEIGHTS) as tmp, open(tmp, "wb") as f:
+            savez: Any = np.savez  # numpy's stub types **kwds as its own options
+            savez(f, **self.net.to_arrays())
+        doc = {**self.manifest, **fields, **self.describe()}
+        for k in ("format", "format_version"):
+            doc.pop(k, None)
+        self.manifest = write_manifest(out, FORMAT, FORMAT_VERSION, **doc)
+        return out
+
+    def describe(self) -> dict[str, Any]:
+        """The manifest fields that define the model (robot, objective, crop, architecture)."""
+        return {
+            "robot": self.robot,
+            "objective": self.objective,
+            "crop": self.crop.to_dict(),
+            "hidden": list(self.net.hidden),
+            "inputs": "rel (S) then known (S), forward-major over F x L samples",
+        }
+
+
+def resolve(name_or_path: str | os.PathLike[str]) -> Path:
+    """``"spot"`` / ``"hound"`` -> the shipped model's directory; anything else is a path."""
+    s = os.fspath(name_or_path)
+    if s in SHIPPED:
+        return POLICIES / SHIPPED[s]
+    return Path(s)
+
+
+def load(name_or_path: str | os.PathLike[str], *, robot: str | None = None) -> AffordanceModel:
+    """Load a model: ``"spot"`` or ``"hound"`` (the models shipped in ``policies/``) or a model
+    directory. robot: if given, the model must describe that robot. Errors name the problem (a
+    missing model, another format or version, another robot, damaged weights)."""
+    path = resolve(name_or_path)
+    if not path.is_dir():
+        hint = f"train one with `vamos-sim train-affordance --robot {name_or_path} --out DIR`"
+        raise FileNotFoundError(f"no affordance model at {str(path)!r}; {hint}.")
+    manifest = read_manifest(path)
+    if manifest is None:
+        raise OutputError(f"{str(path)!r} has no readable manifest.json; it is not a {FORMAT}.")
+    check_manifest(manifest, FORMAT, FORMAT_VERSION, where=repr(str(path)))
+    if not manifest.get("complete", True):
+        raise OutputError(f"{str(path)!r} holds an unfinished model (training did not complete).")
+    if robot is not None and manifest.get("robot") != robot:
+        raise OutputError(
+            f"{str(path)!r} is the affordance model of robot {manifest.get('robot')!r}, not "
+            f"{robot!r}; load the {robot!r} model instead."
+        )
+    try:
+        with np.load(path / WEIGHTS) as z:
+            arrays = {k: z[k] for k in z.files}
+        net = AffordanceNet.from_arrays(arrays)
+        crop = CropConfig(**manifest["crop"])
+    except (OSError, KeyError, ValueError, TypeError) as e:
+        raise OutputError(f"{str(path)!r}: cannot read the model ({e}).") from e
+    return AffordanceModel(
+        net,
+        crop,
+        robot=str(manifest["robot"]),
+        objective=manifest.get("objective", "classification"),
+        manifest=manifest,
+    )

@@ -1,0 +1,400 @@
+"""Training an affordance model from labelled rollouts (SPEC sections 3-4).
+
+The input is the data set's rollout columns plus a terrain accessor (``ds.columns``,
+``ds.terrain``), so training does not depend on the file format:
+
+- **Labels.** A row carries a label where ``valid`` and ``cause`` is not ``"invalid"`` or
+  ``"off_map"`` (driving off the terrain says nothing about the terrain). ``"start_fall"`` rows
+  (the robot could not even stand at the start: the settle phase failed) are *excluded* by
+  default: the model answers "does the controller traverse from here, heading a" for a robot that
+  arrives there moving, and a drop-in placement that topples measures the placement, not the
+  controller (``start_fall="negative"`` counts them as failures instead).
+- **Inputs.** Each row's crop (``_crop``) on its terrain, heading-frame, at the start position.
+- **Split by terrain**, never by row, stratified by terrain kind: ``val_fraction`` and
+  ``test_fraction`` of each kind's terrains (at least one each where a kind has three or more).
+- **Objective.** ``classification``: binary cross-entropy on class-balanced batches (half
+  successes, half failures, drawn with replacement). ``regression``: the paper's alternative,
+  squared error of ``sigmoid(logit)`` against ``1 + return`` (returns are in [-1, 0]: 0 for a
+  success, ``-gamma**(k-1)`` for a termination at step k), on the same balanced batches.
+- **Augmentation.** A lateral mirror (the robots are left-right symmetric) and random unknown
+  regions (a forward cut-off or a rectangle of the crop set unknown, as in a real local map),
+  so the model has seen what it does not know.
+- **Early stopping** on the validation loss (class-balanced), the best epoch's weights kept.
+- **Metrics** (``metrics.report``) of the deployed score, ``sigmoid(logit) x gate``, on the
+  validation and test terrains, overall and per kind.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import asdict, dataclass, field, replace
+from typing import Any, Literal
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from numpy.typing import NDArray
+
+from vamos_sim.affordance._crop import CropConfig, crop_inputs, split_known
+from vamos_sim.affordance._model import AffordanceModel
+from vamos_sim.affordance._net import AffordanceNet
+from vamos_sim.affordance.metrics import report
+from vamos_sim.terrain import Terrain
+
+log = logging.getLogger(__name__)
+
+NO_LABEL_CAUSES = ("invalid", "off_map")
+"""Causes that carry no traversability label."""
+REQUIRED_COLUMNS = ("terrain_index", "kind", "x", "y", "heading", "success", "valid", "cause")
+"""Columns training reads (``returns`` too for the regression objective)."""
+
+Objective = Literal["classification", "regression"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig:
+    """How an affordance model is trained (the paper gives the MLP and the loss, not these)."""
+
+    objective: Objective = "classification"
+    """``classification`` (BCE on successes, the paper's choice) or ``regression`` (on
+    discounted returns, the paper's alternative)."""
+    crop: CropConfig = field(default_factory=CropConfig)
+    """The crop geometry the model sees."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden layer widths of the MLP."""
+    seed: int = 0
+    """Seed of the split, the initial weights, the batches and the augmentation."""
+    val_fraction: float = 0.15
+    """Share of each kind's terrains held out for early stopping."""
+    test_fraction: float = 0.15
+    """Share of each kind's terrains held out for the test metrics."""
+    start_fall: Literal["exclude", "negative"] = "exclude"
+    """What ``start_fall`` rows are: excluded (default, see module doc) or failures."""
+    batch_size: int = 512
+    """Rows per gradient step."""
+    lr: float = 1e-3
+    """Adam learning rate."""
+    weight_decay: float = 1e-5
+    """Adam (L2) weight decay."""
+    max_epochs: int = 80
+    """Upper bound on epochs (an epoch is as many rows as the training split holds)."""
+    patience: int = 10
+    """Epochs without a better validation loss before stopping."""
+    mirror: bool = True
+    """Augment with the lateral mirror of the crop."""
+    unknown_prob: float = 0.3
+    """Share of training rows given a random unknown region."""
+    threads: int = 1
+    """torch threads while training (the CI machine has 2 cores, shared)."""
+
+    def __post_init__(self) -> None:
+        checks = {
+            "objective": self.objective in ("classification", "regression"),
+            "hidden": len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden),
+            "val_fraction/test_fraction": 0 <= self.val_fraction
+            and 0 <= self.test_fraction
+            and self.val_fraction + self.test_fraction < 1,
+            "start_fall": self.start_fall in ("exclude", "negative"),
+            "batch_size": self.batch_size >= 2,
+            "lr": math.isfinite(self.lr) and self.lr > 0,
+            "max_epochs/patience": self.max_epochs >= 1 and self.patience >= 1,
+            "unknown_prob": 0 <= self.unknown_prob <= 1,
+            "threads": self.threads >= 1,
+        }
+        bad = [k for k, ok in checks.items() if not ok]
+        if bad:
+            raise ValueError(f"TrainConfig: invalid {', '.join(bad)} in {self}.")
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready fields."""
+        d = asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+
+@dataclass(frozen=True, eq=False)
+class Examples:
+    """Labelled training rows as network inputs. N rows."""
+
+    x: NDArray[np.float32]
+    """(N, 2 S) crop inputs (``_crop.crop_inputs``)."""
+    gate: NDArray[np.float32]
+    """(N,) the unknown-footprint gate of each row (1 on a fully known terrain)."""
+    success: NDArray[np.bool_]
+    """(N,) the label."""
+    target: NDArray[np.float32]
+    """(N,) regression target ``1 + return`` in [0, 1] (``success`` as 0/1 where no return)."""
+    terrain: NDArray[np.int64]
+    """(N,) terrain index of each row."""
+    kind: NDArray[np.str_]
+    """(N,) terrain kind of each row."""
+    row: NDArray[np.int64]
+    """(N,) index of each row in the columns."""
+
+    def take(self, sel: NDArray[np.bool_]) -> Examples:
+        """The rows where ``sel``."""
+        return Examples(**{k: getattr(self, k)[sel] for k in self.__dataclass_fields__})
+
+
+def labelled_rows(columns: Mapping[str, NDArray[Any]], start_fall: str) -> NDArray[np.bool_]:
+    """(N,) rows that carry a label (module doc)."""
+    missing = [c for c in REQUIRED_COLUMNS if c not in columns]
+    if missing:
+        raise ValueError(
+            f"the data set has no column(s) {missing}; training needs {list(REQUIRED_COLUMNS)} "
+            "(vamos_sim.data.load_dataset gives them)."
+        )
+    cause = np.asarray(columns["cause"]).astype(str)
+    ok = np.asarray(columns["valid"], dtype=bool) & ~np.isin(cause, NO_LABEL_CAUSES)
+    if start_fall == "exclude":
+        ok &= cause != "start_fall"
+    for c in ("x", "y", "heading"):
+        ok &= np.isfinite(np.asarray(columns[c], dtype=np.float64))
+    return ok
+
+
+def build_examples(
+    columns: Mapping[str, NDArray[Any]],
+    terrain: Callable[[int], Terrain],
+    crop: CropConfig,
+    *,
+    start_fall: str = "exclude",
+) -> Examples:
+    """Crop inputs of every labelled row, terrain by terrain (each terrain is read once)."""
+    ok = labelled_rows(columns, start_fall)
+    rows = np.flatnonzero(ok)
+    if len(rows) == 0:
+        raise ValueError("the data set has no labelled rows (all invalid, off_map or excluded).")
+    t_idx = np.asarray(columns["terrain_index"], dtype=np.int64)[rows]
+    x = np.empty((len(rows), 2 * crop.n_samples), dtype=np.float32)
+    g = np.empty(len(rows), dtype=np.float32)
+    for t in np.unique(t_idx):
+        sel = np.flatnonzero(t_idx == t)
+        ter = terrain(int(t))
+        pts = np.column_stack([columns["x"][rows[sel]], columns["y"][rows[sel]]]).astype(np.float64)
+        hd = np.asarray(columns["heading"], dtype=np.float64)[rows[sel]]
+        x[sel], g[sel] = crop_inputs(crop, split_known(ter.heights), ter.cell_size, pts, hd)
+    success = np.asarray(columns["success"], dtype=bool)[rows]
+    if "returns" in columns:
+        ret = np.asarray(columns["returns"], dtype=np.float64)[rows]
+        target = np.where(np.isfinite(ret), 1.0 + np.clip(ret, -1.0, 0.0), success)
+    else:
+        target = success.astype(np.float64)
+    return Examples(
+        x=x,
+        gate=g,
+        success=success,
+        target=target.astype(np.float32),
+        terrain=t_idx,
+        kind=np.asarray(columns["kind"]).astype(str)[rows],
+        row=rows.astype(np.int64),
+    )
+
+
+def split_terrains(
+    terrain: NDArray[np.int64], kind: NDArray[np.str_], cfg: TrainConfig
+) -> dict[str, NDArray[np.int64]]:
+    """Terrain indices of the ``train`` / ``val`` / ``test`` splits, stratified by kind."""
+    rng = np.random.default_rng([cfg.seed, 7])
+    out: dict[str, list[int]] = {"train": [], "val": [], "test": []}
+    for k in np.unique(kind):
+        ts = rng.permutation(np.unique(terrain[kind == k]))
+        n = len(ts)
+        n_test, n_val = round(n * cfg.test_fraction), round(n * cfg.val_fraction)
+        if n >= 3:
+            n_test = max(n_test, 1 if cfg.test_fraction > 0 else 0)
+            n_val = max(n_val, 1 if cfg.val_fraction > 0 else 0)
+        n_test = min(n_test, max(n - 1, 0))
+        n_val = min(n_val, max(n - 1 - n_test, 0))
+        out["test"] += ts[:n_test].tolist()
+        out["val"] += ts[n_test : n_test + n_val].tolist()
+        out["train"] += ts[n_test + n_val :].tolist()
+    return {k: np.sort(np.asarray(v, dtype=np.int64)) for k, v in out.items()}
+
+
+def augment(
+    x: torch.Tensor, crop: CropConfig, cfg: TrainConfig, gen: torch.Generator
+) -> torch.Tensor:
+    """Mirror and random unknown regions, on a (B, 2 S) batch (a new tensor)."""
+    b, f, lat = x.shape[0], crop.n_forward, crop.n_lateral
+    v = x.reshape(b, 2, f, lat).clone()
+    if cfg.mirror:
+        flip = torch.rand(b, generator=gen) < 0.5
+        v[flip] = v[flip].flip(-1)
+    if cfg.unknown_prob > 0:
+        hit = torch.rand(b, generator=gen) < cfg.unknown_prob
+        n = int(hit.sum())
+        if n:
+            fi = torch.arange(f)[None, :, None]
+            li = torch.arange(lat)[None, None, :]
+            cut = torch.randint(1, f + 1, (n, 1, 1), generator=gen)
+            f0 = torch.randint(0, f, (n, 1, 1), generator=gen)
+            f1 = f0 + torch.randint(1, f + 1, (n, 1, 1), generator=gen)
+            l0 = torch.randint(0, lat, (n, 1, 1), generator=gen)
+            l1 = l0 + torch.randint(1, lat + 1, (n, 1, 1), generator=gen)
+            rect = (fi >= f0) & (fi < f1) & (li >= l0) & (li < l1)
+            use_cut = torch.rand(n, 1, 1, generator=gen) < 0.5
+            unknown = torch.where(use_cut, fi >= cut, rect)  # (n, F, L)
+            sub = v[hit]
+            sub[:, 0][unknown] = 0.0
+            sub[:, 1][unknown] = 0.0
+            v[hit] = sub
+    return v.reshape(b, -1)
+
+
+def _loss(
+    logits: torch.Tensor, y: torch.Tensor, target: torch.Tensor, objective: str
+) -> torch.Tensor:
+    if objective == "classification":
+        return F.binary_cross_entropy_with_logits(logits, y)
+    return F.mse_loss(torch.sigmoid(logits), target)
+
+
+def balanced_loss(net: AffordanceNet, ex: Examples, objective: str) -> float:
+    """Class-balanced loss (mean of the per-class means) over ``ex``, no gradient."""
+    with torch.no_grad():
+        z = net(torch.from_numpy(ex.x))
+        y = torch.from_numpy(ex.success.astype(np.float32))
+        t = torch.from_numpy(ex.target)
+        if objective == "classification":
+            per = F.binary_cross_entropy_with_logits(z, y, reduction="none")
+        else:
+            per = (torch.sigmoid(z) - t) ** 2
+        parts = [per[y == c].mean() for c in (0.0, 1.0) if bool((y == c).any())]
+        return float(torch.stack(parts).mean())
+
+
+def scores(net: AffordanceNet, ex: Examples) -> NDArray[np.float64]:
+    """The deployed score of each row: sigmoid(logit) x gate."""
+    with torch.no_grad():
+        z = net(torch.from_numpy(ex.x)).numpy().astype(np.float64)
+    return np.asarray(1.0 / (1.0 + np.exp(-z)) * ex.gate)
+
+
+@dataclass(frozen=True, eq=False)
+class TrainResult:
+    """A trained model and how it did."""
+
+    model: AffordanceModel
+    """The model (best validation epoch)."""
+    metrics: dict[str, Any]
+    """``{"val": report, "test": report}`` (``metrics.report``), plus row counts."""
+    split: dict[str, list[int]]
+    """Terrain indices of each split."""
+    history: list[dict[str, float]]
+    """Per epoch: train loss, validation loss."""
+    wall_s: float
+    """Training wall time, seconds (examples built outside this)."""
+
+
+def train_on_examples(ex: Examples, cfg: TrainConfig, *, robot: str) -> TrainResult:
+    """Split ``ex`` by terrain, train with early stopping, evaluate (module doc)."""
+    t0 = time.perf_counter()
+    split = split_terrains(ex.terrain, ex.kind, cfg)
+    parts = {k: ex.take(np.isin(ex.terrain, v)) for k, v in split.items()}
+    tr, va = parts["train"], parts["val"]
+    if len(tr.success) == 0:
+        raise ValueError("no training rows after the split; give the data set more terrains.")
+    if len(va.success) == 0:
+        va = tr  # a tiny set (fewer than 3 terrains of every kind): early-stop on training rows
+    threads = torch.get_num_threads()
+    torch.set_num_threads(cfg.threads)
+    try:
+        net, history = _fit(tr, va, cfg)
+    finally:
+        torch.set_num_threads(threads)
+    metrics: dict[str, Any] = {}
+    for name in ("val", "test"):
+        part = parts[name]
+        if len(part.success):
+            metrics[name] = report(part.success, scores(net, part), part.kind)
+    metrics["rows"] = {k: len(v.success) for k, v in parts.items()}
+    metrics["epochs"] = len(history)
+    model = AffordanceModel(net, cfg.crop, robot=robot, objective=cfg.objective)
+    return TrainResult(
+        model=model,
+        metrics=metrics,
+        split={k: v.tolist() for k, v in split.items()},
+        history=history,
+        wall_s=time.perf_counter() - t0,
+    )
+
+
+def _fit(
+    tr: Examples, va: Examples, cfg: TrainConfig
+) -> tuple[AffordanceNet, list[dict[str, float]]]:
+    """Adam on balanced batches with augmentation; early stopping on the validation loss."""
+    gen = torch.Generator().manual_seed(cfg.seed)
+    torch.manual_seed(cfg.seed)
+    net = AffordanceNet(tr.x.shape[1], cfg.hidden)
+    opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    x = torch.from_numpy(tr.x)
+    y = torch.from_numpy(tr.success.astype(np.float32))
+    t = torch.from_numpy(tr.target)
+    pos, neg = torch.nonzero(y > 0.5).ravel(), torch.nonzero(y < 0.5).ravel()
+    steps = max(1, len(y) // cfg.batch_size)
+    best, best_state, since, history = math.inf, copy.deepcopy(net.state_dict()), 0, []
+    for epoch in range(cfg.max_epochs):
+        net.train()
+        total = 0.0
+        for _ in range(steps):
+            idx = _balanced_batch(pos, neg, cfg.batch_size, gen)
+            logits = net(augment(x[idx], cfg.crop, cfg, gen))
+            loss = _loss(logits, y[idx], t[idx], cfg.objective)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += loss.item()
+        net.eval()
+        val = balanced_loss(net, va, cfg.objective)
+        history.append({"epoch": epoch, "train_loss": total / steps, "val_loss": val})
+        log.info("epoch %d: train %.4f  val %.4f", epoch, total / steps, val)
+        if val < best - 1e-5:
+            best, best_state, since = val, copy.deepcopy(net.state_dict()), 0
+        else:
+            since += 1
+            if since >= cfg.patience:
+                break
+    net.load_state_dict(best_state)
+    return net.eval(), history
+
+
+def _balanced_batch(
+    pos: torch.Tensor, neg: torch.Tensor, size: int, gen: torch.Generator
+) -> torch.Tensor:
+    """``size`` row indices, half successes and half failures (with replacement)."""
+    if len(pos) == 0 or len(neg) == 0:
+        pool = pos if len(neg) == 0 else neg
+        return pool[torch.randint(0, len(pool), (size,), generator=gen)]
+    half = size // 2
+    return torch.cat(
+        [
+            pos[torch.randint(0, len(pos), (half,), generator=gen)],
+            neg[torch.randint(0, len(neg), (size - half,), generator=gen)],
+        ]
+    )
+
+
+def train_affordance(
+    columns: Mapping[str, NDArray[Any]],
+    terrain: Callable[[int], Terrain],
+    cfg: TrainConfig,
+    *,
+    robot: str,
+) -> TrainResult:
+    """Build the examples from rollout columns and a terrain accessor, then train (module doc).
+
+    columns: the data set's columns (``REQUIRED_COLUMNS``; ``returns`` for regression), one
+    entry per rollout. terrain: ``terrain_index -> Terrain``. robot: the robot the labels are of.
+    """
+    ex = build_examples(columns, terrain, cfg.crop, start_fall=cfg.start_fall)
+    return train_on_examples(ex, cfg, robot=robot)
+
+
+def with_objective(cfg: TrainConfig, objective: Objective) -> TrainConfig:
+    """``cfg`` with another objective (same split, seed and everything else)."""
+    return replace(cfg, objective=objective)
