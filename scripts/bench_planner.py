@@ -100,7 +100,8 @@ def main() -> None:
     )
 
     paths = [np.nan_to_num(pts[i * 5 : i * 5 + 5, :2], nan=5.0) for i in range(k)]
-    print(f"rerank {k} paths: {best_ms(lambda: rerank(paths, Flat(), terrain.heights, terrain.cell_size), reps):.3f} ms")
+    hmap, cell = terrain.heights, terrain.cell_size
+    print(f"rerank {k} paths: {best_ms(lambda: rerank(paths, Flat(), hmap, cell), reps):.3f} ms")
 
     pred = rng.normal(size=(1024, 5, 2))
     target = rng.normal(size=(1024, 100, 2))
