@@ -2,15 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
+from vamos_sim._resources import resource
 from vamos_sim.robots.base import RobotSpec
 from vamos_sim.robots.gait import make_trot_controller
 from vamos_sim.robots.hound import make_hound_controller
 from vamos_sim.robots.spot import SPOT_REST_POSE, spot_leg_ik
 
-#: The robots' MJCF files live in the repository's ``assets/`` folder.
-ASSETS = Path(__file__).resolve().parents[2] / "assets"
+#: The robots' MJCF files: the repository's ``assets/`` folder, shipped in the package as
+#: ``vamos_sim/assets`` (found with importlib.resources, so an installed wheel has them too).
+ASSETS = resource("assets", must_exist=False)
 
 _ROBOTS: dict[str, RobotSpec] = {
     "spot": RobotSpec(

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from vamos_sim._resources import resource
 from vamos_sim.outputs import identify, prepare_output, remove_stale_temps
 from vamos_sim.terrain import _shards
 from vamos_sim.terrain._checks import check_difficulty
@@ -392,8 +393,8 @@ def _generate_locked(
 # ``vamos_sim/terrain/presets`` (a link to ``terrains/`` in the source tree; package data in a
 # wheel), so they are found from any working directory.
 
-#: The presets that ship with vamos-sim (``terrains/`` of the source tree).
-PACKAGE_PRESETS = Path(__file__).resolve().parent / "presets"
+#: The presets that ship with vamos-sim (``terrains/`` of the source tree; importlib.resources).
+PACKAGE_PRESETS = resource("terrain", "presets", must_exist=False)
 
 
 def preset_dirs() -> list[Path]:
