@@ -25,9 +25,13 @@ INSTALL_HINT = "the MJX backend needs jax and mujoco-mjx: pip install -e '.[mjx]
 
 
 def _import_mjx() -> tuple[Any, Any]:
+    from vamos_sim.logs import quiet_mjx_import
+
     try:
         import jax
-        from mujoco import mjx
+
+        with quiet_mjx_import():  # "Failed to import warp" lines: one debug message instead
+            from mujoco import mjx
     except ImportError as e:
         raise ImportError(f"{INSTALL_HINT} ({e})") from e
     return jax, mjx
