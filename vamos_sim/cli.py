@@ -51,6 +51,30 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run",
         "hindsight path labels (image, prompt, target) for fine-tuning the planner: --out DIR",
     ),
+    "train-policy": (
+        "vamos_sim.locomotion._cli",
+        "TrainPolicyConfig",
+        "run_train",
+        "train the Spot-proxy locomotion policy (PPO, rsl-rl): --out runs/NAME [--resume]",
+    ),
+    "eval-policy": (
+        "vamos_sim.locomotion._cli",
+        "EvalPolicyConfig",
+        "run_eval",
+        "success and velocity tracking of a Spot policy per terrain: --episodes N [--json]",
+    ),
+    "train-affordance": (
+        "vamos_sim.affordance._cli",
+        "TrainAffordanceConfig",
+        "run",
+        "train a robot's affordance model from a data set: --robot R --data DIR --out DIR",
+    ),
+    "affordance-map": (
+        "vamos_sim.affordance.maps",
+        "AffordanceMapConfig",
+        "run",
+        "dense affordance maps of a scene, models side by side: --out map.png [--robot ...]",
+    ),
 }
 
 

@@ -1,0 +1,156 @@
+"""``vamos-sim train-affordance``: train one robot's affordance model from a data set.
+
+Writes ``--out DIR`` (an output of format ``"vamos-sim affordance model"``): ``weights.npz``,
+``manifest.json`` (robot, crop, architecture, training command, seed, the data set manifest's
+hash, the controller, test metrics, and with ``--compare`` the other objective's test metrics
+on the same split), ``metrics.json`` (validation and test reports, per kind, the split and the
+per-epoch history), ``model.onnx`` and ``deploy_21x21.onnx`` (``export``).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import shlex
+import sys
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Annotated, Any
+
+import tyro
+
+from vamos_sim.affordance._model import FORMAT, FORMAT_VERSION, WEIGHTS
+from vamos_sim.affordance.export import export_deploy_onnx, export_query_onnx
+from vamos_sim.affordance.metrics import json_ready
+from vamos_sim.affordance.train import (
+    Objective,
+    TrainConfig,
+    TrainResult,
+    build_examples,
+    train_on_examples,
+)
+from vamos_sim.errors import UserError
+from vamos_sim.outputs import prepare_output, write_json, write_manifest
+
+log = logging.getLogger(__name__)
+
+OWNED = (WEIGHTS, "metrics.json", "model.onnx", "deploy_21x21.onnx")
+"""Files a model directory holds besides its manifest."""
+
+
+@dataclass(frozen=True)
+class TrainAffordanceConfig:
+    """``vamos-sim train-affordance --robot hound --data DIR --out PATH``."""
+
+    robot: str
+    """The robot whose labels the data set holds (``spot`` or ``hound``); checked against the
+    data set's manifest."""
+    data: Path
+    """A data set directory (``vamos_sim.data.load_dataset``)."""
+    out: Path
+    """The model directory to write."""
+    train: Annotated[TrainConfig, tyro.conf.OmitArgPrefixes] = field(default_factory=TrainConfig)
+    """Training settings (``--objective``, ``--seed``, ``--max-epochs``, ...)."""
+    compare: bool = True
+    """Also train the other objective on the same split and record its test metrics."""
+    force: bool = False
+    """Replace an affordance model already at ``--out``."""
+
+
+def manifest_hash(manifest: dict[str, Any]) -> str:
+    """sha256 of a manifest's canonical JSON (sorted keys, no spaces)."""
+    text = json.dumps(manifest, sort_keys=True, separators=(",", ":"), default=str)
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+
+def _load(path: Path) -> Any:
+    try:
+        from vamos_sim.data import load_dataset  # type: ignore[attr-defined]
+    except ImportError as e:  # the data-set layer (issue 7) is not in this checkout yet
+        raise UserError(
+            f"this vamos-sim has no data-set reader (vamos_sim.data.load_dataset): {e}"
+        ) from e
+    return load_dataset(path)
+
+
+def _other(objective: Objective) -> Objective:
+    return "regression" if objective == "classification" else "classification"
+
+
+def _test_summary(result: TrainResult) -> dict[str, Any]:
+    test = result.metrics.get("test", {})
+    return {
+        "all": test.get("all"),
+        "per_kind": {k: v for k, v in test.get("per_kind", {}).items()},
+        "rows": result.metrics.get("rows"),
+        "epochs": result.metrics.get("epochs"),
+        "wall_s": round(result.wall_s, 2),
+    }
+
+
+def run(cfg: TrainAffordanceConfig) -> int:
+    """Train, evaluate, export; the model directory is complete only at the end."""
+    ds = _load(cfg.data)
+    manifest = dict(getattr(ds, "manifest", {}) or {})
+    if manifest.get("robot") not in (None, cfg.robot):
+        raise UserError(
+            f"--data {str(cfg.data)!r} holds labels of robot {manifest.get('robot')!r}, not "
+            f"--robot {cfg.robot!r}; give that robot's data set."
+        )
+    command = "vamos-sim train-affordance " + shlex.join(
+        sys.argv[2:] if sys.argv[1:2] == ["train-affordance"] else []
+    )
+    settings = {
+        "robot": cfg.robot,
+        "data": str(cfg.data),
+        "data_manifest_sha256": manifest_hash(manifest),
+        "train": cfg.train.to_dict(),
+    }
+    prepare_output(cfg.out, FORMAT, force=cfg.force, owned=list(OWNED))
+    write_manifest(cfg.out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)
+
+    t0 = time.perf_counter()
+    ex = build_examples(ds.columns, ds.terrain, cfg.train.crop, start_fall=cfg.train.start_fall)
+    build_s = time.perf_counter() - t0
+    log.info("%d labelled rows (%.1f s to crop)", len(ex.success), build_s)
+    result = train_on_examples(ex, cfg.train, robot=cfg.robot)
+    comparison = None
+    if cfg.compare:
+        other = train_on_examples(
+            ex, replace(cfg.train, objective=_other(cfg.train.objective)), robot=cfg.robot
+        )
+        comparison = {"objective": other.model.objective, "test": _test_summary(other)}
+
+    model = result.model
+    export_query_onnx(model, cfg.out / "model.onnx")
+    export_deploy_onnx(model, cfg.out / "deploy_21x21.onnx")
+    write_json(
+        cfg.out / "metrics.json",
+        json_ready({"metrics": result.metrics, "split": result.split, "history": result.history}),
+    )
+    model.save(
+        cfg.out,
+        **json_ready(
+            {
+                "complete": True,
+                "settings": settings,
+                "training_command": command,
+                "seed": cfg.train.seed,
+                "data_manifest_sha256": settings["data_manifest_sha256"],
+                "controller": {
+                    k: manifest.get(k)
+                    for k in ("controller", "controller_id", "controller_hash")
+                    if k in manifest
+                },
+                "data_counts": manifest.get("counts"),
+                "test": _test_summary(result),
+                "comparison": comparison,
+                "crop_s": round(build_s, 2),
+            }
+        ),
+    )
+    auc = (result.metrics.get("test", {}).get("all") or {}).get("roc_auc")
+    print(f"wrote {cfg.out}: {cfg.robot} {cfg.train.objective}, test ROC-AUC {auc}")
+    return 0
