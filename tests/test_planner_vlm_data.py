@@ -163,3 +163,19 @@ def test_tangent_yaw() -> None:
     np.testing.assert_allclose(tangent_yaw(xy, 1.0), 0.0)
     still = np.zeros((5, 2))
     np.testing.assert_allclose(tangent_yaw(still, 0.7), 0.7)
+
+
+def test_an_empty_result_is_an_error_that_says_why(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # Issue 14: one pursuit trajectory on one terrain: every candidate falls outside the image.
+    out = tmp_path / "empty"
+    argv = ["vlm-data", "--out", str(out), "--terrains", "1", "--trajectories-per-terrain", "1"]
+    assert main(argv) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if "error:" in ln]
+    assert len(err) == 1 and "has no records" in err[0] and "rejected: " in err[0], err
+    assert "--trajectories-per-terrain" in err[0]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["records"] == 0 and sum(manifest["rejected"].values()) > 0
+    assert manifest["images"].startswith("requested; none rendered")  # not "not requested"
+    assert main(argv) == 2  # re-running the same options: the same answer, not a success

@@ -389,12 +389,12 @@ def run(cfg: VlmDataConfig) -> int:
     write_manifest(cfg.out, FORMAT, FORMAT_VERSION, **manifest)
     if n == 0:
         why = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items())) or "none"
-        cand = ", ".join(f"{len(p)} {h}" for h, p in pools.items())
+        short, long = len(pools["short"]), len(pools["long"])
         raise EmptyResult(
-            f"--out {str(cfg.out)!r} has no records: {len(trajectories)} trajectories on "
-            f"{cfg.terrains} terrains gave {cand}-horizon label candidates (rejected: {why}) and "
-            "the 50/50 horizon mix keeps as many of each as the smaller pool has; give more "
-            "--terrains or --trajectories-per-terrain and another --out (or --force)"
+            f"--out {str(cfg.out)!r} has no records: {len(trajectories)} trajectory(ies) on "
+            f"{cfg.terrains} terrain(s) gave {short} short- and {long} long-horizon labels "
+            f"(rejected: {why}) and the 50/50 horizon mix keeps min(short, long) of each; give "
+            "more --terrains or --trajectories-per-terrain (into another --out, or with --force)"
         )
     log.info("wrote %d records (%s) to %s; images: %s", n, cfg.source, cfg.out, image_status)
     return 0
