@@ -219,7 +219,8 @@ def test_label_rollouts_walking_spot_times_out_on_flat_and_is_stopped_by_a_wall(
     """Through the public API: on flat ground every rollout succeeds (3 s timeout, ~2.5 m
     walked); with a 0.6 m wall across the way at x = 2.5 m every one is a wall termination after
     walking up to it, never a fall."""
-    starts = np.column_stack([np.full(6, 1.0), np.linspace(1.5, 4.5, 6)])
+    # y from 2 to 4 m: none comes within the off_map margin (0.6 m) of the 6 m map's edge.
+    starts = np.column_stack([np.full(6, 1.0), np.linspace(2.0, 4.0, 6)])
     headings = np.linspace(-0.4, 0.4, 6)
     free = label_rollouts("spot", _flat(6.0), starts, headings, seed=0)
     assert free.success.all() and (free.cause == "timeout").all()
@@ -287,15 +288,16 @@ def test_perceptive_trot_climbs_a_0_15_m_step_the_blind_one_does_not() -> None:
 
 
 def test_perceptive_trot_climbs_stairs_of_0_15_m_rise() -> None:
-    """The ``stairs`` generator at rise 0.15 m (0.4 m treads from x = 2 m), 8 starts on the
-    bottom flat at x = 1 m heading +x, 1 m/s, 3 s: at least 6 of 8 time out having climbed at
-    least 3 steps (ground >= 0.45 m under the end point); the blind trot climbs none."""
+    """The ``stairs`` generator at rise 0.15 m (0.4 m treads from x = 2 m), 16 starts on the
+    bottom flat at x = 1 m heading +x, 1 m/s, 3 s after the settle phase: at least 13 of 16
+    (80%) time out having climbed at least 3 steps (ground >= 0.45 m under the end point); the
+    blind trot climbs none."""
     ter = generate("stairs", seed=0, step_rise=(0.15, 0.15), direction="+x")
-    starts = np.column_stack([np.full(8, 1.0), np.linspace(2.0, 8.0, 8)])
-    headings = np.zeros(8)
+    starts = np.column_stack([np.full(16, 1.0), np.linspace(2.0, 8.0, 16)])
+    headings = np.zeros(16)
     lab = label_rollouts("spot", ter, starts, headings, seed=0)
-    assert lab.success.sum() >= 6, lab.cause
-    end = lab.path[np.arange(8), lab.path_len - 1]
+    assert lab.success.sum() >= 13, lab.cause
+    end = lab.path[np.arange(16), lab.path_len - 1]
     assert np.all(ter.height_at(end[lab.success]) >= 0.45 - 1e-6)
     blind = _spot_labels(ter, starts, headings, make_blind_trot_controller)
     assert not blind.success.any(), blind.cause

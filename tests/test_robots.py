@@ -256,13 +256,18 @@ def test_wheel_controls_hand_worked() -> None:
     )
 
 
-def test_hound_reset_rejects_zero_command() -> None:
+def test_hound_zero_command_holds_still_and_bad_commands_are_refused() -> None:
     t = _flat()
     m = build_scene(t, "hound")
     ctrl = PurePursuitController(m)
-    q0 = initial_qpos(m, t, "hound", [3.0], [3.0], [0.0])
-    with pytest.raises(ValueError, match="non-zero"):
-        ctrl.reset(q0, np.zeros((1, 2)))
+    q0 = initial_qpos(m, t, "hound", [3.0], [3.0], [0.7])
+    ctrl.reset(q0, np.zeros((1, 2)))  # the settle phase: wheels braked, steering straight
+    u = ctrl(q0, np.zeros((1, m.nv)), 0.0)
+    np.testing.assert_allclose(u, 0.0, atol=1e-12)
+    _, qs, _ = drive(m, ctrl, q0, 1.0)
+    assert np.linalg.norm(qs[-1, 0, :2] - q0[0, :2]) < 0.01
+    with pytest.raises(ValueError, match="finite"):
+        ctrl.reset(q0, np.full((1, 2), np.nan))
     with pytest.raises(ValueError, match=r"shape \(1, 2\)"):
         ctrl.reset(q0, np.zeros((2, 2)))
     with pytest.raises(ValueError, match="waypoints"):

@@ -219,4 +219,4 @@ def test_missing_mjx_install_says_how_to_install(monkeypatch: pytest.MonkeyPatch
     monkeypatch.setitem(sys.modules, "jax", None)  # makes `import jax` raise ImportError
     with pytest.raises(ImportError, match=r"needs jax and mujoco-mjx: pip install -e '\.\[mjx\]'"):
         label_rollouts("hound", flat(4.0), [[1.0, 1.0]], [0.0], seed=0, backend="mjx")
-    assert CAUSES == ("timeout", "wall", "fall", "invalid")
+    assert CAUSES == ("timeout", "wall", "fall", "invalid", "start_fall", "off_map")

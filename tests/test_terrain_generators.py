@@ -116,12 +116,12 @@ def test_stairs_and_ramp_directions_are_the_plus_x_terrain_turned(
 
 
 def test_random_direction_draws_all_four_after_the_rise_or_slope() -> None:
-    """The default direction is drawn per terrain (all four over 40 seeds), after the rise or
+    """``direction="random"`` is drawn per terrain (all four over 40 seeds), after the rise or
     slope: the same seed gives the same rise as a fixed direction, on the terrain turned."""
     for kind, key in (("stairs", "step_rise"), ("ramp", "slope")):
         seen = set()
         for seed in range(40):
-            t = generate(kind, seed=seed)
+            t = generate(kind, seed=seed, direction="random")
             d = t.params["direction"]
             seen.add(d)
             fixed = generate(kind, seed=seed, direction=d)

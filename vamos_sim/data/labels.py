@@ -14,6 +14,15 @@ Terminations, checked at every control step:
 - **fall**: vertical base velocity ``< -1 m/s``, or ``|roll| > 45 deg`` or ``|pitch| > 45 deg``
   (Z-Y-X Euler angles of the base orientation in the world frame).
 
+- **off_map** (when the labeller is given the terrain's extent): the base comes within
+  ``off_map_margin_m`` of the terrain's edge. Beyond the edge there is no ground, and a robot
+  that drives off it would read as a fall that the terrain did not cause; such a rollout is
+  kept and marked, and carries no label (like ``invalid``). Fall, then wall, win over it at the
+  same step.
+
+Every rollout starts with a settle phase (``vamos_sim.data.label_rollouts``): a robot that falls
+or diverges while its own controller holds it still is ``start_fall``, and is not rolled out.
+
 A rollout that reaches the horizon without terminating times out: that is a success. Reward is
 ``-1`` on the terminating step and 0 otherwise, so the discounted return is
 ``G = -gamma**(k - 1)`` for a termination at step ``k`` and ``0`` for a success; ``gamma`` is per
@@ -45,10 +54,17 @@ class Cause(StrEnum):
     """Fast downward motion, or roll or pitch beyond ``fall_tilt_deg``."""
     INVALID = "invalid"
     """The physics diverged (non-finite state or a MuJoCo instability warning): no label."""
+    START_FALL = "start_fall"
+    """The robot fell, slid or diverged in the settle phase, before the label's clock started:
+    it cannot stand at the start. Not a traversal label; kept and counted."""
+    OFF_MAP = "off_map"
+    """The robot reached the terrain's edge before its horizon: no label."""
 
 
 #: Every cause, in the order used by integer codes (``CAUSES.index(cause)``).
 CAUSES: tuple[str, ...] = tuple(c.value for c in Cause)
+#: The causes that are traversability labels (success = timeout, failure = wall or fall).
+LABEL_CAUSES: tuple[str, ...] = (Cause.TIMEOUT.value, Cause.WALL.value, Cause.FALL.value)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -71,6 +87,12 @@ class LabelConfig:
     horizon_s: float = 3.0
     """Rollout length, seconds: a rollout alive at the horizon is a success. The paper only says
     "a short horizon"; 3 s is a few robot lengths at the command speeds."""
+    off_map_margin_m: float = 0.6
+    """A base closer than this to the terrain's edge is ``off_map``, metres: Spot-proxy's half
+    length (0.55 m) and a cell, so no foot or wheel reaches the edge first."""
+    settle_max_drift_m: float = 0.25
+    """A robot whose base slides further than this (horizontal, metres) during the settle phase
+    did not stand: ``start_fall``."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -81,12 +103,15 @@ class LabelConfig:
             "fall_tilt_deg": 0 < self.fall_tilt_deg <= 180,
             "gamma": 0 < self.gamma <= 1,
             "horizon_s": math.isfinite(self.horizon_s) and self.horizon_s > 0,
+            "off_map_margin_m": math.isfinite(self.off_map_margin_m) and self.off_map_margin_m >= 0,
+            "settle_max_drift_m": self.settle_max_drift_m > 0,
         }
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(
                     f"LabelConfig.{name}={getattr(self, name)!r} is out of range (finite; "
-                    "grace/window >= 0; 0 < fall_tilt_deg <= 180; 0 < gamma <= 1; horizon_s > 0)."
+                    "grace/window/margin >= 0; 0 < fall_tilt_deg <= 180; 0 < gamma <= 1; "
+                    "horizon_s > 0; settle_max_drift_m > 0)."
                 )
 
     def window_steps(self, control_dt: float) -> int:
@@ -98,6 +123,27 @@ class LabelConfig:
         return max(1, round(self.horizon_s / control_dt))
 
 
+Bounds = tuple[float, float, float, float]
+"""``(x_min, y_min, x_max, y_max)`` metres, world frame: where the base may be without being
+``off_map``."""
+
+
+def map_bounds(size: tuple[float, float], cfg: LabelConfig) -> Bounds:
+    """The ``Bounds`` of a terrain of ``size`` = (x, y) metres with its origin at (0, 0):
+    the terrain less ``cfg.off_map_margin_m`` on every side."""
+    m = cfg.off_map_margin_m
+    return (m, m, float(size[0]) - m, float(size[1]) - m)
+
+
+def _outside(xy: NDArray[np.float64], bounds: Bounds | None) -> NDArray[np.bool_]:
+    """(..., 2) -> (...) True where outside ``bounds`` (never for None or NaN)."""
+    if bounds is None:
+        return np.zeros(xy.shape[:-1], dtype=bool)
+    x0, y0, x1, y1 = bounds
+    x, y = xy[..., 0], xy[..., 1]
+    return np.asarray((x < x0) | (x > x1) | (y < y0) | (y > y1))
+
+
 @dataclass(frozen=True, kw_only=True, eq=False)
 class Labels:
     """Per-rollout labels. All arrays (N,)."""
@@ -107,11 +153,13 @@ class Labels:
     valid: NDArray[np.bool_]
     """False where the physics diverged."""
     cause: NDArray[np.str_]
-    """One of ``CAUSES``: "timeout", "wall", "fall", "invalid"."""
+    """One of ``CAUSES``: "timeout", "wall", "fall", "invalid", "off_map" (this module never
+    gives "start_fall": the settle phase does)."""
     terminate_step: NDArray[np.int64]
-    """Control step of the termination (1-based), -1 if none."""
+    """Control step of the termination (1-based; off_map included), -1 if none."""
     returns: NDArray[np.float64]
-    """Discounted return: ``-gamma**(terminate_step - 1)``, 0 on success, NaN if invalid."""
+    """Discounted return: ``-gamma**(terminate_step - 1)``, 0 on success, NaN if invalid or
+    off_map."""
     duration_s: NDArray[np.float64]
     """Seconds until termination, the horizon, or the last good state before divergence."""
     end_step: NDArray[np.int64]
@@ -186,13 +234,24 @@ def termination_flags(
     return np.hstack([pad, wall & inside]), np.hstack([pad, fall & inside])
 
 
+def off_map_flags(traj: Trajectory, bounds: Bounds | None) -> NDArray[np.bool_]:
+    """(N, T+1) bool: which control steps have the base outside ``bounds`` (``map_bounds``).
+    Row 0 and rows past ``num_steps`` are False; all False for ``bounds=None``."""
+    t1 = traj.base_pos.shape[1]
+    off = _outside(traj.base_pos[:, :, :2], bounds)
+    steps = np.arange(t1)
+    off &= (steps[None, :] >= 1) & (steps[None, :] <= traj.num_steps[:, None])
+    return off
+
+
 def make_stop_fn(
-    commands: NDArray[np.float64], cfg: LabelConfig
+    commands: NDArray[np.float64], cfg: LabelConfig, *, bounds: Bounds | None = None
 ) -> Callable[[int, NDArray[np.int64], Trajectory], NDArray[np.bool_]]:
     """The engine's early-stop test for these labels: ``(k, rows, traj) -> (len(rows),) bool``.
 
-    Evaluates the same conditions as ``termination_flags`` at step ``k`` for the given rows only
-    (O(1) per step, so early stopping costs nothing against the physics).
+    Evaluates the same conditions as ``termination_flags`` (and ``off_map_flags`` with
+    ``bounds``) at step ``k`` for the given rows only (O(1) per step, so early stopping costs
+    nothing against the physics).
     """
 
     def stop(k: int, rows: NDArray[np.int64], traj: Trajectory) -> NDArray[np.bool_]:
@@ -211,27 +270,37 @@ def make_stop_fn(
             commands=commands[rows],
             cfg=cfg,
         )
-        return np.asarray(wall | fall)
+        return np.asarray(wall | fall | _outside(traj.base_pos[rows, k, :2], bounds))
 
     return stop
 
 
-def compute_labels(traj: Trajectory, commands: NDArray[np.float64], cfg: LabelConfig) -> Labels:
-    """Label every rollout of ``traj``; commands: (N, 2) m/s world frame (nonzero).
+def compute_labels(
+    traj: Trajectory,
+    commands: NDArray[np.float64],
+    cfg: LabelConfig,
+    *,
+    bounds: Bounds | None = None,
+) -> Labels:
+    """Label every rollout of ``traj``; commands: (N, 2) m/s world frame (nonzero); bounds:
+    where the base may go (``map_bounds``), None for no ``off_map`` test.
 
-    Fall wins over wall when both hold at the terminating step. Raises ``ValueError`` for a valid
-    rollout that ended before the horizon without meeting a termination (it was stopped by a
-    different rule than ``cfg``).
+    Fall wins over wall, and wall over off_map, when several hold at the terminating step.
+    Raises ``ValueError`` for a valid rollout that ended before the horizon without meeting a
+    termination (it was stopped by a different rule than ``cfg``).
     """
     commands = np.asarray(commands, dtype=np.float64)
     n, t1 = traj.base_pos.shape[:2]
     horizon = t1 - 1
     wall, fall = termination_flags(traj, commands, cfg)
-    term = wall | fall
+    off = off_map_flags(traj, bounds)
+    term = wall | fall | off
     has_term = term.any(axis=1)
     k = np.where(has_term, np.argmax(term, axis=1), -1).astype(np.int64)
     rows = np.arange(n)
     fell = has_term & fall[rows, np.maximum(k, 0)]
+    walled = has_term & ~fell & wall[rows, np.maximum(k, 0)]
+    left = has_term & ~fell & ~walled
     valid = np.asarray(traj.valid, dtype=bool)
     timed_out = valid & ~has_term & (traj.num_steps == horizon)
     cut = valid & ~has_term & ~timed_out
@@ -241,17 +310,17 @@ def compute_labels(traj: Trajectory, commands: NDArray[np.float64], cfg: LabelCo
             f"rollout {i} stopped at control step {int(traj.num_steps[i])} of {horizon} without "
             "a termination under this LabelConfig; label with the config the engine stopped on."
         )
-    cause = np.where(
-        ~valid,
-        Cause.INVALID.value,
-        np.where(fell, Cause.FALL.value, np.where(has_term, Cause.WALL.value, Cause.TIMEOUT.value)),
-    ).astype("<U7")
+    cause = np.select(
+        [~valid, fell, walled, left],
+        [Cause.INVALID.value, Cause.FALL.value, Cause.WALL.value, Cause.OFF_MAP.value],
+        Cause.TIMEOUT.value,
+    ).astype("<U10")
     terminated = valid & has_term
     terminate_step = np.where(terminated, k, -1).astype(np.int64)
     end_step = np.where(terminated, k, traj.num_steps).astype(np.int64)
-    returns = np.where(valid, np.where(terminated, -(cfg.gamma ** (k - 1.0)), 0.0), np.nan).astype(
-        np.float64
-    )
+    returns = np.where(
+        valid & ~left, np.where(terminated, -(cfg.gamma ** (k - 1.0)), 0.0), np.nan
+    ).astype(np.float64)
     return Labels(
         success=timed_out,
         valid=valid,

@@ -1,9 +1,20 @@
 """Labelled rollouts: the one entry point the data set, the tests and the benchmarks go through.
 
 ``label_rollouts(robot, terrain, starts, headings, seed=...)`` places the robot at each start
-facing its heading, commands it to travel along the heading at the robot's ``command_speed``
-(Spot: the velocity command of its locomotion policy; Hound: a straight line), rolls every start
-out in parallel with the engine, and labels each rollout (``vamos_sim.data.labels``).
+facing its heading, lets it settle, commands it to travel along the heading at the robot's
+``command_speed`` (Spot: the velocity command of its locomotion policy; Hound: a straight line),
+rolls every start out in parallel with the engine, and labels each rollout
+(``vamos_sim.data.labels``).
+
+**Settle phase.** A start must be a place the robot stands on, as after a reset in Isaac Lab or
+legged_gym: placed on the terrain under each foot or wheel, the robot is first held by its own
+controller with a zero command for ``RobotSpec.settle_s`` seconds (0.5 s for both robots). That
+time is not part of the label's clock: the wall grace period and the horizon start after it.
+A robot that falls (the label's fall test), slides more than ``LabelConfig.settle_max_drift_m``
+or diverges while settling is ``start_fall``: kept, counted, and not rolled out.
+
+**The map's edge.** With ``off_map=True`` (default) a base that comes within
+``LabelConfig.off_map_margin_m`` of the terrain's edge ends its rollout as ``off_map``: no label.
 
 Reproducibility: the physics and the controllers are deterministic, and the engine's results do
 not depend on the thread count or batch composition, so the same inputs give bit-identical labels.
@@ -21,9 +32,29 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vamos_sim.data.labels import LabelConfig, compute_labels, make_stop_fn
+from vamos_sim.data.labels import (
+    LABEL_CAUSES,
+    Bounds,
+    Cause,
+    LabelConfig,
+    compute_labels,
+    make_stop_fn,
+    map_bounds,
+    roll_pitch,
+)
 from vamos_sim.robots import RobotSpec, get_robot, robots
-from vamos_sim.sim.engine import BACKENDS, check_num_threads, make_initial_state, simulate
+from vamos_sim.robots._model import free_joint_addresses
+from vamos_sim.sim.engine import (
+    BACKENDS,
+    PhysicsBackend,
+    StopFn,
+    Trajectory,
+    check_num_threads,
+    make_backend,
+    make_initial_state,
+    simulate,
+    state_layout,
+)
 from vamos_sim.sim.scene import build_scene, initial_qpos
 from vamos_sim.terrain import Terrain
 
@@ -41,16 +72,19 @@ class RolloutLabels:
     valid: NDArray[np.bool_]
     """(N,) False where the physics diverged: such rollouts carry no label."""
     cause: NDArray[np.str_]
-    """(N,) "timeout", "wall", "fall" or "invalid" (``vamos_sim.data.CAUSES``)."""
+    """(N,) "timeout", "wall", "fall", "invalid", "start_fall" or "off_map"
+    (``vamos_sim.data.CAUSES``)."""
     returns: NDArray[np.float64]
     """(N,) discounted return: -gamma**(k-1) for a termination at control step k, 0 on success,
-    NaN if invalid."""
+    NaN where there is no label (invalid, start_fall, off_map)."""
     duration_s: NDArray[np.float64]
-    """(N,) seconds until termination, the horizon, or the last good state."""
+    """(N,) seconds until termination, the horizon, or the last good state, from the end of
+    the settle phase (0 for start_fall)."""
     terminate_time_s: NDArray[np.float64]
     """(N,) time of the termination, seconds; NaN for a timeout or an invalid rollout."""
     path: NDArray[np.float64]
-    """(N, T+1, 2) base (x, y) once per control step from the start; NaN after ``path_len``."""
+    """(N, T+1, 2) base (x, y) once per control step from the end of the settle phase; NaN
+    after ``path_len``."""
     path_len: NDArray[np.int64]
     """(N,) number of meaningful rows of ``path`` (start included)."""
     starts: NDArray[np.float64]
@@ -63,11 +97,20 @@ class RolloutLabels:
     """Seconds between path rows."""
     horizon_s: float
     """The rollout horizon, seconds."""
+    settle_s: float
+    """The settle phase before each rollout, seconds (not part of ``horizon_s``)."""
+    settle_drift_m: NDArray[np.float64]
+    """(N,) horizontal distance the base moved while settling, metres (NaN if it diverged)."""
     env_steps: int
-    """Physics steps simulated (for throughput figures)."""
+    """Physics steps simulated, settle phases included (for throughput figures)."""
 
     def __len__(self) -> int:
         return len(self.success)
+
+    @property
+    def labelled(self) -> NDArray[np.bool_]:
+        """(N,) rows that are traversability labels: cause timeout, wall or fall."""
+        return np.isin(self.cause, LABEL_CAUSES)
 
     @property
     def distance_m(self) -> NDArray[np.float64]:
@@ -121,16 +164,21 @@ def label_rollouts(
     num_threads: int | None = None,
     config: LabelConfig | None = None,
     yaw_jitter_rad: float = 0.0,
+    settle_s: float | None = None,
+    off_map: bool = True,
 ) -> RolloutLabels:
     """Roll ``robot`` out from every start along its heading on ``terrain`` and label it.
 
     robot: "spot" or "hound". starts: (N, 2) metres, terrain frame, inside the terrain.
     headings: (N,) radians, direction of travel (0 = +x). seed: drives the yaw jitter (the only
-    randomness). horizon_s: rollout length, seconds (default ``config.horizon_s``, 3 s).
-    backend: "native" (CPU threads) or "mjx". num_threads: native threads, an integer >= 1
-    (default: one per available CPU, capped by N; results do not depend on it; MJX ignores it).
-    config: label thresholds (default ``LabelConfig()``). yaw_jitter_rad: the initial yaw is
-    heading + U(-j, j); the command stays along the heading.
+    randomness). horizon_s: rollout length after the settle phase, seconds (default
+    ``config.horizon_s``, 3 s). backend: "native" (CPU threads) or "mjx". num_threads: native
+    threads, an integer >= 1 (default: one per available CPU, capped by N; results do not
+    depend on it; MJX ignores it). config: label thresholds (default ``LabelConfig()``).
+    yaw_jitter_rad: the initial yaw is heading + U(-j, j); the command stays along the heading.
+    settle_s: seconds of zero command before the rollout (default ``RobotSpec.settle_s``; 0
+    skips the settle phase). off_map: end rollouts that reach the terrain's edge as
+    ``off_map`` (``LabelConfig.off_map_margin_m``).
     """
     spec, s, h = _validate(robot, terrain, starts, headings, backend, num_threads)
     cfg = config or LabelConfig()
@@ -138,6 +186,9 @@ def label_rollouts(
         cfg = replace(cfg, horizon_s=float(horizon_s))
     if not (math.isfinite(yaw_jitter_rad) and yaw_jitter_rad >= 0):
         raise ValueError(f"yaw_jitter_rad must be a finite angle >= 0, got {yaw_jitter_rad}.")
+    settle = spec.settle_s if settle_s is None else float(settle_s)
+    if not (math.isfinite(settle) and settle >= 0):
+        raise ValueError(f"settle_s must be a finite number of seconds >= 0, got {settle_s!r}.")
     rng = np.random.default_rng(seed)
     yaw = h + rng.uniform(-yaw_jitter_rad, yaw_jitter_rad, size=len(h))
     model = build_scene(terrain, spec)
@@ -155,6 +206,8 @@ def label_rollouts(
         num_threads=num_threads,
         starts=s,
         headings=h,
+        settle_s=settle,
+        bounds=map_bounds(terrain.size, cfg) if off_map else None,
     )
 
 
@@ -165,65 +218,143 @@ def label_states(
     commands: NDArray[np.float64],
     *,
     config: LabelConfig,
-    backend: str = "native",
+    backend: str | PhysicsBackend = "native",
     num_threads: int | None = None,
     starts: NDArray[np.float64] | None = None,
     headings: NDArray[np.float64] | None = None,
+    settle_s: float = 0.0,
+    bounds: Bounds | None = None,
 ) -> RolloutLabels:
-    """The robot-agnostic core of ``label_rollouts``: roll out given initial positions and label.
+    """The robot-agnostic core of ``label_rollouts``: settle, roll out and label.
 
     model: a compiled scene holding ``spec``'s robot; qpos: (N, nq) at rest; commands: (N, 2) m/s
     world frame, nonzero. starts/headings default to the base (x, y) of ``qpos`` and the command
-    direction.
+    direction. settle_s: seconds of zero command first (0: none). bounds: where the base may
+    go (``map_bounds``; None: no off_map test). backend: a name or an open backend (reused).
     """
     commands = np.asarray(commands, dtype=np.float64)
     if np.any(np.linalg.norm(commands, axis=1) <= 0):
         raise ValueError("every velocity command must be nonzero (the wall test divides by it).")
+    n = len(qpos)
     controller = spec.make_controller(model)
-    traj = simulate(
-        model,
-        make_initial_state(model, qpos),
-        controller,
-        commands,
-        horizon_s=config.horizon_s,
-        base_body=spec.base_body,
-        backend=backend,
-        num_threads=num_threads,
-        stop_fn=make_stop_fn(commands, config),
+    own = isinstance(backend, str)
+    phys = (
+        make_backend(backend, model, num_threads=num_threads, max_batch=n)
+        if isinstance(backend, str)
+        else backend
     )
-    lab = compute_labels(traj, commands, config)
-    n, t1 = traj.base_pos.shape[:2]
-    path_len = np.minimum(lab.end_step + 1, t1).astype(np.int64)
-    path = traj.base_pos[:, :, :2].copy()
-    path[np.arange(t1)[None, :] >= path_len[:, None]] = np.nan
     if starts is None:
-        starts = traj.base_pos[:, 0, :2].copy()
+        starts = np.asarray(qpos[:, :2], dtype=np.float64)
     if headings is None:
         headings = np.arctan2(commands[:, 1], commands[:, 0])
-    terminated = lab.terminate_step >= 0
+    try:
+        states = make_initial_state(model, qpos)
+        env_steps = 0
+        drift = np.zeros(n)
+        stood = np.ones(n, dtype=bool)
+        if settle_s > 0:
+            settled = simulate(
+                model,
+                states,
+                controller,
+                np.zeros((n, 2)),
+                horizon_s=settle_s,
+                base_body=spec.base_body,
+                backend=phys,
+                stop_fn=_settle_stop_fn(config),
+            )
+            env_steps += settled.env_steps
+            stood = settled.valid & (settled.num_steps == settled.horizon_steps)
+            drift = _settle_drift(settled)
+            states = settled.final_state.copy()
+            states[:, state_layout(model).TIME] = 0.0  # the label's clock starts here
+        rows = np.flatnonzero(stood)
+        traj = None
+        if len(rows):
+            traj = simulate(
+                model,
+                states[rows],
+                controller,
+                commands[rows],
+                horizon_s=config.horizon_s,
+                base_body=spec.base_body,
+                backend=phys,
+                stop_fn=make_stop_fn(commands[rows], config, bounds=bounds),
+            )
+            env_steps += traj.env_steps
+    finally:
+        if own:
+            phys.close()
+    control_dt = float(controller.control_dt)
+    horizon = config.horizon_steps(control_dt)
+    # Every row starts as start_fall (nothing rolled out); rolled-out rows are filled in.
+    cause = np.full(n, Cause.START_FALL.value, dtype="<U10")
+    success = np.zeros(n, dtype=bool)
+    valid = np.ones(n, dtype=bool)
+    returns = np.full(n, np.nan)
+    duration = np.zeros(n)
+    terminate = np.full(n, np.nan)
+    path = np.full((n, horizon + 1, 2), np.nan)
+    q0, _ = free_joint_addresses(model, spec.base_body)
+    path[:, 0] = states[:, state_layout(model).qpos][:, q0 : q0 + 2]  # where each rollout starts
+    path_len = np.ones(n, dtype=np.int64)
+    if traj is not None:
+        lab = compute_labels(traj, commands[rows], config, bounds=bounds)
+        t1 = traj.base_pos.shape[1]
+        plen = np.minimum(lab.end_step + 1, t1).astype(np.int64)
+        p = traj.base_pos[:, :, :2].copy()
+        p[np.arange(t1)[None, :] >= plen[:, None]] = np.nan
+        path[rows] = p
+        path_len[rows] = plen
+        cause[rows] = lab.cause
+        success[rows] = lab.success
+        valid[rows] = lab.valid
+        returns[rows] = lab.returns
+        duration[rows] = lab.duration_s
+        terminated = lab.terminate_step >= 0
+        terminate[rows] = np.where(terminated, lab.terminate_step * control_dt, np.nan)
     log.debug(
-        "%s: %d rollouts, %d success, %d wall, %d fall, %d invalid",
+        "%s: %d rollouts: %s",
         spec.name,
         n,
-        int(lab.success.sum()),
-        int((lab.cause == "wall").sum()),
-        int((lab.cause == "fall").sum()),
-        int((~lab.valid).sum()),
+        {c: int((cause == c).sum()) for c in np.unique(cause)},
     )
     return RolloutLabels(
         robot=spec.name,
-        success=lab.success,
-        valid=lab.valid,
-        cause=lab.cause,
-        returns=lab.returns,
-        duration_s=lab.duration_s,
-        terminate_time_s=np.where(terminated, lab.terminate_step * traj.control_dt, np.nan),
+        success=success,
+        valid=valid,
+        cause=cause,
+        returns=returns,
+        duration_s=duration,
+        terminate_time_s=terminate,
         path=path,
         path_len=path_len,
         starts=np.asarray(starts, dtype=np.float64),
         headings=np.asarray(headings, dtype=np.float64),
         commands=commands,
-        control_dt=traj.control_dt,
-        horizon_s=traj.horizon_steps * traj.control_dt,
-        env_steps=traj.env_steps,
+        control_dt=control_dt,
+        horizon_s=horizon * control_dt,
+        settle_s=float(settle_s),
+        settle_drift_m=drift,
+        env_steps=env_steps,
     )
+
+
+def _settle_stop_fn(cfg: LabelConfig) -> StopFn:
+    """Stop (fail) a settling robot that falls (the label's fall test) or slides too far."""
+
+    def stop(k: int, rows: NDArray[np.int64], traj: Trajectory) -> NDArray[np.bool_]:
+        roll, pitch = roll_pitch(traj.base_quat[rows, k])
+        tilt = math.radians(cfg.fall_tilt_deg)
+        fell = (traj.base_linvel[rows, k, 2] < cfg.fall_vz) | (np.abs(roll) > tilt)
+        fell |= np.abs(pitch) > tilt
+        slid = np.linalg.norm(traj.base_pos[rows, k, :2] - traj.base_pos[rows, 0, :2], axis=1)
+        return np.asarray(fell | (slid > cfg.settle_max_drift_m))
+
+    return stop
+
+
+def _settle_drift(traj: Trajectory) -> NDArray[np.float64]:
+    """(N,) horizontal distance from the first to the last simulated row, metres."""
+    last = traj.base_pos[np.arange(len(traj.num_steps)), traj.num_steps, :2]
+    return np.asarray(np.linalg.norm(last - traj.base_pos[:, 0, :2], axis=1))

@@ -144,8 +144,11 @@ class TrotGaitConfig:
     edge_drop_m: float = 0.03
     """Perceptive only: height change that marks a riser edge, metres."""
     terrain_attitude_gain: float = 1.0
-    """Perceptive only: fraction of the terrain's slope under the feet (front-hind, left-right
-    height differences) the body pitches / rolls to, dimensionless (0..1)."""
+    """Perceptive only: fraction of the terrain's fore-aft slope under the feet (front-hind
+    height difference) the walking body pitches to, dimensionless (0..1)."""
+    terrain_roll_gain: float = 1.0
+    """Perceptive only: fraction of the terrain's side slope under the feet (left-right height
+    difference) the walking body rolls to, dimensionless (0..1)."""
     body_height_rate: float = 0.6
     """Perceptive only: rate limit of the body-height reference, m/s."""
     stand_attitude_gain: float = 0.0
@@ -177,6 +180,7 @@ class TrotGaitConfig:
             "edge_margin_m": 0 <= self.edge_margin_m <= 0.2,
             "edge_drop_m": self.edge_drop_m > 0,
             "terrain_attitude_gain": 0 <= self.terrain_attitude_gain <= 1,
+            "terrain_roll_gain": 0 <= self.terrain_roll_gain <= 1,
             "body_height_rate": self.body_height_rate > 0,
             "stand_attitude_gain": 0 <= self.stand_attitude_gain <= 1,
         }
@@ -323,8 +327,15 @@ class TrotGait:
         att_des = np.zeros((n, 2))
         if perceptive:
             yaw = yaw_of_quat(state.base_quat)
-            gain = np.where(standing, cfg.stand_attitude_gain, cfg.terrain_attitude_gain)
-            att_des = gain[:, None] * self._body_reference(state.base_pos, yaw)
+            pitch_gain = np.where(standing, cfg.stand_attitude_gain, cfg.terrain_attitude_gain)
+            roll_gain = np.where(standing, cfg.stand_attitude_gain, cfg.terrain_roll_gain)
+            z_before = self._z_des.copy()
+            att_des = np.column_stack([roll_gain, pitch_gain]) * self._body_reference(
+                state.base_pos, yaw
+            )
+            # A standing body keeps its height: bending the legs to lower it slides the feet a
+            # little, enough to take a foot placed near a riser edge off the tread.
+            self._z_des[standing] = z_before[standing]
         v_goal, w_cmd = _clip_command(cmd, cfg)
         dv = v_goal - self._v_cmd
         dv_norm = np.linalg.norm(dv, axis=1, keepdims=True)

@@ -84,16 +84,21 @@ class PurePursuitController:
 
     # --- episode set-up -------------------------------------------------------------------
     def reset(self, qpos: NDArray[np.float64], commands: NDArray[np.float64]) -> None:
-        """Straight-line mode. qpos: (N, nq); commands: (N, 2) world-frame velocity, m/s (> 0)."""
+        """Straight-line mode. qpos: (N, nq); commands: (N, 2) world-frame velocity, m/s. A zero
+        command holds the car still (wheels braked, steering straight): the settle phase."""
         qpos = np.asarray(qpos, dtype=np.float64)
         cmd = np.asarray(commands, dtype=np.float64)
         if cmd.shape != (qpos.shape[0], 2):
             raise ValueError(f"commands must have shape ({qpos.shape[0]}, 2), got {cmd.shape}")
         speed = np.linalg.norm(cmd, axis=1)
-        if not np.all(np.isfinite(speed)) or np.any(speed <= 0):
-            raise ValueError("every command must be a finite, non-zero velocity (m/s)")
+        if not np.all(np.isfinite(speed)):
+            raise ValueError("every command must be a finite velocity (m/s)")
+        yaw = yaw_of(qpos[:, self._q0 + 3 : self._q0 + 7])
+        ahead = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
+        moving = speed > 0
+        direction = np.where(moving[:, None], cmd / np.where(moving, speed, 1.0)[:, None], ahead)
         start = self.rear_axle(qpos)
-        end = start + cmd / speed[:, None] * _STRAIGHT_LINE_M
+        end = start + direction * _STRAIGHT_LINE_M
         self.reset_path(qpos, end[:, None, :], speed)
 
     def reset_path(

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.sim.engine import MAX_ABS_STATE, StateLayout, state_layout
+from vamos_sim.sim.state import MAX_ABS_STATE, StateLayout, state_layout
 
 INSTALL_HINT = "the MJX backend needs jax and mujoco-mjx: pip install -e '.[mjx]'"
 

@@ -33,7 +33,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.sim.engine import MAX_ABS_STATE, StateLayout, state_layout
+from vamos_sim.sim.state import MAX_ABS_STATE, StateLayout, state_layout
 
 _S = mujoco.mjtState
 #: State elements that come before the warm start in a MuJoCo state vector (bit order).

@@ -35,14 +35,29 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vamos_sim.robots.base import BatchController
+from vamos_sim.sim.state import MAX_ABS_STATE, StateLayout, state_layout
+
+__all__ = [
+    "BACKENDS",
+    "MAX_ABS_STATE",
+    "PhysicsBackend",
+    "StateLayout",
+    "StopFn",
+    "Trajectory",
+    "available_cpus",
+    "check_num_threads",
+    "default_num_threads",
+    "make_backend",
+    "make_initial_state",
+    "simulate",
+    "state_layout",
+    "substeps",
+]
 
 log = logging.getLogger(__name__)
 
 #: Backend names accepted by ``simulate`` and ``make_backend``.
 BACKENDS: tuple[str, ...] = ("native", "mjx")
-
-#: |qpos| or |qvel| entries beyond this mean the simulation blew up (MuJoCo's own limit is 1e10).
-MAX_ABS_STATE = 1e6
 
 
 class PhysicsBackend(Protocol):
@@ -74,34 +89,6 @@ class PhysicsBackend(Protocol):
     def __enter__(self) -> PhysicsBackend: ...
 
     def __exit__(self, *exc: object) -> None: ...
-
-
-@dataclass(frozen=True)
-class StateLayout:
-    """Where things sit in a ``mjSTATE_FULLPHYSICS`` vector."""
-
-    nstate: int
-    """Length of the state vector."""
-    qpos: slice
-    """Generalised positions (nq,)."""
-    qvel: slice
-    """Generalised velocities (nv,)."""
-    act: slice
-    """Actuator activations (na,)."""
-
-    TIME = 0
-    """Index of the simulation time, seconds."""
-
-
-def state_layout(model: mujoco.MjModel) -> StateLayout:
-    """The ``mjSTATE_FULLPHYSICS`` layout of ``model``."""
-    nq, nv, na = model.nq, model.nv, model.na
-    return StateLayout(
-        nstate=mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS),
-        qpos=slice(1, 1 + nq),
-        qvel=slice(1 + nq, 1 + nq + nv),
-        act=slice(1 + nq + nv, 1 + nq + nv + na),
-    )
 
 
 def make_initial_state(

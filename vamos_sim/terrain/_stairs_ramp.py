@@ -78,10 +78,10 @@ class StairsConfig:
     within [0, 0.5]. Paper: U(0.05, 0.15) m."""
     base_height: float = 0.0
     """Height of the bottom flat, metres, within [-1000, 1000]. Default 0 m."""
-    direction: Direction = "random"
-    """Direction of travel up the stairs: ``"+x"``, ``"-x"``, ``"+y"``, ``"-y"``, or
-    ``"random"`` (default: one of the four drawn uniformly, after the rise, so that no direction
-    is special to a model trained on the set; the paper does not say)."""
+    direction: Direction = "+x"
+    """Direction of travel up the stairs: ``"+x"`` (default), ``"-x"``, ``"+y"``, ``"-y"``, or
+    ``"random"``: one of the four drawn uniformly, after the rise (terrain-set presets use it,
+    so that no direction is special to a model trained on the set; the paper does not say)."""
 
     def __post_init__(self) -> None:
         name = type(self).__name__
@@ -124,9 +124,10 @@ class RampConfig:
     metre (dimensionless), within [0, 1]. Paper: U(0.01, 0.3)."""
     base_height: float = 0.0
     """Height of the bottom flat, metres, within [-1000, 1000]. Default 0 m."""
-    direction: Direction = "random"
-    """Direction of travel up the ramp: ``"+x"``, ``"-x"``, ``"+y"``, ``"-y"``, or ``"random"``
-    (default: one of the four drawn uniformly, after the slope)."""
+    direction: Direction = "+x"
+    """Direction of travel up the ramp: ``"+x"`` (default), ``"-x"``, ``"+y"``, ``"-y"``, or
+    ``"random"``: one of the four drawn uniformly, after the slope (terrain-set presets use
+    it)."""
 
     def __post_init__(self) -> None:
         name = type(self).__name__
