@@ -63,8 +63,10 @@ def _to_bytes(
     buf = io.BytesIO()
     axes = {names[0]: {0: "n"}, names[1]: {0: "n"}} if dynamic else None
     with warnings.catch_warnings():
-        # The TorchScript exporter's shape-inference notes on a graph it handles fine.
+        # The TorchScript exporter (no onnxscript needed) and its notes on a graph it handles
+        # fine: shape-inference remarks and its own deprecation notice.
         warnings.simplefilter("ignore", UserWarning)
+        warnings.simplefilter("ignore", DeprecationWarning)
         torch.onnx.export(
             module.eval(),
             (example,),
