@@ -8,6 +8,7 @@ is checked for free.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -144,3 +145,50 @@ def tiny_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
     generate_set(TerrainSetConfig(out=out, count=1, kinds=("ramp",), workers=1, progress=False))
     assert json.loads((out / "manifest.json").read_text())["complete"]
     return out
+
+
+@pytest.mark.parametrize(
+    ("preset", "fragment"),
+    [
+        ({"cell_size": "0.05"}, "cell_size must be a positive number of metres, got '0.05'"),
+        ({"difficulty": "0.5"}, "difficulty must be a number in [0, 1], got '0.5'"),
+        ({"kinds": "ramp"}, "kinds must be a list of kind names, got the string 'ramp'"),
+        ({"count": "3"}, "count must be a whole number >= 1"),
+    ],
+)
+def test_wrongly_typed_preset_values_are_named(
+    preset: dict,
+    fragment: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "p.json").write_text(json.dumps(preset))
+    code, err = _run(capsys, "terrains", "generate", "--out", "o", "--preset", "p.json")
+    _assert_one_line(code, err, fragment)
+
+
+@pytest.mark.parametrize(
+    ("override", "fragment"),
+    [
+        ({"size_x": "10"}, "StairsConfig.size_x must be a number, got '10'"),
+        ({"cell_size": "0.05"}, "StairsConfig.cell_size must be a number, got '0.05'"),
+        ({"size_y": True}, "StairsConfig.size_y must be a number, got True"),
+    ],
+)
+def test_wrongly_typed_generator_overrides_are_value_errors(override: dict, fragment: str) -> None:
+    from vamos_sim.terrain import generate
+
+    with pytest.raises(ValueError, match=re.escape(fragment)):
+        generate("stairs", seed=0, **override)
+
+
+def test_load_set_of_a_non_json_file_names_it(tmp_path: Path) -> None:
+    from vamos_sim.terrain import load_set
+
+    (tmp_path / "x.txt").write_text("hello")
+    with pytest.raises(
+        ValueError, match=r"x\.txt' is not a terrain set: .* is not a JSON manifest"
+    ):
+        load_set(tmp_path / "x.txt")

@@ -7,6 +7,7 @@ and the value it got, so a bad override fails at the boundary with the fix in th
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from typing import Any
 
@@ -80,7 +81,7 @@ def whole_count(owner: str, length_name: str, length: float, unit_name: str, uni
 def check_difficulty(difficulty: float) -> float:
     """``difficulty`` as a float in [0, 1], else ``ValueError``."""
     try:
-        d = float(difficulty)
+        d = float("nan") if isinstance(difficulty, str | bool) else float(difficulty)
     except (TypeError, ValueError):
         d = float("nan")
     if not 0.0 <= d <= 1.0:
@@ -101,3 +102,18 @@ def grid_shape(owner: str, size_x: float, size_y: float, cell_size: float) -> tu
             "use a smaller cell_size or a larger size_x / size_y."
         )
     return rows, cols
+
+
+def check_override_type(owner: str, name: str, value: Any, default: Any) -> None:
+    """``ValueError`` unless ``value`` suits a number field whose default is ``default`` (a
+    number for a float field, a whole number for an int field; bools and strings never are), so
+    that a bad override fails here and not as a ``TypeError`` deep inside a generator. Other
+    fields (ranges, names) are checked by their generator."""
+    if isinstance(default, bool) or not isinstance(default, int | float):
+        return
+    if isinstance(default, int):
+        ok, want = isinstance(value, numbers.Integral), "an integer"
+    else:
+        ok, want = isinstance(value, numbers.Real), "a number"
+    if isinstance(value, bool) or not ok:
+        raise ValueError(f"{owner}.{name} must be {want}, got {value!r}")

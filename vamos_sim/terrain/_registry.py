@@ -9,7 +9,7 @@ from typing import Any, Generic, TypeVar
 
 import numpy as np
 
-from vamos_sim.terrain._checks import check_difficulty
+from vamos_sim.terrain._checks import check_difficulty, check_override_type
 from vamos_sim.terrain._terrain import Terrain
 
 C = TypeVar("C")
@@ -70,6 +70,9 @@ def make_config(name: str, *, difficulty: float | None = None, **overrides: Any)
                 f"unknown parameter(s) {unknown} for terrain kind {name!r}; "
                 f"valid parameters: {sorted(names)}"
             )
+        defaults = {f.name: getattr(cfg, f.name) for f in dataclasses.fields(cfg)}
+        for key, value in overrides.items():
+            check_override_type(type(cfg).__name__, key, value, defaults[key])
         cfg = dataclasses.replace(cfg, **overrides)
     return cfg
 

@@ -115,10 +115,17 @@ def validate_config(cfg: TerrainSetConfig) -> tuple[str, ...]:
         v = getattr(cfg, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ValueError(f"{name} must be a whole number >= 1, got {v!r}")
-    if cfg.cell_size is not None and not (np.isfinite(cfg.cell_size) and cfg.cell_size > 0):
+    if cfg.cell_size is not None and not (
+        isinstance(cfg.cell_size, int | float)
+        and not isinstance(cfg.cell_size, bool)
+        and np.isfinite(cfg.cell_size)
+        and cfg.cell_size > 0
+    ):
         raise ValueError(f"cell_size must be a positive number of metres, got {cfg.cell_size!r}")
     if cfg.difficulty is not None:
         check_difficulty(cfg.difficulty)
+    if isinstance(cfg.kinds, str):
+        raise ValueError(f"kinds must be a list of kind names, got the string {cfg.kinds!r}")
     kinds = registered_kinds() if cfg.kinds is None else tuple(cfg.kinds)
     if not kinds:
         raise ValueError("a terrain set needs at least one kind; no kinds were given or registered")
@@ -437,7 +444,7 @@ def load_preset(name: str) -> dict[str, Any]:
     unknown = sorted(set(data) - set(PRESET_KEYS))
     if unknown:
         raise ValueError(f"preset {str(path)!r} has unknown keys {unknown}; valid: {PRESET_KEYS}")
-    if data.get("kinds") is not None:
+    if isinstance(data.get("kinds"), list):
         data["kinds"] = tuple(data["kinds"])
     return data
 
