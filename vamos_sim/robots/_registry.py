@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
+from collections.abc import Callable, Iterator
+from typing import Any
+
 from vamos_sim._resources import resource
 from vamos_sim.robots.base import RobotSpec
 from vamos_sim.robots.gait import make_trot_controller
@@ -70,3 +75,17 @@ def get_robot(name: str) -> RobotSpec:
         return _ROBOTS[name]
     except KeyError:
         raise ValueError(f"unknown robot {name!r}; known robots: {', '.join(_ROBOTS)}") from None
+
+
+@contextlib.contextmanager
+def use_controller(name: str, make_controller: Callable[[Any], Any]) -> Iterator[RobotSpec]:
+    """Within the block, robot ``name`` is built with ``make_controller`` (a ``RobotSpec.
+    make_controller`` factory) by everything that looks it up (``label_rollouts``, ``collect``):
+    how a controller that is not the default, e.g. a learned policy under evaluation, is measured
+    through the same code. Restored on exit; not thread-safe."""
+    old = get_robot(name)
+    _ROBOTS[name] = dataclasses.replace(old, make_controller=make_controller)
+    try:
+        yield _ROBOTS[name]
+    finally:
+        _ROBOTS[name] = old

@@ -1,0 +1,210 @@
+"""``vamos-sim train-policy`` and ``vamos-sim eval-policy``: configs and one ``run`` each."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import logging
+import math
+import os
+import shutil
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import torch
+
+from vamos_sim.errors import UserError
+from vamos_sim.locomotion.clock import ActiveClock
+from vamos_sim.locomotion.config import EnvConfig, PPOConfig
+from vamos_sim.outputs import prepare_output, write_json, write_manifest
+
+log = logging.getLogger(__name__)
+
+#: Where the committed, resumable training state lives (small: actor, critic, optimiser).
+DEFAULT_STATE_DIR = Path("policies/spot_proxy/train_state")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainPolicyConfig:
+    """Train the Spot-proxy's residual-trot policy with PPO (rsl-rl-lib) on the curriculum."""
+
+    robot: Literal["spot"] = "spot"
+    """Robot to train (only the Spot-proxy walks on a learned policy)."""
+    out: Path
+    """Run directory: checkpoint.pt, progress.json, train.log (git-ignored under runs/)."""
+    iterations: int = 2000
+    """PPO iterations to run in this invocation (on top of a resumed run's)."""
+    num_envs: int = 128
+    """Parallel environments."""
+    resume: bool = False
+    """Continue from OUT/checkpoint.pt, else from STATE_DIR/checkpoint.pt."""
+    seed: int = 0
+    """Seed of the environments and the networks."""
+    num_threads: int = 2
+    """Native physics threads (torch always gets one)."""
+    checkpoint_minutes: float = 10.0
+    """Write the checkpoint (and copy it to STATE_DIR) this often, active minutes."""
+    state_dir: Path | None = DEFAULT_STATE_DIR
+    """Where a copy of the latest checkpoint and progress.json go (committed to the repository so
+    that the next session resumes); None: nowhere."""
+    max_active_hours: float | None = None
+    """Stop once the run's total active training time (all resumed runs) reaches this."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    """Environment settings (num_envs, num_threads and seed above override theirs)."""
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    """PPO settings."""
+
+
+#: The run directory's manifest format.
+RUN_FORMAT, RUN_VERSION = "vamos-sim policy training run", 1
+#: Files a training run writes in OUT.
+RUN_FILES = ("checkpoint.pt", "progress.json", "train.log")
+
+
+def run_train(cfg: TrainPolicyConfig) -> int:
+    """Train; returns an exit code (2 for a user error, one line on stderr)."""
+    from vamos_sim.locomotion.train import Trainer
+
+    if cfg.iterations < 0 or cfg.num_envs < 1:
+        raise UserError(
+            f"--iterations must be >= 0 and --num-envs >= 1, got {cfg.iterations} and "
+            f"{cfg.num_envs}."
+        )
+    out = cfg.out
+    ckpt = out / "checkpoint.pt"
+    source = None
+    if cfg.resume:
+        looked = [ckpt] + ([cfg.state_dir / "checkpoint.pt"] if cfg.state_dir else [])
+        source = next((p for p in looked if p.is_file()), None)
+        if source is None:
+            raise UserError(
+                f"--resume: no checkpoint at {' or '.join(str(p) for p in looked)}; train "
+                "without --resume first."
+            )
+    elif ckpt.exists():
+        raise UserError(f"{ckpt} exists: pass --resume to continue it, or choose another --out.")
+    prepare_output(out, RUN_FORMAT, force=False, owned=RUN_FILES, changes=lambda m: None)
+    write_manifest(out, RUN_FORMAT, RUN_VERSION, robot=cfg.robot, seed=cfg.seed)
+    handler = logging.FileHandler(out / "train.log")
+    handler.setFormatter(logging.Formatter("%(asctime)s %(message)s"))
+    logging.getLogger("vamos_sim").addHandler(handler)
+    # One torch thread: on 2 shared cores, 2 OpenMP threads made a PPO update 35x slower
+    # (12 s against 0.33 s; the threads spin-wait while the other engineers' jobs hold the cores).
+    torch.set_num_threads(1)
+    env_cfg = dataclasses.replace(
+        cfg.env, num_envs=cfg.num_envs, num_threads=cfg.num_threads, seed=cfg.seed
+    )
+    trainer = Trainer(env_cfg, cfg.ppo, seed=cfg.seed)
+    offset = 0.0
+    if source is not None:
+        offset = trainer.load(source)  # a mismatched checkpoint is a ValueError naming it
+        log.info("resumed from %s at iteration %d", source, trainer.progress.iterations)
+    trainer.progress.runs += 1
+    command = " ".join(["vamos-sim", *sys.argv[1:]]) if sys.argv else "vamos-sim train-policy"
+    clock = ActiveClock(offset_s=offset)
+    stop = {"now": False}
+
+    def _graceful(signum: int, frame: object) -> None:
+        stop["now"] = True
+
+    signal.signal(signal.SIGTERM, _graceful)
+    signal.signal(signal.SIGINT, _graceful)
+    last_save = time.monotonic()
+    try:
+        for _ in range(cfg.iterations):
+            info = trainer.iteration(clock)
+            p = trainer.progress
+            log.info(
+                "it %d  steps %d  active %.0f s  return %.3f  len %.0f  level %.2f  falls %.4f  "
+                "sps %.0f  std %.3f  vloss %.4f",
+                p.iterations,
+                p.env_steps,
+                clock.active_s,
+                info["mean_episode_return"],
+                info["mean_episode_length"],
+                info.get("Curriculum/mean_level", 0.0),
+                info.get("Episode/fall_rate", 0.0),
+                info["steps_per_s"],
+                info["action_std"],
+                info.get("value_function", info.get("value", 0.0)),
+            )
+            due = time.monotonic() - last_save > 60 * cfg.checkpoint_minutes
+            over = (
+                cfg.max_active_hours is not None and clock.active_s >= 3600 * cfg.max_active_hours
+            )
+            if due or over or stop["now"]:
+                _save(trainer, clock, out, cfg, command, info)
+                last_save = time.monotonic()
+            if over or stop["now"]:
+                break
+        _save(trainer, clock, out, cfg, command, {})
+    finally:
+        clock.close()
+        trainer.env.close()
+    return 0
+
+
+def _save(
+    trainer: object,
+    clock: ActiveClock,
+    out: Path,
+    cfg: TrainPolicyConfig,
+    command: str,
+    info: dict[str, float],
+) -> None:
+    from vamos_sim.locomotion.train import Trainer
+
+    assert isinstance(trainer, Trainer)
+    progress = trainer.save(out / "checkpoint.pt", clock)
+    record = {
+        "format": "vamos-sim/locomotion-progress",
+        "format_version": 1,
+        "command": command,
+        "updated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        **progress,
+        "last_iteration_log": {k: v for k, v in info.items() if math.isfinite(v)},
+        "mean_level": float(trainer.env.curriculum.levels.mean()),
+    }
+    write_json(out / "progress.json", record)
+    if cfg.state_dir is not None:
+        cfg.state_dir.mkdir(parents=True, exist_ok=True)
+        for name in ("checkpoint.pt", "progress.json"):
+            shutil.copyfile(out / name, cfg.state_dir / f"{name}.tmp")
+            os.replace(cfg.state_dir / f"{name}.tmp", cfg.state_dir / name)
+    log.info(
+        "checkpoint: iteration %d, %d env steps, %.0f active s",
+        progress["iterations"],
+        progress["env_steps"],
+        progress["active_s"],
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class EvalPolicyConfig:
+    """Evaluate a Spot controller per terrain kind and difficulty (up and down)."""
+
+    robot: Literal["spot"] = "spot"
+    """Robot to evaluate."""
+    episodes: int = 100
+    """Rollouts per terrain."""
+    controller: Literal["policy", "trot"] = "policy"
+    """The shipped learned policy (policies/spot_proxy) or the perceptive trot."""
+    json: bool = False
+    """Print the figures as JSON instead of a table."""
+    seed: int = 0
+    """Seed of the starts."""
+
+
+def run_eval(cfg: EvalPolicyConfig) -> int:
+    """Print success and velocity-tracking error per terrain."""
+    from vamos_sim.locomotion.evaluate import evaluate, format_table
+
+    if cfg.episodes < 1:
+        raise UserError(f"--episodes must be >= 1, got {cfg.episodes}.")
+    result = evaluate(cfg.controller, episodes=cfg.episodes, seed=cfg.seed)
+    print(json.dumps(result, indent=1) if cfg.json else format_table(result))
+    return 0

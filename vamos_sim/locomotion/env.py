@@ -1,0 +1,303 @@
+"""``SpotVecEnv``: rsl-rl-lib 5.x ``VecEnv`` of the Spot-proxy on the curriculum grid.
+
+A persistent batch of ``num_envs`` environments on the native batched engine
+(``vamos_sim.sim._native.NativeBackend``, full-physics states plus solver warm starts carried
+between steps). One policy step (50 Hz) is two steps of the perceptive trot (100 Hz, 2 physics
+steps of 5 ms each); the action, a residual on the trot's joint targets, is held over both.
+Environments that fall, leave the grid, diverge or time out are reset individually, anywhere
+on a tile of their curriculum level (``curriculum.Curriculum``). Friction and payload differ
+per model bucket (``RandomizationConfig``); pushes kick the base's planar velocity.
+
+Observations: ``{"policy": (N, OBS_DIM), "critic": (N, OBS_DIM + CRITIC_EXTRA)}`` float32
+(``observations.OBS_LAYOUT``); ``extras["time_outs"]`` (N,) bool, ``extras["log"]`` scalars.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+
+import mujoco
+import numpy as np
+import torch
+from numpy.typing import NDArray
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from vamos_sim.locomotion.commands import Commands
+from vamos_sim.locomotion.config import EnvConfig
+from vamos_sim.locomotion.curriculum import Curriculum
+from vamos_sim.locomotion.observations import (
+    CRITIC_EXTRA,
+    base_yaw,
+    height_scan,
+    policy_observation,
+)
+from vamos_sim.locomotion.residual import TrotDriver
+from vamos_sim.locomotion.rewards import RewardInputs, reward_terms, total_reward
+from vamos_sim.locomotion.tiles import build_grid
+from vamos_sim.robots import SPOT_JOINTS, DefaultPosePD, LocomotionState, SpotController, get_robot
+from vamos_sim.robots._model import actuator_ids
+from vamos_sim.robots.gait import roll_pitch
+from vamos_sim.robots.gait_terrain import terrain_from_model
+from vamos_sim.sim import build_scene, initial_qpos, make_initial_state
+from vamos_sim.sim._native import NativeBackend
+from vamos_sim.sim.engine import state_layout
+
+log = logging.getLogger(__name__)
+
+
+class SpotVecEnv(VecEnv):
+    """The training environment (see the module docstring). Close it when done."""
+
+    def __init__(self, cfg: EnvConfig) -> None:
+        self.cfg = cfg
+        self.num_envs = n = cfg.num_envs
+        self.num_actions = 12
+        self.max_episode_length = cfg.max_episode_length
+        self.device = "cpu"
+        self.episode_length_buf = torch.zeros(n, dtype=torch.long)
+        self.rng = np.random.default_rng(cfg.seed)
+        self.spec = get_robot("spot")
+        self.grid = build_grid(cfg.curriculum)
+        self.model = build_scene(self.grid.terrain, self.spec)
+        # The ground as the physics sees it (hfield data are normalised to [0, 1] in float32).
+        self.terrain, self.origin = terrain_from_model(self.model)
+        self._lay = state_layout(self.model)
+        self._view = SpotController(self.model, DefaultPosePD())
+        self._act = actuator_ids(self.model, SPOT_JOINTS)
+        self._lo = self.model.actuator_ctrlrange[self._act, 0].copy()
+        self._hi = self.model.actuator_ctrlrange[self._act, 1].copy()
+        self._kp = self.model.actuator_gainprm[self._act, 0].copy()
+        self._kv = -self.model.actuator_biasprm[self._act, 2].copy()
+        self._tau_max = np.abs(self.model.actuator_forcerange[self._act, 1]).copy()
+        self.trot = TrotDriver(self.terrain, self.origin, n)
+        self._sub_steps = round(cfg.policy_dt / self.trot.control_dt)
+        self._nsub = round(self.trot.control_dt / float(self.model.opt.timestep))
+        self.curriculum = Curriculum(self.grid, cfg.curriculum, n, self.rng)
+        self.commands = Commands(cfg.commands, n, self.rng)
+        self._init_buckets()
+        self.states = np.zeros((n, self._lay.nstate))
+        self.warm = np.zeros((n, self.model.nv))
+        self.actions = np.zeros((n, 12))
+        self.last_actions = np.zeros((n, 12))
+        self._last_qd = np.zeros((n, 12))
+        self._start_xy = np.zeros((n, 2))
+        self._cmd_dist = np.zeros(n)
+        self._push_t = np.zeros(n)
+        self._obs: TensorDict | None = None
+        self._next_targets = np.zeros((n, 12))
+        self.total_env_steps = 0
+        self._reset_rows(np.arange(n))
+        self._obs = self._observe(self._state())
+
+    # --- model buckets: friction and payload ---------------------------------------------------
+
+    def _init_buckets(self) -> None:
+        k = self.cfg.randomization.num_buckets
+        self._bucket_rows = np.array_split(np.arange(self.num_envs), k)
+        self._models = [copy.deepcopy(self.model) for _ in range(k)]
+        self._backends = [
+            NativeBackend(m, num_threads=self.cfg.num_threads, max_batch=max(1, len(r)))
+            for m, r in zip(self._models, self._bucket_rows, strict=True)
+        ]
+        self._base_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "base")
+        self._base_mass = float(self.model.body_mass[self._base_id])
+        self.friction = np.ones(self.num_envs)
+        self.payload = np.zeros(self.num_envs)
+        self.randomize()
+
+    def randomize(self) -> None:
+        """Draw new friction and payload for every bucket (called between iterations)."""
+        r = self.cfg.randomization
+        for m, rows in zip(self._models, self._bucket_rows, strict=True):
+            f = float(self.rng.uniform(*r.friction))
+            p = float(self.rng.uniform(*r.payload_kg))
+            m.geom_friction[:, 0] = f  # every geom: MuJoCo takes the larger of a pair
+            m.body_mass[self._base_id] = self._base_mass + p
+            self.friction[rows], self.payload[rows] = f, p
+
+    # --- VecEnv --------------------------------------------------------------------------------
+
+    def get_observations(self) -> TensorDict:
+        """The current observations (``policy`` and ``critic`` groups)."""
+        assert self._obs is not None
+        return self._obs
+
+    def step(
+        self, actions: torch.Tensor
+    ) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, object]]:
+        """Apply (N, 12) residual actions for one policy step."""
+        cfg = self.cfg
+        a = np.clip(
+            actions.detach().cpu().numpy().astype(np.float64), -cfg.action_clip, cfg.action_clip
+        )
+        a = np.nan_to_num(a)
+        self.actions = a
+        ok = np.ones(self.num_envs, dtype=bool)
+        dt = self.trot.control_dt
+        for j in range(self._sub_steps):
+            if j == 0:
+                trot = self._next_targets
+            else:
+                st = self._state()
+                trot = self.trot.targets(st, self.commands.body_command(base_yaw(st)))
+            targets = trot + cfg.action_scale * a
+            ctrl = np.zeros((self.num_envs, self.model.nu))
+            ctrl[:, self._act] = np.clip(targets, self._lo, self._hi)
+            ok &= self._physics(ctrl)
+            self.commands.advance(dt)
+        self._cmd_dist += np.linalg.norm(self.commands.world[:, :2], axis=1) * cfg.policy_dt
+        self.episode_length_buf += 1
+        self.total_env_steps += self.num_envs
+        self._push()
+        st = self._state()
+        yaw = base_yaw(st)
+        cmd = self.commands.body_command(yaw)
+        qd = st.joint_vel
+        tau = np.clip(
+            self._kp * (ctrl[:, self._act] - st.joint_pos) - self._kv * qd,
+            -self._tau_max,
+            self._tau_max,
+        )
+        rp = roll_pitch(st.projected_gravity)
+        ground = self.terrain.height_at(st.base_pos[:, :2] - np.asarray(self.origin))
+        vz = self.states[:, self._lay.qvel][:, 2]
+        early = self.episode_length_buf.numpy() * cfg.policy_dt < 0.3
+        fell = (
+            (np.abs(rp).max(axis=1) > cfg.fall_tilt_rad)
+            | ((vz < cfg.fall_vz) & ~early)
+            | (st.base_pos[:, 2] - ground < cfg.min_base_height_m)
+        )
+        fell &= ok
+        sx, sy = self.terrain.size
+        xy = st.base_pos[:, :2] - np.asarray(self.origin)
+        off_grid = (
+            (xy[:, 0] < 0.5) | (xy[:, 1] < 0.5) | (xy[:, 0] > sx - 0.5) | (xy[:, 1] > sy - 0.5)
+        )
+        time_out = (self.episode_length_buf.numpy() >= self.max_episode_length) | off_grid | ~ok
+        c, s = np.cos(yaw), np.sin(yaw)
+        world_v = self.states[:, self._lay.qvel][:, :3]
+        heading_v = np.column_stack(
+            [
+                c * world_v[:, 0] + s * world_v[:, 1],
+                -s * world_v[:, 0] + c * world_v[:, 1],
+                world_v[:, 2],
+            ]
+        )
+        inputs = RewardInputs(
+            command=cmd,
+            lin_vel=heading_v,
+            ang_vel=st.ang_vel_body,
+            projected_gravity=st.projected_gravity,
+            torques=tau,
+            joint_acc=(qd - self._last_qd) / cfg.policy_dt,
+            action=a,
+            last_action=self.last_actions,
+            fell=fell,
+        )
+        terms = reward_terms(inputs, cfg.rewards.tracking_sigma)
+        reward, scaled = total_reward(terms, cfg.rewards, cfg.policy_dt)
+        reward = np.where(ok, reward, 0.0)
+        self.last_actions = a.copy()
+        self._last_qd = qd.copy()
+        done = fell | time_out
+        rows = np.flatnonzero(done)
+        log_info: dict[str, float] = {
+            f"Episode_Reward/{k}": float(v.mean()) for k, v in scaled.items()
+        }
+        if len(rows):
+            walked = np.linalg.norm(xy[rows] - self._start_xy[rows], axis=1)
+            self.curriculum.update(rows, walked, self._cmd_dist[rows], fell[rows])
+            self._reset_rows(rows)
+        log_info["Curriculum/mean_level"] = float(self.curriculum.levels.mean())
+        log_info["Episode/fall_rate"] = float(fell.mean())
+        st = self._state()
+        self._obs = self._observe(st)
+        extras = {"time_outs": torch.as_tensor(time_out & ~fell), "log": log_info}
+        return (
+            self._obs,
+            torch.as_tensor(reward, dtype=torch.float32),
+            torch.as_tensor(done),
+            extras,
+        )
+
+    def close(self) -> None:
+        """Shut the physics threads down."""
+        for b in self._backends:
+            b.close()
+
+    # --- pieces --------------------------------------------------------------------------------
+
+    def _state(self) -> LocomotionState:
+        lay = self._lay
+        return self._view.state(self.states[:, lay.qpos], self.states[:, lay.qvel], 0.0)
+
+    def _physics(self, ctrl: NDArray[np.float64]) -> NDArray[np.bool_]:
+        ok = np.ones(self.num_envs, dtype=bool)
+        for backend, rows in zip(self._backends, self._bucket_rows, strict=True):
+            new, warm, good = backend.step(
+                self.states[rows], self.warm[rows], ctrl[rows], self._nsub
+            )
+            good &= np.isfinite(ctrl[rows]).all(axis=1)
+            self.states[rows[good]] = new[good]
+            self.warm[rows[good]] = warm[good]
+            ok[rows] = good
+        self.total_physics_steps = (
+            getattr(self, "total_physics_steps", 0) + self.num_envs * self._nsub
+        )
+        return ok
+
+    def _push(self) -> None:
+        r = self.cfg.randomization
+        t = self.episode_length_buf.numpy() * self.cfg.policy_dt
+        due = np.flatnonzero((r.push_vel > 0) & (t >= self._push_t))
+        if len(due):
+            v0 = self._lay.qvel.start + self._view._v0
+            self.states[due, v0 : v0 + 2] += self.rng.uniform(
+                -r.push_vel, r.push_vel, (len(due), 2)
+            )
+            self._push_t[due] = t[due] + r.push_interval_s
+
+    def _reset_rows(self, rows: NDArray[np.intp]) -> None:
+        """New episodes for ``rows``: a start anywhere on its tile, a command, fresh buffers."""
+        xy, yaw = self.curriculum.sample_starts(rows)
+        qpos = np.asarray(
+            initial_qpos(self.model, self.terrain, self.spec, xy[:, 0], xy[:, 1], yaw)
+        ).reshape(len(rows), self.model.nq)
+        qpos[:, self._view._q0 : self._view._q0 + 2] += np.asarray(self.origin)
+        self.states[rows] = make_initial_state(self.model, qpos)
+        self.warm[rows] = 0.0
+        self.actions[rows] = 0.0
+        self.last_actions[rows] = 0.0
+        self._last_qd[rows] = 0.0
+        self._start_xy[rows] = xy
+        self._cmd_dist[rows] = 0.0
+        self._push_t[rows] = self.rng.uniform(
+            1.0, self.cfg.randomization.push_interval_s, len(rows)
+        )
+        self.episode_length_buf[torch.as_tensor(rows)] = 0
+        self.commands.reset(rows, yaw)
+        self.trot.reset_rows(rows)
+
+    def _observe(self, st: LocomotionState) -> TensorDict:
+        yaw = base_yaw(st)
+        ground = height_scan(self.terrain, self.origin, st.base_pos, yaw)
+        cmd = self.commands.body_command(yaw)
+        # The trot's targets for the coming policy step (its first 100 Hz step), as deployed.
+        phase = self.trot.phase
+        self._next_targets = self.trot.targets(st, cmd)
+        args = (st, cmd, self.actions, phase, self._next_targets, ground)
+        noisy = policy_observation(
+            *args, noise_scale=self.cfg.randomization.obs_noise, rng=self.rng
+        )
+        clean = policy_observation(*args)
+        extra = np.column_stack([self.friction, self.payload / 5.0]).astype(np.float32)
+        assert extra.shape[1] == CRITIC_EXTRA
+        return TensorDict(
+            {
+                "policy": torch.from_numpy(noisy),
+                "critic": torch.from_numpy(np.concatenate([clean, extra], axis=1)),
+            },
+            batch_size=[self.num_envs],
+        )

@@ -1,0 +1,184 @@
+"""Acceptance scenes for Spot controllers, measured through ``label_rollouts`` (issue [policy]).
+
+Each scene is a 10 m x 10 m terrain (0.05 m cells) with a start region and a heading rule;
+every rollout is ``label_rollouts("spot", ...)`` (settle phase, 1 m/s, 3 s, the paper's
+terminations) with the controller under test swapped in by ``vamos_sim.robots._registry.
+use_controller``, so the learned policy and the trot go through the same code in the same run.
+
+Reported per scene: ``success`` (the label: no fall, no wall termination, horizon reached),
+``success_eval`` (``success`` and at least half the commanded 3 m covered along the command),
+the cause counts, and the velocity-tracking error ``|mean planar velocity - command|`` (m/s)
+over the rollouts that reached the horizon.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vamos_sim.locomotion.tiles import rolling_tile
+from vamos_sim.terrain import Terrain, generate
+
+log = logging.getLogger(__name__)
+
+#: Edge of every evaluation terrain, metres, and its cell.
+SIZE_M, CELL_M = 10.0, 0.05
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scene:
+    """A terrain and how starts are drawn on it."""
+
+    name: str
+    """Row name in the report."""
+    terrain: Callable[[int], Terrain]
+    """seed -> terrain."""
+    x: tuple[float, float]
+    """Start x range, metres."""
+    y: tuple[float, float] = (2.0, 8.0)
+    """Start y range, metres."""
+    heading: float | None = None
+    """Mean heading (rad; the spread is +-0.5 rad), or None for uniformly random."""
+
+
+def _flat(seed: int) -> Terrain:
+    return Terrain(np.zeros((200, 200), np.float32), CELL_M, kind="flat")
+
+
+def _stairs(rise: float) -> Callable[[int], Terrain]:
+    def make(seed: int) -> Terrain:
+        return generate("stairs", seed=seed, step_rise=(rise, rise))
+
+    return make
+
+
+def _ramp(slope: float) -> Callable[[int], Terrain]:
+    def make(seed: int) -> Terrain:
+        return generate("ramp", seed=seed, slope=(slope, slope))
+
+    return make
+
+
+def _rolling(seed: int) -> Terrain:
+    # rolling_tile's steepest slope is 0.03 + 0.27 d: d = 0.815 gives 0.25.
+    h = rolling_tile(0.815, 200, CELL_M, np.random.default_rng(seed))
+    return Terrain(h, CELL_M, kind="rolling")
+
+
+def _kind(kind: str) -> Callable[[int], Terrain]:
+    def make(seed: int) -> Terrain:
+        return generate(kind, seed=seed)
+
+    return make
+
+
+#: The acceptance scenes of the issue (stairs: the generator's 0.4 m treads from x = 2 m to 8 m).
+SCENES: tuple[Scene, ...] = (
+    Scene(name="flat", terrain=_flat, x=(2.0, 8.0)),
+    Scene(name="stairs_0.15_up", terrain=_stairs(0.15), x=(0.8, 1.2), heading=0.0),
+    Scene(name="stairs_0.15_down", terrain=_stairs(0.15), x=(8.8, 9.2), heading=np.pi),
+    Scene(name="stairs_0.15_on_staircase", terrain=_stairs(0.15), x=(3.0, 7.0)),
+    Scene(name="stairs_0.10_up", terrain=_stairs(0.10), x=(0.8, 1.2), heading=0.0),
+    Scene(name="stairs_0.10_down", terrain=_stairs(0.10), x=(8.8, 9.2), heading=np.pi),
+    Scene(name="ramp_0.3_up", terrain=_ramp(0.3), x=(0.8, 1.2), heading=0.0),
+    Scene(name="ramp_0.3_down", terrain=_ramp(0.3), x=(8.8, 9.2), heading=np.pi),
+    Scene(name="ramp_0.3_any", terrain=_ramp(0.3), x=(2.0, 8.0)),
+    Scene(name="rolling_0.25", terrain=_rolling, x=(2.0, 8.0)),
+    Scene(name="mounds", terrain=_kind("mounds"), x=(2.0, 8.0)),
+    Scene(name="irregular_stairs", terrain=_kind("irregular_stairs"), x=(2.0, 8.0)),
+)
+
+
+def _starts(
+    scene: Scene, n: int, rng: np.random.Generator
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    xy = np.column_stack([rng.uniform(*scene.x, n), rng.uniform(*scene.y, n)])
+    if scene.heading is None:
+        return xy, rng.uniform(-np.pi, np.pi, n)
+    return xy, scene.heading + rng.uniform(-0.5, 0.5, n)
+
+
+def controller_factory(name: str) -> Callable[[Any], Any]:
+    """ "policy" (the shipped learned policy) or "trot" (the perceptive trot)."""
+    if name == "policy":
+        from vamos_sim.locomotion.policy import make_policy_controller
+
+        return make_policy_controller
+    if name == "trot":
+        from vamos_sim.robots import make_trot_controller
+
+        return make_trot_controller
+    raise ValueError(f"unknown controller {name!r}; valid: policy, trot.")
+
+
+def evaluate_scene(
+    scene: Scene, controller: str, *, episodes: int, seed: int, terrains: int = 4
+) -> dict[str, Any]:
+    """Figures of one scene: ``episodes`` rollouts over ``terrains`` seeds of its terrain."""
+    from vamos_sim.data import label_rollouts
+    from vamos_sim.robots._registry import use_controller
+
+    rng = np.random.default_rng(seed)
+    per = np.diff(np.linspace(0, episodes, terrains + 1).round().astype(int))
+    causes: dict[str, int] = {}
+    ok, ok_eval, err = 0, 0, []
+    with use_controller("spot", controller_factory(controller)):
+        for t, k in enumerate(per):
+            if k == 0:
+                continue
+            terrain = scene.terrain(seed * 100 + t)
+            xy, heading = _starts(scene, int(k), rng)
+            lab = label_rollouts("spot", terrain, xy, heading, seed=seed)
+            for c in lab.cause:
+                causes[str(c)] = causes.get(str(c), 0) + 1
+            rows = np.arange(len(lab))
+            last = lab.path[rows, lab.path_len - 1]
+            disp = last - lab.path[:, 0]
+            along = np.sum(disp * np.column_stack([np.cos(heading), np.sin(heading)]), axis=1)
+            reached = lab.success
+            ok += int(reached.sum())
+            ok_eval += int((reached & (along >= 0.5 * lab.horizon_s * 1.0)).sum())
+            vel = disp[reached] / lab.horizon_s
+            err += np.linalg.norm(vel - lab.commands[reached], axis=1).tolist()
+    n = int(per.sum())
+    return {
+        "scene": scene.name,
+        "controller": controller,
+        "episodes": n,
+        "success": ok / n,
+        "success_eval": ok_eval / n,
+        "tracking_error_mps": float(np.mean(err)) if err else None,
+        "causes": causes,
+    }
+
+
+def evaluate(
+    controller: str, *, episodes: int, seed: int = 0, scenes: tuple[str, ...] | None = None
+) -> dict[str, Any]:
+    """Figures of every scene (or those named) for one controller."""
+    rows = [
+        evaluate_scene(s, controller, episodes=episodes, seed=seed)
+        for s in SCENES
+        if scenes is None or s.name in scenes
+    ]
+    return {"controller": controller, "episodes_per_scene": episodes, "seed": seed, "scenes": rows}
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """A plain-text table of ``evaluate``'s result."""
+    lines = [
+        f"controller {result['controller']}, {result['episodes_per_scene']} rollouts per scene",
+        f"{'scene':<26} {'success':>8} {'eval':>6} {'track m/s':>10}  causes",
+    ]
+    for r in result["scenes"]:
+        te = "-" if r["tracking_error_mps"] is None else f"{r['tracking_error_mps']:.3f}"
+        causes = " ".join(f"{k}={v}" for k, v in sorted(r["causes"].items()))
+        lines.append(
+            f"{r['scene']:<26} {r['success']:>8.2f} {r['success_eval']:>6.2f} {te:>10}  {causes}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,97 @@
+"""The perceptive trot as the base of a residual policy: per-environment resets and its clock.
+
+The learned policy's action is a residual added to the joint targets of the perceptive
+``TrotGait`` (``vamos_sim.robots.gait``): the policy starts where the trot is (a zero residual
+is the trot itself) and PPO only has to learn the corrections. ``TrotDriver`` runs one
+``TrotGait`` over a persistent batch whose environments reset at different times: the gait's
+clock is global (its legs' phases come from one ``time_s``), and ``reset_rows`` re-initialises
+the per-environment memory of the rows that start a new episode exactly as ``TrotGait`` does
+on its first call after ``reset`` (``tests/test_locomotion_env.py`` checks that against a fresh
+gait).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vamos_sim.robots import LocomotionState, TrotGait, TrotGaitConfig
+from vamos_sim.robots.gait import roll_pitch, tilt_matrix
+from vamos_sim.robots.gait_terrain import yaw_of_quat
+from vamos_sim.robots.spot import spot_foot_fk
+from vamos_sim.terrain import Terrain
+
+
+class TrotDriver:
+    """A perceptive ``TrotGait`` on N environments with per-environment resets.
+
+    terrain / origin: the scene's height map (``terrain_from_model``). ``targets`` advances the
+    global clock by one trot step (``control_dt``) per call.
+    """
+
+    def __init__(
+        self,
+        terrain: Terrain,
+        origin: tuple[float, float],
+        num_envs: int,
+        *,
+        config: TrotGaitConfig | None = None,
+    ) -> None:
+        self.gait = TrotGait(config or TrotGaitConfig(), terrain=terrain, terrain_origin=origin)
+        self.num_envs = int(num_envs)
+        self.gait.reset(self.num_envs)
+        self.time_s = 0.0
+        self._pending = np.zeros(self.num_envs, dtype=bool)
+
+    @property
+    def control_dt(self) -> float:
+        """Seconds per trot step."""
+        return float(self.gait.config.control_dt)
+
+    @property
+    def phase(self) -> float:
+        """The gait clock as a fraction of its period, [0, 1)."""
+        return float((self.time_s / self.gait.config.period_s) % 1.0)
+
+    def reset_rows(self, rows: NDArray[np.intp]) -> None:
+        """Rows that start a new episode: re-initialised on the next ``targets`` call."""
+        self._pending[rows] = True
+
+    def targets(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(N, 12) joint targets, rad, for body-frame ``command`` (N, 3); advances the clock."""
+        g = self.gait
+        if g._feet is not None and self._pending.any():
+            self._init_rows(state, np.flatnonzero(self._pending))
+        self._pending[:] = False
+        out = g(
+            LocomotionState(
+                base_pos=state.base_pos,
+                base_quat=state.base_quat,
+                lin_vel_body=state.lin_vel_body,
+                ang_vel_body=state.ang_vel_body,
+                projected_gravity=state.projected_gravity,
+                joint_pos=state.joint_pos,
+                joint_vel=state.joint_vel,
+                time_s=self.time_s,
+            ),
+            command,
+        )
+        self.time_s += self.control_dt
+        return out
+
+    def _init_rows(self, state: LocomotionState, rows: NDArray[np.intp]) -> None:
+        """What ``TrotGait.__call__`` does for the whole batch after ``reset``, for ``rows``."""
+        g = self.gait
+        assert g._feet is not None
+        rp = roll_pitch(state.projected_gravity[rows])
+        tilt = tilt_matrix(rp[:, 0], rp[:, 1])
+        feet = np.einsum("nij,nkj->nki", tilt, spot_foot_fk(state.joint_pos[rows]))
+        g._feet[rows] = feet
+        g._liftoff[rows] = feet
+        g._att_int[rows] = 0.0
+        g._v_cmd[rows] = 0.0
+        g._v_int[rows] = 0.0
+        g._amp[rows] = 0.0
+        yaw = yaw_of_quat(state.base_quat[rows])
+        g._ground[rows] = g._hmap.height(state.base_pos[rows], yaw, feet[:, :, :2])
+        g._z_des[rows] = state.base_pos[rows, 2]

@@ -1,0 +1,191 @@
+"""PPO training of the residual-trot policy with rsl-rl-lib: rollout, update, checkpoints.
+
+``Trainer`` wraps an ``OnPolicyRunner`` (used for construction, its PPO and its save format) and
+drives the loop itself so that checkpoints, the wall-time record and resumption are ours:
+``rollout`` collects ``num_steps_per_env`` steps of every environment, ``update`` runs PPO on
+them, ``save`` writes a small resumable checkpoint (actor, critic, optimiser, curriculum levels,
+counters). The actor starts as a zero residual (its output layer zeroed): the perceptive trot
+itself, which PPO then improves on the curriculum.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from rsl_rl.runners import OnPolicyRunner
+
+from vamos_sim.locomotion.clock import ActiveClock
+from vamos_sim.locomotion.config import EnvConfig, PPOConfig
+from vamos_sim.locomotion.env import SpotVecEnv
+from vamos_sim.locomotion.observations import OBS_DIM, layout_manifest
+
+log = logging.getLogger(__name__)
+
+#: Checkpoint format tag and version (checked on resume).
+CHECKPOINT_FORMAT = "vamos-sim/locomotion-checkpoint"
+CHECKPOINT_VERSION = 1
+
+
+def layout_hash() -> str:
+    """Short hash of the observation layout: a checkpoint from another layout is refused."""
+    blob = json.dumps(layout_manifest(), sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+@dataclass
+class Progress:
+    """Running totals of a training run, carried across resumed runs."""
+
+    iterations: int = 0
+    """PPO iterations done."""
+    env_steps: int = 0
+    """Policy steps collected (environments x steps)."""
+    physics_steps: int = 0
+    """MuJoCo steps simulated."""
+    active_s: float = 0.0
+    """Training wall time less detected pauses, seconds."""
+    cpu_s: float = 0.0
+    """Process CPU time, seconds (all threads)."""
+    paused_s: float = 0.0
+    """Pauses detected (SIGSTOP or no CPU for over 3 s), seconds."""
+    runs: int = 0
+    """Training runs (a resume starts a new one)."""
+
+
+class Trainer:
+    """Env + rsl-rl PPO + bookkeeping."""
+
+    def __init__(self, env_cfg: EnvConfig, ppo_cfg: PPOConfig, *, seed: int = 0) -> None:
+        torch.manual_seed(seed)
+        self.env_cfg, self.ppo_cfg, self.seed = env_cfg, ppo_cfg, seed
+        self.env = SpotVecEnv(env_cfg)
+        self.runner = OnPolicyRunner(self.env, ppo_cfg.runner_cfg(), log_dir=None, device="cpu")
+        self.alg = self.runner.alg
+        with torch.no_grad():  # zero residual: the policy starts as the trot
+            last = self.alg.actor.mlp[-1]
+            last.weight.zero_()
+            last.bias.zero_()
+        self.progress = Progress()
+        self._physics0 = 0
+        self._cpu0 = 0.0
+        self._paused0 = 0.0
+        self._ep_return = np.zeros(env_cfg.num_envs)
+        self._ep_len = np.zeros(env_cfg.num_envs)
+        self._finished: list[tuple[float, float]] = []
+        self.obs = self.env.get_observations()
+
+    def rollout(self) -> dict[str, float]:
+        """Collect one iteration of experience; returns mean logs over its steps."""
+        logs: dict[str, list[float]] = {}
+        self.alg.train_mode()
+        with torch.inference_mode():
+            for _ in range(self.ppo_cfg.num_steps_per_env):
+                actions = self.alg.act(self.obs)
+                self.obs, rew, dones, extras = self.env.step(actions)
+                self.alg.process_env_step(self.obs, rew, dones, extras)
+                r, d = rew.numpy(), dones.numpy()
+                self._ep_return += r
+                self._ep_len += 1
+                for i in np.flatnonzero(d):
+                    self._finished.append((float(self._ep_return[i]), float(self._ep_len[i])))
+                self._ep_return[d] = 0.0
+                self._ep_len[d] = 0
+                step_log: dict[str, float] = extras["log"]  # type: ignore[assignment]
+                for k, v in step_log.items():
+                    logs.setdefault(k, []).append(float(v))
+            self.alg.compute_returns(self.obs)
+        return {k: float(np.mean(v)) for k, v in logs.items()}
+
+    def update(self) -> dict[str, float]:
+        """One PPO update on the collected rollout."""
+        return {k: float(v) for k, v in self.alg.update().items() if v is not None}
+
+    def iteration(self, clock: ActiveClock) -> dict[str, float]:
+        """Rollout + update + randomisation; updates ``progress``; returns the log line's values."""
+        t0 = time.monotonic()
+        info = self.rollout()
+        t1 = time.monotonic()
+        info.update(self.update())
+        self.env.randomize()
+        p = self.progress
+        p.iterations += 1
+        p.env_steps += self.env_cfg.num_envs * self.ppo_cfg.num_steps_per_env
+        p.physics_steps = getattr(self.env, "total_physics_steps", 0) + self._physics0
+        recent = self._finished[-200:]
+        info["mean_episode_return"] = float(np.mean([r for r, _ in recent])) if recent else 0.0
+        info["mean_episode_length"] = float(np.mean([n for _, n in recent])) if recent else 0.0
+        info["collect_s"], info["learn_s"] = t1 - t0, time.monotonic() - t1
+        info["steps_per_s"] = self.env_cfg.num_envs * self.ppo_cfg.num_steps_per_env / (t1 - t0)
+        info["action_std"] = float(self.alg.get_policy().output_std.mean())
+        return info
+
+    # --- checkpoints ---------------------------------------------------------------------------
+
+    def state_dict(self, clock: ActiveClock) -> dict[str, Any]:
+        """Everything a resumed run needs."""
+        p = dataclasses.replace(
+            self.progress,
+            active_s=clock.active_s,
+            cpu_s=self._cpu0 + clock.cpu_s,
+            paused_s=self._paused0 + clock.paused_s,
+        )
+        return {
+            "format": CHECKPOINT_FORMAT,
+            "format_version": CHECKPOINT_VERSION,
+            "robot": "spot",
+            "obs_dim": OBS_DIM,
+            "obs_layout_hash": layout_hash(),
+            "model": self.alg.save(),
+            "levels": self.env.curriculum.levels.copy(),
+            "progress": dataclasses.asdict(p),
+            "seed": self.seed,
+            "env_cfg": dataclasses.asdict(self.env_cfg),
+            "ppo_cfg": dataclasses.asdict(self.ppo_cfg),
+        }
+
+    def save(self, path: Path, clock: ActiveClock) -> dict[str, Any]:
+        """Write the checkpoint atomically; returns its progress record."""
+        path.parent.mkdir(parents=True, exist_ok=True)
+        state = self.state_dict(clock)
+        tmp = path.with_suffix(".tmp")
+        torch.save(state, tmp)
+        os.replace(tmp, path)
+        return dict(state["progress"])
+
+    def load(self, path: Path) -> float:
+        """Restore a checkpoint; returns the active seconds it had (the clock's offset)."""
+        state = load_checkpoint(path)
+        self.alg.load(state["model"], None, strict=True)
+        self.env.curriculum.set_levels(state["levels"])
+        self.progress = Progress(**state["progress"])
+        self._physics0 = self.progress.physics_steps
+        self._cpu0 = self.progress.cpu_s
+        self._paused0 = self.progress.paused_s
+        return float(self.progress.active_s)
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    """A checkpoint's dict, refused with a message naming the mismatch when it was written for
+    another robot, observation layout or format."""
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{path} is not a vamos-sim locomotion checkpoint ({CHECKPOINT_FORMAT}).")
+    if state.get("robot") != "spot":
+        raise ValueError(f"{path} was trained for robot {state.get('robot')!r}, not 'spot'.")
+    if state.get("obs_dim") != OBS_DIM or state.get("obs_layout_hash") != layout_hash():
+        raise ValueError(
+            f"{path} has observation layout {state.get('obs_layout_hash')} ({state.get('obs_dim')} "
+            f"values); this code's is {layout_hash()} ({OBS_DIM}): retrain or check out the code "
+            "it was trained with."
+        )
+    return state
