@@ -407,9 +407,12 @@ def test_demo_writes_a_set_previews_and_a_sheet(tmp_path: Path) -> None:
     ]
     for row in labels["rows"]:
         assert sum(row["causes"].values()) == 3
-        assert set(row["causes"]) <= {"timeout", "wall", "fall", "invalid"}
-        valid = 3 - row["causes"].get("invalid", 0)
-        assert row["success_rate"] == pytest.approx(row["causes"].get("timeout", 0) / valid)
+        assert set(row["causes"]) <= {"timeout", "wall", "fall", "invalid", "start_fall", "off_map"}
+        valid = 3 - sum(row["causes"].get(c, 0) for c in ("invalid", "start_fall", "off_map"))
+        if valid:
+            assert row["success_rate"] == pytest.approx(row["causes"].get("timeout", 0) / valid)
+        else:
+            assert row["success_rate"] is None
     # Run again with other settings: the demo owns its folder and replaces the set.
     again = DemoConfig(
         out=tmp_path / "demo", workers=1, progress=False, count=4, rollouts_per_terrain=0

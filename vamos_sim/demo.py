@@ -95,8 +95,12 @@ def stage_labels(cfg: DemoConfig, ctx: dict[str, Any]) -> None:
 
     import numpy as np
 
-    from vamos_sim.data import label_rollouts
+    from vamos_sim.data import LabelConfig, label_rollouts
+    from vamos_sim.data.sampling import heading_of_bin, sample_starts, travel_distance
     from vamos_sim.outputs import atomic_write
+    from vamos_sim.robots import get_robot
+
+    label_cfg = LabelConfig()
 
     n = cfg.rollouts_per_terrain
     if n < 0:
@@ -108,11 +112,16 @@ def stage_labels(cfg: DemoConfig, ctx: dict[str, Any]) -> None:
     rows = []
     for i, terrain in enumerate(terrains):
         rng = np.random.default_rng([set_seed, i])
-        sx, sy = terrain.size
-        starts = rng.uniform((1.0, 1.0), (sx - 1.0, sy - 1.0), size=(n, 2))
-        headings = rng.uniform(0.0, 2.0 * np.pi, size=n)
         for robot in cfg.robots:
-            lab = label_rollouts(robot, terrain, starts, headings, seed=i)
+            # The data set's own sampler: 8 heading bins, starts clear of the map's edge.
+            starts, bins = sample_starts(
+                terrain.size,
+                n,
+                rng,
+                margin_m=label_cfg.off_map_margin_m,
+                travel_m=travel_distance(get_robot(robot).command_speed, label_cfg.horizon_s),
+            )
+            lab = label_rollouts(robot, terrain, starts, heading_of_bin(bins), seed=i)
             causes = {c: int(np.count_nonzero(lab.cause == c)) for c in sorted(set(lab.cause))}
             rows.append(
                 {
@@ -120,8 +129,8 @@ def stage_labels(cfg: DemoConfig, ctx: dict[str, Any]) -> None:
                     "kind": terrain.kind,
                     "robot": robot,
                     "rollouts": n,
-                    "success_rate": float(np.mean(lab.success[lab.valid]))
-                    if lab.valid.any()
+                    "success_rate": float(np.mean(lab.success[lab.labelled]))
+                    if lab.labelled.any()
                     else None,
                     "causes": causes,
                     "mean_distance_m": float(np.nanmean(lab.distance_m)),

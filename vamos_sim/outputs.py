@@ -36,14 +36,19 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import hashlib
 import json
 import logging
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
 
 from vamos_sim.errors import UserError
 
@@ -86,6 +91,8 @@ class Contents:
             return f"a {self.format} (format {self.format_version!r})"
         if self.state == "foreign":
             names = ", ".join(repr(n) for n in self.sample)
+            if MANIFEST in self.sample:  # e.g. an older vamos-sim's output, or another tool's
+                return f"files with a {MANIFEST} that names no vamos-sim format ({names})"
             return f"files that no vamos-sim command wrote (no vamos-sim {MANIFEST}: {names})"
         return {"missing": "nothing", "empty": "an empty directory", "file": "a file"}[self.state]
 
@@ -130,6 +137,8 @@ def identify(path: str | os.PathLike[str], *, ignore: Sequence[str] = ()) -> Con
     names = sorted(c.name for c in p.iterdir() if not any(c.match(g) for g in ignore))
     if not names:
         return Contents(p, "empty")
+    if MANIFEST in names:  # named first: it says most about what the directory is
+        names = [MANIFEST, *(n for n in names if n != MANIFEST)]
     return Contents(p, "foreign", sample=tuple(names[:3]) + (("...",) if len(names) > 3 else ()))
 
 
@@ -169,7 +178,7 @@ def prepare_output(
     if found.state == "foreign" or found.format != kind:
         raise OutputError(
             f"{where} holds {found.describe()}, not a {kind}; --force replaces only a {kind}, "
-            f"so choose another {option}"
+            f"so choose another {option} (or move that directory away yourself)"
         )
     assert found.manifest is not None
     diff = "it cannot be resumed" if changes is None else changes(found.manifest)
@@ -285,3 +294,40 @@ def check_manifest(
             f"vamos-sim reads version {version}: make it again with this version"
         )
     return manifest
+
+
+#: Timestamp of every ``.npz`` member (zip's earliest), so equal arrays give equal bytes.
+_NPZ_EPOCH = (1980, 1, 1, 0, 0, 0)
+# A ZipInfo passed to ZipFile.open carries its own level: ``_compresslevel`` up to Python 3.12,
+# ``compress_level`` from 3.13.
+_LEVEL_ATTR = (
+    "compress_level" if "compress_level" in zipfile.ZipInfo.__slots__ else "_compresslevel"
+)
+
+
+def write_npz(
+    path: str | os.PathLike[str], members: Mapping[str, NDArray[Any]], *, level: int = 1
+) -> str:
+    """Write ``members`` (name -> array, no object arrays) as an ``.npz`` at ``path``
+    atomically and reproducibly (fixed member timestamps: the same arrays give the same bytes);
+    ``np.load(path, allow_pickle=False)`` reads it. level: zlib level. Returns the file's
+    sha256."""
+    with atomic_path(path) as tmp:
+        with zipfile.ZipFile(tmp, "w", allowZip64=True) as zf:
+            for name, arr in members.items():
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=_NPZ_EPOCH)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                setattr(info, _LEVEL_ATTR, level)
+                with zf.open(info, "w", force_zip64=True) as f:
+                    np.lib.format.write_array(f, np.asarray(arr), allow_pickle=False)
+        digest = file_sha256(tmp)
+    return digest
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """Hex sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()

@@ -9,9 +9,7 @@ so the same terrains always give byte-identical shards (and the same sha256).
 
 from __future__ import annotations
 
-import hashlib
 import json
-import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -19,18 +17,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.outputs import atomic_path, atomic_write
+from vamos_sim.outputs import atomic_write, file_sha256, write_npz
 from vamos_sim.terrain._terrain import Terrain
 
 SHARD_FORMAT_VERSION = 1
 #: zlib level: 1 writes smooth-mound shards ~2x faster than the default 6, ~3% larger.
 _COMPRESS_LEVEL = 1
-_EPOCH = (1980, 1, 1, 0, 0, 0)
-# A ZipInfo passed to ZipFile.open carries its own level: ``_compresslevel`` up to Python 3.12,
-# ``compress_level`` from 3.13.
-_LEVEL_ATTR = (
-    "compress_level" if "compress_level" in zipfile.ZipInfo.__slots__ else "_compresslevel"
-)
 
 
 def heights_key(index: int) -> str:
@@ -83,25 +75,8 @@ def write_shard(
         heights_key(i): np.ascontiguousarray(t.heights, dtype=np.float32) for i, t in terrains
     }
     members["meta"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
-    with atomic_path(path) as tmp:
-        with zipfile.ZipFile(tmp, "w", allowZip64=True) as zf:
-            for name, arr in members.items():
-                info = zipfile.ZipInfo(f"{name}.npy", date_time=_EPOCH)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                setattr(info, _LEVEL_ATTR, _COMPRESS_LEVEL)
-                with zf.open(info, "w", force_zip64=True) as f:
-                    np.lib.format.write_array(f, arr, allow_pickle=False)
-        digest = file_sha256(tmp)
+    digest = write_npz(path, members, level=_COMPRESS_LEVEL)
     return digest, meta["terrains"]
-
-
-def file_sha256(path: Path) -> str:
-    """Hex sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def read_shard(path: Path) -> tuple[list[dict[str, Any]], dict[int, NDArray[np.float32]]]:
