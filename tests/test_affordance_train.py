@@ -1,0 +1,207 @@
+"""Affordance training: metrics by hand, labels and the split, a real learning test, the command.
+
+The learning test uses ``devdata.geometric_columns``: generated terrains labelled by a known
+geometric rule (no physics), so it runs in seconds and has a ground truth to beat.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from vamos_sim import cli
+from vamos_sim.affordance import _cli as train_cli
+from vamos_sim.affordance import load
+from vamos_sim.affordance.devdata import geometric_columns, geometric_success
+from vamos_sim.affordance.metrics import brier, calibration_error, report, roc_auc, summary
+from vamos_sim.affordance.train import (
+    TrainConfig,
+    build_examples,
+    labelled_rows,
+    split_terrains,
+    train_affordance,
+)
+from vamos_sim.terrain import Terrain, generate, kinds
+
+FAST = TrainConfig(max_epochs=15, patience=4, hidden=(32, 32))
+
+
+def test_metrics_hand_worked() -> None:
+    y = np.array([True, True, False, False])
+    p = np.array([0.9, 0.4, 0.6, 0.1])
+    # Success/failure pairs ordered right: (0.9, 0.6), (0.9, 0.1), (0.4, 0.1); wrong: (0.4, 0.6).
+    assert roc_auc(y, p) == pytest.approx(0.75)
+    assert roc_auc(y, np.full(4, 0.3)) == pytest.approx(0.5)  # ties count a half
+    assert math.isnan(roc_auc(np.ones(3, bool), np.ones(3)))
+    assert brier(y, p) == pytest.approx((0.01 + 0.36 + 0.36 + 0.01) / 4)
+    # Each score alone in its bin: |0.9 - 1|, |0.4 - 1|, |0.6 - 0|, |0.1 - 0|, a quarter each.
+    assert calibration_error(y, p) == pytest.approx(0.35)
+    s = summary(y, p)
+    assert s["accuracy"] == pytest.approx(0.5) and s["balanced_accuracy"] == pytest.approx(0.5)
+    y2 = np.array([True, True, True, False])
+    p2 = np.array([0.9, 0.8, 0.7, 0.8])  # accuracy 3/4; recalls 1 and 0 -> balanced 0.5
+    s2 = summary(y2, p2)
+    assert s2["accuracy"] == pytest.approx(0.75) and s2["balanced_accuracy"] == pytest.approx(0.5)
+    r = report(y, p, ["a", "a", "b", "b"])
+    assert set(r["per_kind"]) == {"a", "b"} and r["per_kind"]["a"]["n"] == 2
+
+
+def _columns(n: int = 8) -> dict[str, np.ndarray]:
+    return {
+        "terrain_index": np.array([0, 0, 1, 1, 2, 2, 3, 3])[:n],
+        "kind": np.array(["stairs"] * 4 + ["ramp"] * 4)[:n],
+        "x": np.full(n, 2.0),
+        "y": np.full(n, 2.0),
+        "heading": np.zeros(n),
+        "success": np.array([1, 0, 1, 0, 1, 0, 0, 0], bool)[:n],
+        "valid": np.array([1, 1, 1, 0, 1, 1, 1, 1], bool)[:n],
+        "cause": np.array(
+            ["timeout", "wall", "timeout", "invalid", "timeout", "off_map", "start_fall", "fall"]
+        )[:n],
+        "returns": np.array([0, -0.5, 0, np.nan, 0, -1, -1, -0.9])[:n],
+    }
+
+
+def test_labelled_rows_and_start_fall() -> None:
+    cols = _columns()
+    assert labelled_rows(cols, "exclude").tolist() == [1, 1, 1, 0, 1, 0, 0, 1]
+    assert labelled_rows(cols, "negative").tolist() == [1, 1, 1, 0, 1, 0, 1, 1]
+    with pytest.raises(ValueError, match="no column"):
+        labelled_rows({"x": np.zeros(1)}, "exclude")
+    flat = Terrain(heights=np.zeros((80, 80), np.float32), cell_size=0.05)
+    ex = build_examples(cols, lambda i: flat, FAST.crop, start_fall="negative")
+    assert ex.row.tolist() == [0, 1, 2, 4, 6, 7]
+    np.testing.assert_allclose(ex.target, [1.0, 0.5, 1.0, 1.0, 0.0, 0.1], atol=1e-6)
+    assert ex.success.tolist() == [True, False, True, True, False, False]
+
+
+def test_split_is_by_terrain_and_stratified() -> None:
+    t = np.repeat(np.arange(40), 5)
+    k = np.array([kinds()[i % 5] for i in range(40)])[t]
+    s = split_terrains(t, k, TrainConfig(seed=3))
+    sets = [set(v.tolist()) for v in s.values()]
+    assert (
+        sets[0].isdisjoint(sets[1]) and sets[0].isdisjoint(sets[2]) and sets[1].isdisjoint(sets[2])
+    )
+    assert set().union(*sets) == set(range(40))
+    for part in ("val", "test"):  # 8 terrains a kind: round(8 * 0.15) = 1 of each kind
+        assert sorted(k[np.isin(t, s[part])][::5].tolist()) == sorted(kinds())
+    assert {k: v.tolist() for k, v in s.items()} == {
+        k: v.tolist() for k, v in split_terrains(t, k, TrainConfig(seed=3)).items()
+    }
+
+
+def test_geometric_rule_hand_worked() -> None:
+    x = (np.arange(100) + 0.5) * 0.1
+    step = Terrain(
+        heights=np.tile(np.where(x > 5.0, 0.1, 0.0), (40, 1)).astype(np.float32), cell_size=0.1
+    )
+    ok = geometric_success(
+        step, np.array([[3.0, 2.0], [3.0, 2.0], [1.0, 2.0]]), np.array([0.0, math.pi, 0.0])
+    )
+    assert ok.tolist() == [False, True, True]  # towards the step within 3 m; away; too far
+
+
+@pytest.fixture(scope="module")
+def learned() -> Any:
+    terrains = [generate(k, seed=s) for s in range(4) for k in kinds()]
+    cols, terrain = geometric_columns(terrains, 300, seed=0, max_rise_m=0.06)
+    return cols, terrain, train_affordance(cols, terrain, FAST, robot="hound")
+
+
+def test_learning_happens_on_held_out_terrains(learned: Any) -> None:
+    _cols, _, result = learned
+    test = result.metrics["test"]
+    assert result.metrics["rows"] == {"train": 3000, "val": 1500, "test": 1500}
+    assert set(result.split["test"]).isdisjoint(result.split["train"])
+    assert set(test["per_kind"]) == set(kinds())
+    assert test["all"]["roc_auc"] >= 0.75, test["all"]  # 0.83 when written
+    # Within a kind, where knowing the kind alone ranks nothing (ROC-AUC 0.5), the model ranks
+    # by the geometry it sees (kinds whose test terrain holds both labels).
+    per_kind = [v["roc_auc"] for v in test["per_kind"].values() if v["roc_auc"] is not None]
+    per_kind = [a for a in per_kind if not math.isnan(a)]
+    assert len(per_kind) >= 3 and np.mean(per_kind) >= 0.85, test["per_kind"]  # 0.93 when written
+    assert result.history[0]["train_loss"] > result.history[-1]["train_loss"]
+
+
+def test_same_seed_same_model(learned: Any) -> None:
+    cols, terrain, _result = learned
+    cfg = dataclasses.replace(FAST, max_epochs=2)
+    a = train_affordance(cols, terrain, cfg, robot="hound").model.net.to_arrays()
+    b = train_affordance(cols, terrain, cfg, robot="hound").model.net.to_arrays()
+    assert all(np.array_equal(a[k], b[k]) for k in a)
+    reg = train_affordance(
+        cols, terrain, dataclasses.replace(cfg, objective="regression"), robot="hound"
+    )
+    assert 0.0 <= reg.metrics["test"]["all"]["brier"] <= 1.0
+
+
+class FakeDataset:
+    def __init__(self, cols: dict[str, np.ndarray], terrain: Any, robot: str) -> None:
+        self.columns, self.terrain = cols, terrain
+        self.manifest = {
+            "robot": robot,
+            "controller": {"id": "pure_pursuit"},
+            "counts": {"rows": 6000},
+        }
+
+
+def test_train_command_writes_a_loadable_model(
+    learned: Any,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    cols, terrain, _ = learned
+    monkeypatch.setattr(train_cli, "_load", lambda path: FakeDataset(cols, terrain, "hound"))
+    out = tmp_path / "model"
+    argv = [
+        "train-affordance",
+        "--robot",
+        "hound",
+        "--data",
+        "D",
+        "--out",
+        str(out),
+        "--max-epochs",
+        "2",
+    ]
+    assert cli.main(argv) == 0
+    m = json.loads((out / "manifest.json").read_text())
+    assert (
+        m["format"] == "vamos-sim affordance model" and m["format_version"] == 1 and m["complete"]
+    )
+    assert m["comparison"]["objective"] == "regression" and m["test"]["all"]["roc_auc"] > 0.5
+    assert (
+        m["controller"] == {"controller": {"id": "pure_pursuit"}}
+        and len(m["data_manifest_sha256"]) == 64
+    )
+    assert {p.name for p in out.iterdir()} >= {
+        "weights.npz",
+        "model.onnx",
+        "deploy_21x21.onnx",
+        "metrics.json",
+    }
+    model = load(out, robot="hound")
+    assert model.score(np.zeros((50, 50), np.float32), 0.1, [[2.0, 2.0]], [0.0]).shape == (1,)
+    capsys.readouterr()
+    assert cli.main(argv) == 2  # an existing model is not replaced without --force
+    assert "--force" in capsys.readouterr().err
+    code = cli.main(
+        ["train-affordance", "--robot", "spot", "--data", "D", "--out", str(tmp_path / "x")]
+    )
+    assert code == 2 and "robot 'hound', not --robot 'spot'" in capsys.readouterr().err
+    png = tmp_path / "map.png"
+    assert (
+        cli.main(["affordance-map", "--robot", str(out), "--terrain", "wall", "--out", str(png)])
+        == 0
+    )
+    with np.load(png.with_suffix(".npz")) as z:
+        assert z["affordance_model"].shape == (8, 60, 80)
+    assert png.stat().st_size > 1000
