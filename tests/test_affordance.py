@@ -67,7 +67,7 @@ def test_crop_inputs_hand_worked_on_a_ramp() -> None:
     x, g = crop_inputs(TINY, split_known(h), 1.0, p, np.array([0.0, math.pi / 2]))
     rel, known = x[:, :9].reshape(2, 3, 3), x[:, 9:].reshape(2, 3, 3)
     # Heading +x: forward f = 0, 1, 2 m climbs 0.5 f; lateral does not matter.
-    np.testing.assert_allclose(rel[0], [[0, 0, 0], [0.5, 0.5, 0.5], [1, 1, 1]], atol=1e-6)
+    np.testing.assert_allclose(rel[0], np.repeat([[0.0], [0.5], [1.0]], 3, axis=1), atol=1e-6)
     # Heading +y: "left" is -x, so lateral l = -1, 0, 1 reads x = 3.5, 2.5, 1.5: rel = -0.5 l.
     np.testing.assert_allclose(rel[1], [[0.5, 0, -0.5]] * 3, atol=1e-6)
     np.testing.assert_allclose(known, 1.0)
@@ -107,7 +107,7 @@ def test_mostly_unknown_never_scores_as_safe() -> None:
     assert np.all(model.dense(h_unknown, 0.1) == 0.0)
 
 
-def _rot90(h: np.ndarray, p: np.ndarray, a: np.ndarray, cell: float):  # type: ignore[no-untyped-def]
+def _rot90(h: np.ndarray, p: np.ndarray, a: np.ndarray, cell: float):
     """np.rot90 of the map, and the points and headings turned with it: (x, y) -> (y, W - x)."""
     width = h.shape[1] * cell
     return np.rot90(h).copy(), np.column_stack([p[:, 1], width - p[:, 0]]), a - math.pi / 2
