@@ -51,6 +51,18 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run",
         "hindsight path labels (image, prompt, target) for fine-tuning the planner: --out DIR",
     ),
+    "collect": (
+        "vamos_sim.data.collect",
+        "CollectConfig",
+        "run",
+        "a robot's labelled data set over a terrain set: --robot R --terrains DIR --out DIR",
+    ),
+    "data stats": (
+        "vamos_sim.data.stats",
+        "StatsConfig",
+        "run",
+        "success per kind and heading, causes, class balance of a data set: DIR [--json]",
+    ),
     "train-policy": (
         "vamos_sim.locomotion._cli",
         "TrainPolicyConfig",
