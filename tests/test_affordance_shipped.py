@@ -1,0 +1,83 @@
+"""The shipped models (``policies/``) on hand-built scenes (issue 9, item 7).
+
+The scenes are built here with numpy, not by the terrain generators: flat ground, a 0.6 m
+wall, stairs of 0.12 m rise and 0.4 m run, a moderate ramp. Each query stands on flat ground
+before the feature, heading at it; "high" is above 0.6 and "low" below 0.4. The same scenes
+turned by 90, 180 and 270 degrees, with the query turned with them, score within 0.05.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vamos_sim.affordance import AffordanceModel, load
+from vamos_sim.affordance._model import POLICIES, SHIPPED
+
+CELL = 0.05
+HIGH, LOW = 0.6, 0.4
+
+
+def _model(robot: str) -> AffordanceModel:
+    if not (POLICIES / SHIPPED[robot]).is_dir():
+        pytest.skip(f"no shipped {robot} model in policies/ yet")
+    return load(robot, robot=robot)
+
+
+def scene(profile: np.ndarray) -> np.ndarray:
+    """A 10 m (x) x 6 m (y) map whose height depends on x only: ``profile`` (200,) metres."""
+    return np.tile(profile.astype(np.float32), (120, 1))
+
+
+X = (np.arange(200) + 0.5) * CELL
+FLAT = scene(np.zeros(200))
+WALL = scene(np.where(np.abs(X - 4.15) < 0.15, 0.6, 0.0))  # 0.3 m thick, from x = 4.0 m
+STAIRS = scene(np.clip(np.ceil((X - 4.0) / 0.4 - 1e-9), 0, 8) * 0.12)  # first riser at x = 4.0 m
+RAMP = scene(np.clip(X - 4.0, 0.0, None) * 0.12)  # slope 0.12 from x = 4.0 m
+QUERY = np.array([[3.0, 3.0]])  # 1 m before each feature, heading +x
+
+
+def score(model: AffordanceModel, h: np.ndarray, p: np.ndarray = QUERY, a: float = 0.0) -> float:
+    return float(model.score(h, CELL, p, [a])[0])
+
+
+@pytest.mark.parametrize("robot", ["spot", "hound"])
+def test_flat_high_and_wall_low(robot: str) -> None:
+    model = _model(robot)
+    for a in np.arange(8) * math.pi / 4:
+        assert score(model, FLAT, np.array([[5.0, 3.0]]), a) > HIGH
+    assert score(model, WALL) < LOW
+    assert score(model, WALL, a=math.pi) > HIGH  # facing away from the wall
+
+
+def test_spot_climbs_stairs_and_hound_does_not() -> None:
+    spot, hound = _model("spot"), _model("hound")
+    assert score(spot, STAIRS) > HIGH
+    assert score(hound, STAIRS) < LOW
+
+
+def test_hound_drives_up_a_moderate_ramp() -> None:
+    assert score(_model("hound"), RAMP) > HIGH
+
+
+@pytest.mark.parametrize("robot", ["spot", "hound"])
+def test_turned_scenes_score_the_same(robot: str) -> None:
+    model = _model(robot)
+    for h in (FLAT, WALL, STAIRS, RAMP):
+        ref = score(model, h)
+        hh, p, a = h, QUERY, 0.0
+        for _ in range(3):  # np.rot90 maps (x, y) to (y, width - x): the heading turns -90 deg
+            p = np.array([[p[0, 1], hh.shape[1] * CELL - p[0, 0]]])
+            hh, a = np.rot90(hh).copy(), a - math.pi / 2
+            assert abs(score(model, hh, p, a) - ref) <= 0.05
+
+
+@pytest.mark.parametrize("robot", ["spot", "hound"])
+def test_manifest_records_what_it_describes(robot: str) -> None:
+    m = _model(robot).manifest
+    assert m["robot"] == robot and m["complete"]
+    for key in ("training_command", "seed", "data_manifest_sha256", "controller", "test"):
+        assert key in m, key
+    assert m["test"]["all"]["roc_auc"] >= 0.90, m["test"]["all"]
