@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from numpy.typing import ArrayLike, NDArray
 
+from vamos_sim._resources import resource
 from vamos_sim.affordance._crop import (
     CropConfig,
     check_map,
@@ -43,8 +44,8 @@ FORMAT_VERSION = 1
 """The layout version this code reads and writes."""
 WEIGHTS = "weights.npz"
 """The weights' file name inside a model directory."""
-POLICIES = Path(__file__).resolve().parents[2] / "policies"
-"""Where the shipped models live (the repository's ``policies/``)."""
+POLICIES = resource("policies", must_exist=False)
+"""Where the shipped models live: the package's ``policies/`` (the repository's, linked)."""
 SHIPPED = {"spot": "spot_affordance", "hound": "hound_affordance"}
 """Robot name -> shipped model directory under :data:`POLICIES`."""
 

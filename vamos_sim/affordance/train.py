@@ -3,8 +3,9 @@
 The input is the data set's rollout columns plus a terrain accessor (``ds.columns``,
 ``ds.terrain``), so training does not depend on the file format:
 
-- **Labels.** A row carries a label where ``valid`` and ``cause`` is not ``"invalid"`` or
-  ``"off_map"`` (driving off the terrain says nothing about the terrain). ``"start_fall"`` rows
+- **Labels.** A row carries a label where ``valid`` and ``cause`` is one of
+  :data:`LABEL_CAUSES` (``timeout``: success; ``wall``, ``fall``: failure); ``"invalid"`` and
+  ``"off_map"`` carry none (driving off the terrain says nothing about it). ``"start_fall"`` rows
   (the robot could not even stand at the start: the settle phase failed) are *excluded* by
   default: the model answers "does the controller traverse from here, heading a" for a robot that
   arrives there moving, and a drop-in placement that topples measures the placement, not the
@@ -47,8 +48,8 @@ from vamos_sim.terrain import Terrain
 
 log = logging.getLogger(__name__)
 
-NO_LABEL_CAUSES = ("invalid", "off_map")
-"""Causes that carry no traversability label."""
+LABEL_CAUSES = ("timeout", "wall", "fall")
+"""Causes that are traversability labels (success iff ``timeout``)."""
 REQUIRED_COLUMNS = ("terrain_index", "kind", "x", "y", "heading", "success", "valid", "cause")
 """Columns training reads (``returns`` too for the regression objective)."""
 
@@ -149,12 +150,16 @@ def labelled_rows(columns: Mapping[str, NDArray[Any]], start_fall: str) -> NDArr
             "(vamos_sim.data.load_dataset gives them)."
         )
     cause = np.asarray(columns["cause"]).astype(str)
-    ok = np.asarray(columns["valid"], dtype=bool) & ~np.isin(cause, NO_LABEL_CAUSES)
-    if start_fall == "exclude":
-        ok &= cause != "start_fall"
+    causes = (*LABEL_CAUSES, "start_fall") if start_fall == "negative" else LABEL_CAUSES
+    ok = np.asarray(columns["valid"], dtype=bool) & np.isin(cause, causes)
     for c in ("x", "y", "heading"):
         ok &= np.isfinite(np.asarray(columns[c], dtype=np.float64))
     return ok
+
+
+def cause_of(columns: Mapping[str, NDArray[Any]], rows: NDArray[np.intp]) -> NDArray[np.str_]:
+    """The ``cause`` of ``rows`` as str."""
+    return np.asarray(columns["cause"]).astype(str)[rows]
 
 
 def build_examples(
@@ -178,7 +183,9 @@ def build_examples(
         pts = np.column_stack([columns["x"][rows[sel]], columns["y"][rows[sel]]]).astype(np.float64)
         hd = np.asarray(columns["heading"], dtype=np.float64)[rows[sel]]
         x[sel], g[sel] = crop_inputs(crop, split_known(ter.heights), ter.cell_size, pts, hd)
-    success = np.asarray(columns["success"], dtype=bool)[rows]
+    success = np.asarray(columns["success"], dtype=bool)[rows] & (
+        cause_of(columns, rows) == "timeout"
+    )
     if "returns" in columns:
         ret = np.asarray(columns["returns"], dtype=np.float64)[rows]
         target = np.where(np.isfinite(ret), 1.0 + np.clip(ret, -1.0, 0.0), success)
