@@ -497,3 +497,30 @@ def test_demo_refuses_a_folder_another_demo_is_writing(
     assert run(DemoConfig(out=tmp_path / "demo", workers=1, progress=False, count=2)) == 2
     assert "vamos-sim demo: error: --out" in capsys.readouterr().err
     assert not (tmp_path / "demo" / "terrains" / "manifest.json").exists()
+
+
+def test_shipped_presets_draw_stairs_and_ramp_directions(tmp_path: Path) -> None:
+    """The paper and demo presets turn every staircase and ramp to a direction drawn per
+    terrain (all four appear over 40 of each); ``regenerate`` rebuilds them the same."""
+    for name in ("paper_1000", "demo"):
+        assert load_preset(name)["kind_overrides"] == {
+            "stairs": {"direction": "random"},
+            "ramp": {"direction": "random"},
+        }
+    cfg = preset_config("paper_1000", out=tmp_path / "s", count=80, cell_size=0.1, workers=1)
+    cfg = dataclasses.replace(cfg, progress=False)
+    generate_set(cfg)
+    s = load_set(tmp_path / "s")
+    seen = {k: set() for k in ("stairs", "ramp")}
+    for i, rec in enumerate(s.manifest["terrains"]):
+        if rec["kind"] in seen:
+            seen[rec["kind"]].add(rec["params"]["direction"])
+            if i < 10:
+                np.testing.assert_array_equal(regenerate(tmp_path / "s", i).heights, s[i].heights)
+    assert seen == {"stairs": {"+x", "-x", "+y", "-y"}, "ramp": {"+x", "-x", "+y", "-y"}}
+    with pytest.raises(ValueError, match="direction must be one of"):
+        generate_set(_cfg(tmp_path / "t", kind_overrides={"ramp": {"direction": "up"}}))
+    # A preset's overrides for kinds a narrowed --kinds drops do not apply.
+    narrow = dataclasses.replace(cfg, out=tmp_path / "n", count=2, kinds=("wfc", "mounds"))
+    generate_set(narrow)
+    assert load_set(tmp_path / "n").manifest["kind_overrides"] == {}

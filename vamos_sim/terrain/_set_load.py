@@ -143,7 +143,10 @@ def regenerate(manifest: Mapping[str, Any] | str | PathLike[str], index: int) ->
         raise IndexError(f"terrain index {index} out of range for a set of {n} (0..{n - 1})")
     r = records[int(index)]
     t = generate(
-        r["kind"], seed=int(r["seed"]), difficulty=m.get("difficulty"), **m.get("overrides", {})
+        r["kind"],
+        seed=int(r["seed"]),
+        difficulty=m.get("difficulty"),
+        **{**m.get("overrides", {}), **m.get("kind_overrides", {}).get(r["kind"], {})},
     )
     if t.kind != r["kind"]:
         import dataclasses

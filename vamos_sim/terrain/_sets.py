@@ -47,7 +47,7 @@ MANIFEST = "manifest.json"
 MANIFEST_FORMAT = "vamos-sim terrain set"
 MANIFEST_VERSION = 1
 #: Keys a preset file may set (the set's definition; execution options come from the caller).
-PRESET_KEYS = ("count", "seed", "kinds", "cell_size", "difficulty", "shard_size")
+PRESET_KEYS = ("count", "seed", "kinds", "cell_size", "difficulty", "kind_overrides", "shard_size")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -67,6 +67,10 @@ class TerrainSetConfig:
     """Cell edge in metres given to every generator; None: each kind's default (paper: 0.05 m)."""
     difficulty: float | None = None
     """Difficulty in [0, 1] for every terrain; None: the paper's parameter ranges."""
+    kind_overrides: dict[str, dict[str, Any]] | None = None
+    """Generator config overrides per kind, ``{kind: {field: value}}``, e.g. ``{"stairs":
+    {"direction": "random"}}`` (what the shipped presets do for stairs and ramps, so that no
+    direction is special to a model trained on the set). None: none."""
     shard_size: int = 50
     """Terrains per shard file (>= 1)."""
     workers: int = 2
@@ -102,7 +106,22 @@ def terrain_seed(set_seed: int, index: int) -> int:
 
 
 def _overrides(cfg: TerrainSetConfig) -> dict[str, Any]:
+    """Overrides every kind gets."""
     return {} if cfg.cell_size is None else {"cell_size": float(cfg.cell_size)}
+
+
+def _kind_overrides(cfg: TerrainSetConfig) -> dict[str, dict[str, Any]]:
+    """Overrides per kind of the set (JSON-ready); those of kinds the set does not have (a
+    preset's, with ``--kinds`` narrowed) do not apply."""
+    kinds = registered_kinds() if cfg.kinds is None else tuple(cfg.kinds)
+    return {k: dict(v) for k, v in (cfg.kind_overrides or {}).items() if k in kinds}
+
+
+def kind_generate_kwargs(
+    overrides: dict[str, Any], kind_overrides: dict[str, dict[str, Any]], kind: str
+) -> dict[str, Any]:
+    """The generator overrides terrain of ``kind`` gets: the set-wide ones, then its kind's."""
+    return {**overrides, **kind_overrides.get(kind, {})}
 
 
 def validate_config(cfg: TerrainSetConfig) -> tuple[str, ...]:
@@ -132,8 +151,15 @@ def validate_config(cfg: TerrainSetConfig) -> tuple[str, ...]:
     dupes = sorted({k for k in kinds if kinds.count(k) > 1})
     if dupes:
         raise ValueError(f"kinds must be distinct, got {dupes} more than once in {list(kinds)}")
+    ko = cfg.kind_overrides
+    if ko is not None and (
+        not isinstance(ko, dict) or not all(isinstance(v, dict) for v in ko.values())
+    ):
+        raise ValueError(
+            f"kind_overrides must map kind names to {{field: value}} objects, got {ko!r}"
+        )
     for kind in kinds:  # unknown kinds and overrides fail here, listing what is valid
-        make_config(kind, difficulty=cfg.difficulty, **_overrides(cfg))
+        make_config(kind, difficulty=cfg.difficulty, **_kwargs(cfg, kind))
     return kinds
 
 
@@ -148,7 +174,7 @@ def generator_fingerprint(cfg: TerrainSetConfig, kinds: tuple[str, ...]) -> dict
     """
     prints = {}
     for kind in kinds:
-        t = generate(kind, seed=0, difficulty=cfg.difficulty, **_overrides(cfg))
+        t = generate(kind, seed=0, difficulty=cfg.difficulty, **_kwargs(cfg, kind))
         digest = hashlib.sha256(np.ascontiguousarray(t.heights).tobytes())
         digest.update(json.dumps(_shards.json_safe(t.params), sort_keys=True).encode())
         prints[kind] = digest.hexdigest()[:16]
@@ -165,10 +191,15 @@ def _settings(cfg: TerrainSetConfig, kinds: tuple[str, ...]) -> dict[str, Any]:
         "kinds": list(kinds),
         "cell_size": cfg.cell_size,
         "difficulty": cfg.difficulty,
+        "kind_overrides": _kind_overrides(cfg),
         "shard_size": cfg.shard_size,
         "package_version": __version__,
         "generators": generator_fingerprint(cfg, kinds),
     }
+
+
+def _kwargs(cfg: TerrainSetConfig, kind: str) -> dict[str, Any]:
+    return kind_generate_kwargs(_overrides(cfg), _kind_overrides(cfg), kind)
 
 
 def _plan(cfg: TerrainSetConfig, kinds: tuple[str, ...]) -> list[dict[str, Any]]:
@@ -207,6 +238,7 @@ def _manifest(
         "cell_size": sizes.pop() if len(sizes) == 1 else cfg.cell_size,
         "difficulty": cfg.difficulty,
         "overrides": _overrides(cfg),
+        "kind_overrides": _kind_overrides(cfg),
         "shards": shards,
         "terrains": terrains,
     }
@@ -271,7 +303,8 @@ def _build_shard(job: dict[str, Any]) -> dict[str, Any]:
         log.warning("rebuilding shard %s: %s", path, problem)
     pairs = []
     for e in expected:
-        t = generate(e["kind"], seed=e["seed"], difficulty=job["difficulty"], **job["overrides"])
+        kw = kind_generate_kwargs(job["overrides"], job["kind_overrides"], e["kind"])
+        t = generate(e["kind"], seed=e["seed"], difficulty=job["difficulty"], **kw)
         if t.kind != e["kind"]:
             t = dataclasses.replace(t, kind=e["kind"])
         pairs.append((e["index"], t))
@@ -343,6 +376,7 @@ def _generate_locked(
             "terrains": by_file[f],
             "difficulty": cfg.difficulty,
             "overrides": _overrides(cfg),
+            "kind_overrides": _kind_overrides(cfg),
         }
         for f in files
     ]
