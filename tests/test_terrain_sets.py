@@ -209,7 +209,7 @@ def test_out_with_other_settings_is_refused_unless_forced(
     foreign.mkdir()
     (foreign / "notes.txt").write_text("mine")
     for force in (False, True):  # --force replaces only a terrain set, never files of yours
-        with pytest.raises(ValueError, match="files that no vamos-sim command wrote.*'notes.txt'"):
+        with pytest.raises(ValueError, match=r"files that no vamos-sim command wrote.*'notes.txt'"):
             generate_set(_cfg(foreign, force=force))
     assert [p.name for p in foreign.iterdir()] == ["notes.txt"]
 
