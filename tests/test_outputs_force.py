@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import json
+import typing
 from pathlib import Path
 
 import pytest
@@ -115,34 +116,52 @@ def test_force_replaces_its_own_kind(
     capsys.readouterr()
 
 
-def _out_force_commands() -> list[str]:
-    """Commands whose config has ``out`` and ``force`` and no other required field."""
-    found = []
+def _out_force_commands() -> dict[str, list[str]]:
+    """Commands whose config has ``out`` and ``force``, with a value for every other required
+    field: ``robot`` -> hound, a path -> the terrain set (a valid input where a set is wanted;
+    elsewhere refused as an input, which must not touch ``--out`` either)."""
+    found = {}
     for name, (module, cfg_name, _, _) in sorted(cli.COMMANDS.items()):
         try:
             cfg_type = getattr(importlib.import_module(module), cfg_name)
         except ImportError:  # an optional extra that is not installed
             continue
+        hints = typing.get_type_hints(cfg_type)
         fields = {f.name: f for f in dataclasses.fields(cfg_type)}
-        required = {
-            n
-            for n, f in fields.items()
-            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
-        }
-        if {"out", "force"} <= set(fields) and required <= {"out"}:
-            found.append(name)
+        if not {"out", "force"} <= set(fields):
+            continue
+        extra: list[str] = []
+        for n, f in fields.items():
+            if n == "out" or f.default is not dataclasses.MISSING:
+                continue
+            if f.default_factory is not dataclasses.MISSING:
+                continue
+            flag = f"--{n.replace('_', '-')}"
+            if n == "robot":
+                extra += [flag, "hound"]
+            elif hints[n] is Path:
+                extra += [flag, "SET"]
+            else:
+                break  # a required option this test cannot fill in
+        else:
+            found[name] = extra
     return found
 
 
 @pytest.mark.timeout(300)
-@pytest.mark.parametrize("command", _out_force_commands())
+@pytest.mark.parametrize("command", sorted(_out_force_commands()))
 def test_every_out_force_command_refuses_foreign_outputs(
     command: str, outputs: dict[str, Path], capsys: pytest.CaptureFixture[str]
 ) -> None:
-    for kind in ("your files", "old vlm-data", "future kind", "a file"):
+    extra = [str(outputs[SET_FORMAT]) if a == "SET" else a for a in _out_force_commands()[command]]
+    for kind in ("your files", "old vlm-data", "future kind", "a file", SET_FORMAT, VLM_FORMAT):
         path = outputs[kind]
+        if command == "terrains generate" and kind == SET_FORMAT:
+            continue  # its own kind
+        if command == "vlm-data" and kind == VLM_FORMAT:
+            continue
         before = _snapshot(path)
-        code = cli.main([*command.split(), "--out", str(path), "--force"])
+        code = cli.main([*command.split(), *extra, "--out", str(path), "--force"])
         err = capsys.readouterr().err
         assert code == 2 and "Traceback" not in err, (kind, err)
         assert _snapshot(path) == before, f"{command} --force changed {kind}"
