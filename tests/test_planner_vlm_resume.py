@@ -114,5 +114,5 @@ def test_other_settings_are_refused_unless_forced(tmp_path: Path) -> None:
     other = tmp_path / "other"
     other.mkdir()
     (other / "x.txt").write_text("x")
-    with pytest.raises(ValueError, match="files that no vamos-sim command wrote.*x.txt"):
+    with pytest.raises(ValueError, match=r"files that no vamos-sim command wrote.*x\.txt"):
         run(_cfg(other, terrains=1, images=False))
