@@ -66,7 +66,7 @@ def test_groups_and_unknown_commands(capsys: pytest.CaptureFixture[str]) -> None
         (["terrains", "generate", "--preset", "nope", "--out", "OUT"], ["nope", "presets"]),
         (["terrains", "generate", "--out", "FILE"], ["is a file"]),
         (["terrains", "show"], ["missing", "--out"]),
-        (["terrains", "show", "FILE", "--out", "a.png"], ["FILE", "not a terrain set"]),
+        (["terrains", "show", "FILE", "--out", "a.png"], ["FILE", "is a file, not a terrain"]),
         (["terrains", "show", "EMPTY", "--out", "a.png"], ["no terrain set"]),
         (["terrains", "show", "SET", "--out", "a.png", "--index", "-1"], ["-1", "0..0"]),
         (["terrains", "show", "SET", "--out", "a.png", "--index", "5"], ["5", "0..0"]),
@@ -188,7 +188,8 @@ def test_load_set_of_a_non_json_file_names_it(tmp_path: Path) -> None:
     from vamos_sim.terrain import load_set
 
     (tmp_path / "x.txt").write_text("hello")
-    with pytest.raises(
-        ValueError, match=r"x\.txt' is not a terrain set: .* is not a JSON manifest"
-    ):
+    with pytest.raises(ValueError, match=r"x\.txt' is a file, not a terrain set; give the dir"):
         load_set(tmp_path / "x.txt")
+    (tmp_path / "manifest.json").write_text("{")
+    with pytest.raises(ValueError, match=r"is not a terrain set: .* is not a JSON manifest"):
+        load_set(tmp_path)

@@ -31,6 +31,11 @@ def read_manifest(path: str | PathLike[str]) -> dict[str, Any]:
     try:
         m = json.loads(p.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, ValueError) as e:
+        if p.name != MANIFEST:  # a file given where the set's directory belongs
+            raise ValueError(
+                f"{str(path)!r} is a file, not a terrain set; give the directory "
+                "`vamos-sim terrains generate --out DIR` made"
+            ) from None
         raise ValueError(
             f"{str(path)!r} is not a terrain set: {str(p)!r} is not a JSON manifest ({e}); give "
             "the directory `vamos-sim terrains generate --out DIR` made"
