@@ -141,7 +141,8 @@ def run_train(cfg: TrainPolicyConfig) -> int:
                 last_save = time.monotonic()
             if over or stop["now"]:
                 break
-        _save(trainer, clock, out, cfg, command, {})
+        else:
+            _save(trainer, clock, out, cfg, command, {})
     finally:
         clock.close()
         trainer.env.close()

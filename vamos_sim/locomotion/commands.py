@@ -33,12 +33,16 @@ class Commands:
         self._t = np.zeros(n)
         self._next = np.zeros(n)
         self._still = np.zeros(n, dtype=bool)
+        self.steered = np.zeros(n, dtype=bool)
+        """(N,) the episode had a constant yaw-rate command (its path curves: the curriculum
+        does not judge it by distance)."""
 
     def reset(self, rows: NDArray[np.intp], yaw: NDArray[np.float64]) -> None:
         """New episodes for ``rows`` whose bases face ``yaw`` (radians)."""
         self._t[rows] = 0.0
         self._yaw0[rows] = yaw
         self._still[rows] = self.rng.random(len(rows)) < self.cfg.zero_fraction
+        self.steered[rows] = False
         self._draw(rows)
         self._next[rows] = self.cfg.settle_s + self.cfg.resample_s
         self.world[rows] = 0.0 if self.cfg.settle_s > 0 else self._goal[rows]
@@ -57,6 +61,7 @@ class Commands:
         self._rate[rows] = np.where(
             self._still[rows], 0.0, self.rng.uniform(-c.max_yaw_rate, c.max_yaw_rate, k)
         )
+        self.steered[rows] |= ~self._hold[rows] & ~self._still[rows]
 
     def advance(self, dt: float) -> None:
         """Move every environment's clock on by ``dt`` seconds; draw due commands."""

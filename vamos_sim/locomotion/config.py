@@ -269,8 +269,9 @@ class PPOConfig:
     """Discount per policy step (legged_gym 0.99)."""
     lam: float = 0.95
     """GAE lambda (legged_gym 0.95)."""
-    entropy_coef: float = 0.005
-    """Entropy bonus (legged_gym 0.01; halved: the trot's residual needs little exploration)."""
+    entropy_coef: float = 0.001
+    """Entropy bonus (legged_gym 0.01). Smaller: exploration noise trips the trot, and at 0.005
+    the action std grew 0.150 -> 0.166 in 100 iterations of the first run."""
     desired_kl: float = 0.01
     """Target KL of the adaptive schedule (legged_gym 0.01)."""
     max_grad_norm: float = 1.0

@@ -3,7 +3,8 @@
 Environment ``i`` always walks tiles of kind ``i % kinds``; its level starts uniformly in
 ``[0, max_init_level]``. At the end of an episode it moves up a level when it walked farther
 than ``promote_fraction`` of the tile edge, and down when it walked less than
-``demote_fraction`` of the distance it was commanded to walk, or fell. An environment that
+``demote_fraction`` of the distance it was commanded to walk, or fell (an episode steered by
+a yaw-rate command walks a curve: only a fall demotes it). An environment that
 passes the top level is sent to a random level (legged_gym), so the hardest tiles never take
 the whole batch. Starts are uniform over the tile (0.5 m from its rim) at a random heading.
 """
@@ -38,10 +39,15 @@ class Curriculum:
         walked: NDArray[np.float64],
         commanded: NDArray[np.float64],
         fell: NDArray[np.bool_],
+        steered: NDArray[np.bool_] | None = None,
     ) -> None:
-        """End of episode for ``rows``: walked / commanded distances (metres), falls."""
+        """End of episode for ``rows``: walked / commanded distances (metres), falls, and which
+        episodes were steered by a yaw-rate command (curved paths: only a fall moves them)."""
         up = walked > self.cfg.promote_fraction * self.grid.tile_size
         down = ((walked < self.cfg.demote_fraction * commanded) | fell) & ~up
+        if steered is not None:
+            up &= ~steered
+            down &= ~steered | fell
         lv = self.levels[rows] + up.astype(np.int64) - down.astype(np.int64)
         top = self.grid.num_levels
         lv = np.where(lv >= top, self.rng.integers(0, top, len(rows)), np.clip(lv, 0, top - 1))

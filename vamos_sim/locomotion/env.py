@@ -208,7 +208,9 @@ class SpotVecEnv(VecEnv):
         }
         if len(rows):
             walked = np.linalg.norm(xy[rows] - self._start_xy[rows], axis=1)
-            self.curriculum.update(rows, walked, self._cmd_dist[rows], fell[rows])
+            self.curriculum.update(
+                rows, walked, self._cmd_dist[rows], fell[rows], self.commands.steered[rows]
+            )
             self._reset_rows(rows)
         log_info["Curriculum/mean_level"] = float(self.curriculum.levels.mean())
         log_info["Episode/fall_rate"] = float(fell.mean())

@@ -86,7 +86,7 @@ class Trainer:
 
     def rollout(self) -> dict[str, float]:
         """Collect one iteration of experience; returns mean logs over its steps."""
-        logs: dict[str, list[float]] = {}
+        logs: dict[str, list[float]] = {"mean_reward": []}
         self.alg.train_mode()
         with torch.inference_mode():
             for _ in range(self.ppo_cfg.num_steps_per_env):
@@ -94,6 +94,7 @@ class Trainer:
                 self.obs, rew, dones, extras = self.env.step(actions)
                 self.alg.process_env_step(self.obs, rew, dones, extras)
                 r, d = rew.numpy(), dones.numpy()
+                logs["mean_reward"].append(float(r.mean()))
                 self._ep_return += r
                 self._ep_len += 1
                 for i in np.flatnonzero(d):

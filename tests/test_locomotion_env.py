@@ -1,0 +1,236 @@
+"""The locomotion training environment: the rsl-rl VecEnv contract, and its pieces by hand."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from vamos_sim.locomotion.commands import Commands
+from vamos_sim.locomotion.config import (
+    CommandConfig,
+    CurriculumConfig,
+    EnvConfig,
+    PPOConfig,
+    RandomizationConfig,
+    RewardConfig,
+)
+from vamos_sim.locomotion.curriculum import Curriculum
+from vamos_sim.locomotion.env import SpotVecEnv
+from vamos_sim.locomotion.observations import CRITIC_EXTRA, OBS_DIM, OBS_LAYOUT, layout_manifest
+from vamos_sim.locomotion.residual import TrotDriver
+from vamos_sim.locomotion.rewards import REWARD_TERMS, RewardInputs, reward_terms, total_reward
+from vamos_sim.locomotion.tiles import BLEND_M, STEP_RUN_M, build_grid
+
+#: A small grid: two kinds, two levels, 4 m tiles.
+SMALL_GRID = CurriculumConfig(
+    kinds=("rolling", "stairs_pyramid"), num_levels=2, tile_size_m=4.0, border_m=1.0,
+    max_init_level=1,
+)  # fmt: skip
+
+
+def small_env(n: int = 4, episode_s: float = 0.2, **kw: object) -> SpotVecEnv:
+    """A few environments with short episodes on the small grid."""
+    cfg = EnvConfig(
+        num_envs=n,
+        episode_s=episode_s,
+        num_threads=1,
+        curriculum=SMALL_GRID,
+        randomization=RandomizationConfig(num_buckets=2),
+        **kw,  # type: ignore[arg-type]
+    )
+    return SpotVecEnv(cfg)
+
+
+def test_vecenv_contract_shapes_dtypes_timeouts() -> None:
+    env = small_env()
+    try:
+        assert env.num_envs == 4 and env.num_actions == 12
+        assert env.max_episode_length == 10
+        obs = env.get_observations()
+        assert isinstance(obs, TensorDict)
+        assert obs["policy"].shape == (4, OBS_DIM) and obs["policy"].dtype == torch.float32
+        assert obs["critic"].shape == (4, OBS_DIM + CRITIC_EXTRA)
+        saw_timeout = False
+        for k in range(12):
+            obs, rew, done, extras = env.step(torch.zeros(4, 12))
+            assert rew.shape == (4,) and rew.dtype == torch.float32
+            assert done.shape == (4,) and done.dtype == torch.bool
+            assert extras["time_outs"].shape == (4,) and extras["time_outs"].dtype == torch.bool
+            assert isinstance(extras["log"], dict)
+            assert torch.isfinite(obs["policy"]).all() and torch.isfinite(rew).all()
+            # A time-out is a done; done environments restart their episode counters.
+            assert not (extras["time_outs"] & ~done).any()
+            assert (env.episode_length_buf[done] == 0).all()
+            if k == 9:
+                assert done.all() and extras["time_outs"].all(), "every episode times out at 10"
+                saw_timeout = True
+        assert saw_timeout
+        assert (env.episode_length_buf == 2).all()
+    finally:
+        env.close()
+
+
+def test_reset_rows_match_a_fresh_trot() -> None:
+    """Rows re-initialised mid-batch get the targets a freshly reset gait gives them."""
+    env = small_env(n=6)
+    try:
+        for _ in range(7):
+            env.step(torch.zeros(6, 12))
+        st = env._state()
+        cmd = np.tile([0.8, 0.1, 0.2], (6, 1))
+        rows = np.array([1, 4])
+        driver = env.trot
+        driver.reset_rows(rows)
+        t = driver.time_s
+        got = driver.targets(st, cmd)[rows]
+        fresh = TrotDriver(env.terrain, env.origin, len(rows))
+        fresh.time_s = t
+        sub = type(st)(
+            base_pos=st.base_pos[rows],
+            base_quat=st.base_quat[rows],
+            lin_vel_body=st.lin_vel_body[rows],
+            ang_vel_body=st.ang_vel_body[rows],
+            projected_gravity=st.projected_gravity[rows],
+            joint_pos=st.joint_pos[rows],
+            joint_vel=st.joint_vel[rows],
+            time_s=t,
+        )
+        np.testing.assert_allclose(got, fresh.targets(sub, cmd[rows]), atol=1e-12)
+    finally:
+        env.close()
+
+
+def test_observation_layout_adds_up() -> None:
+    assert sum(n for _, n, _, _ in OBS_LAYOUT) == OBS_DIM
+    rows = layout_manifest()
+    assert rows[0]["start"] == 0 and rows[-1]["name"] == "height_scan"
+    assert rows[-1]["size"] == 17 * 11
+    assert int(rows[-1]["start"]) + 187 == OBS_DIM  # type: ignore[call-overload]
+
+
+def test_commands_settle_then_heading_hold_by_hand() -> None:
+    cfg = CommandConfig(nominal_fraction=1.0, zero_fraction=0.0, heading_fraction=1.0, settle_s=0.5)
+    cmds = Commands(cfg, 3, np.random.default_rng(0))
+    cmds.reset(np.arange(3), np.zeros(3))
+    assert np.all(cmds.world == 0.0)  # settle phase
+    for _ in range(50):
+        cmds.advance(0.01)
+    speed = np.linalg.norm(cmds.world, axis=1)
+    np.testing.assert_allclose(speed, 1.0)
+    # A base turned 0.3 rad away from its start heading is turned back at gain x error.
+    body = cmds.body_command(np.full(3, 0.3))
+    np.testing.assert_allclose(body[:, 2], -0.3)
+    c, s = np.cos(0.3), np.sin(0.3)
+    np.testing.assert_allclose(body[:, 0], c * cmds.world[:, 0] + s * cmds.world[:, 1])
+
+
+def test_tiles_reproducible_rims_flat_and_stairs_rise() -> None:
+    a, b = build_grid(SMALL_GRID), build_grid(SMALL_GRID)
+    np.testing.assert_array_equal(a.terrain.heights, b.terrain.heights)
+    assert a.origins.shape == (2, 2, 2)
+    h = a.terrain.heights
+    n = round(SMALL_GRID.tile_size_m / SMALL_GRID.cell_size_m)
+    border = round(SMALL_GRID.border_m / SMALL_GRID.cell_size_m)
+    hard_stairs = h[border + n : border + 2 * n, border + n : border + 2 * n]
+    assert np.all(hard_stairs[[0, -1], :] == 0.0) and np.all(hard_stairs[:, [0, -1]] == 0.0)
+    # Level 1 of 2 = difficulty 1: rise 0.18 m per 0.4 m tread, up to the top.
+    steps = np.unique(np.round(hard_stairs[n // 2, round(BLEND_M / 0.05) : n // 2], 3))
+    assert np.allclose(np.diff(steps), 0.18, atol=1e-3)
+    assert STEP_RUN_M == 0.4
+
+
+def test_curriculum_promotes_demotes_by_distance() -> None:
+    grid = build_grid(SMALL_GRID)
+    cur = Curriculum(grid, SMALL_GRID, 4, np.random.default_rng(0))
+    cur.levels[:] = [0, 1, 1, 0]
+    rows = np.arange(4)
+    walked = np.array([3.0, 0.5, 2.5, 1.0])  # tile 4 m: promote beyond 2 m
+    commanded = np.array([4.0, 4.0, 4.0, 1.0])
+    cur.update(rows, walked, commanded, np.array([False, False, False, True]))
+    # 0 -> 1 (walked far); 1 -> 0 (under half the command); 1 -> top+1 -> random; fell -> 0.
+    assert cur.levels[0] == 1 and cur.levels[1] == 0 and cur.levels[3] == 0
+    assert 0 <= cur.levels[2] < 2
+    xy, _ = cur.sample_starts(rows)
+    lv, kind = grid.tile_of(xy)
+    np.testing.assert_array_equal(lv, cur.levels)
+    np.testing.assert_array_equal(kind, cur.kinds)
+
+
+def test_reward_terms_by_hand() -> None:
+    n = 2
+    z = np.zeros((n, 3))
+    x = RewardInputs(
+        command=np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.5]]),
+        lin_vel=np.array([[1.0, 0.0, 0.0], [0.5, 0.0, 0.1]]),
+        ang_vel=z,
+        projected_gravity=np.tile([0.0, 0.0, -1.0], (n, 1)),
+        torques=np.zeros((n, 12)),
+        joint_acc=np.zeros((n, 12)),
+        action=np.ones((n, 12)),
+        last_action=np.ones((n, 12)),
+        fell=np.array([False, True]),
+    )
+    t = reward_terms(x, 0.25)
+    assert set(t) == set(REWARD_TERMS)
+    np.testing.assert_allclose(t["tracking_lin_vel"], [1.0, np.exp(-1.0)])
+    np.testing.assert_allclose(t["tracking_ang_vel"], [1.0, np.exp(-1.0)])
+    np.testing.assert_allclose(t["lin_vel_z"], [0.0, 0.01])
+    np.testing.assert_allclose(t["residual"], [12.0, 12.0])
+    np.testing.assert_allclose(t["action_rate"], 0.0)
+    total, scaled = total_reward(t, RewardConfig(), 0.02)
+    np.testing.assert_allclose(scaled["termination"], [0.0, -10.0 * 0.02])
+    np.testing.assert_allclose(total, np.sum(list(scaled.values()), axis=0))
+
+
+def test_runner_cfg_is_complete_and_checked() -> None:
+    cfg = PPOConfig().runner_cfg()
+    assert cfg["obs_groups"] == {"actor": ["policy"], "critic": ["critic"]}
+    assert cfg["actor"]["distribution_cfg"]["class_name"] == "GaussianDistribution"
+    from vamos_sim.locomotion.config import check_runner_cfg
+
+    cfg["actor"]["class_name"] = "NoSuchModel"
+    with pytest.raises(ValueError, match="NoSuchModel"):
+        check_runner_cfg(cfg)
+    with pytest.raises(ValueError, match="gamma"):
+        PPOConfig(gamma=1.5)
+
+
+def test_active_clock_does_not_count_a_sigstop_pause() -> None:
+    """A process stopped for 4 s books the stop as paused, not as training time."""
+    code = textwrap.dedent(
+        """
+        import sys, time
+        from vamos_sim.locomotion.clock import ActiveClock
+        c = ActiveClock(tick_s=0.05, gap_s=1.0)
+        print("ready", flush=True)
+        sys.stdin.readline()
+        time.sleep(0.3)
+        print(f"{c.wall_s:.2f} {c.paused_s:.2f} {c.active_s:.2f}", flush=True)
+        """
+    )
+    p = subprocess.Popen(
+        [sys.executable, "-c", code], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert p.stdout is not None and p.stdin is not None
+        assert p.stdout.readline().strip() == "ready"
+        os.kill(p.pid, signal.SIGSTOP)
+        subprocess.run(["sleep", "4"], check=True)
+        os.kill(p.pid, signal.SIGCONT)
+        p.stdin.write("\n")
+        p.stdin.flush()
+        wall, paused, active = map(float, p.stdout.readline().split())
+    finally:
+        p.kill()
+        p.wait()
+    assert wall >= 4.0
+    assert paused >= 3.5
+    assert active < 1.5

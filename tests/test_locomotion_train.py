@@ -1,0 +1,177 @@
+"""PPO training, checkpoints, the CLI's refusals, export, and the shipped policy."""
+
+from __future__ import annotations
+
+import json
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from vamos_sim.errors import UserError
+from vamos_sim.locomotion._cli import TrainPolicyConfig, run_train
+from vamos_sim.locomotion.config import (
+    CommandConfig,
+    CurriculumConfig,
+    EnvConfig,
+    PPOConfig,
+    RandomizationConfig,
+    RewardConfig,
+)
+from vamos_sim.locomotion.observations import OBS_DIM, layout_manifest
+from vamos_sim.locomotion.policy import (
+    export_policy,
+    load_policy,
+    make_policy_controller,
+    policy_dir,
+    read_policy_manifest,
+)
+from vamos_sim.locomotion.train import Trainer
+from vamos_sim.robots import SpotController
+from vamos_sim.sim import build_scene
+from vamos_sim.terrain import Terrain
+
+FLAT = CurriculumConfig(
+    kinds=("rolling",), num_levels=1, tile_size_m=6.0, border_m=1.0, max_init_level=0
+)
+#: Flat ground, walking commands, no pushes: the fast end-to-end configuration.
+FLAT_ENV = EnvConfig(
+    num_envs=16,
+    episode_s=2.0,
+    num_threads=1,
+    curriculum=FLAT,
+    commands=CommandConfig(settle_s=0.2, zero_fraction=0.0),
+    randomization=RandomizationConfig(num_buckets=1, push_vel=0.0, friction=(1.0, 1.0)),
+)
+
+
+def _flat_terrain() -> Terrain:
+    return Terrain(np.zeros((160, 160), np.float32), 0.05)
+
+
+@pytest.mark.slow
+def test_short_ppo_on_flat_ground_raises_the_mean_reward() -> None:
+    """From a poor start (a random residual on every joint target, which trips the trot, and a
+    residual penalty that makes it costly) PPO pulls the mean reward up."""
+    torch.set_num_threads(1)
+    # Episodes as long as a rollout, so that every iteration sees the same phase of them.
+    env = replace(
+        FLAT_ENV,
+        episode_s=0.32,
+        commands=CommandConfig(settle_s=0.0, zero_fraction=0.0),
+        rewards=RewardConfig(residual=-10.0),
+    )
+    # A wide trust region (desired_kl 0.1): at 0.01 the mean moves ~0.01 std per iteration.
+    ppo = PPOConfig(init_std=0.6, num_steps_per_env=16, desired_kl=0.1)
+    trainer = Trainer(env, ppo, seed=1)
+    with torch.no_grad():
+        trainer.alg.actor.mlp[-1].bias.fill_(1.0)  # 0.2 rad off the trot on every joint
+    means = []
+    for _ in range(14):
+        means.append(trainer.rollout()["mean_reward"])
+        trainer.update()
+    trainer.env.close()
+    # The first iteration acts on unset observation statistics: compare from the second on.
+    first, last = np.mean(means[1:4]), np.mean(means[-3:])
+    assert last > first + 0.04 * abs(first), means  # measured: -3.31 -> -3.12 (seed 1)
+
+
+def test_train_cli_checkpoint_resume_and_refusals(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    tiny = replace(FLAT_ENV, num_envs=4, episode_s=0.4)
+    cfg = TrainPolicyConfig(
+        out=out,
+        iterations=1,
+        num_envs=4,
+        num_threads=1,
+        env=tiny,
+        ppo=PPOConfig(num_steps_per_env=4),
+        state_dir=tmp_path / "state",
+    )
+    with pytest.raises(UserError, match="no checkpoint at"):
+        run_train(replace(cfg, resume=True))
+    assert run_train(cfg) == 0
+    prog = json.loads((out / "progress.json").read_text())
+    assert prog["iterations"] == 1 and prog["env_steps"] == 16 and prog["physics_steps"] == 64
+    assert (tmp_path / "state" / "checkpoint.pt").is_file()
+    with pytest.raises(UserError, match="--resume"):
+        run_train(cfg)
+    assert run_train(replace(cfg, resume=True)) == 0
+    prog = json.loads((out / "progress.json").read_text())
+    assert prog["iterations"] == 2 and prog["runs"] == 2
+    # A checkpoint of another observation layout is refused, naming the layouts.
+    state = torch.load(out / "checkpoint.pt", weights_only=False)
+    state["obs_layout_hash"], state["obs_dim"] = "0123456789abcdef", OBS_DIM - 1
+    torch.save(state, out / "checkpoint.pt")
+    with pytest.raises(ValueError, match="observation layout 0123456789abcdef"):
+        run_train(replace(cfg, resume=True))
+    state["obs_layout_hash"], state["obs_dim"], state["robot"] = "x", OBS_DIM, "hound"
+    torch.save(state, out / "checkpoint.pt")
+    with pytest.raises(ValueError, match="robot 'hound'"):
+        run_train(replace(cfg, resume=True))
+
+
+def test_export_load_and_zero_residual_is_the_trot(tmp_path: Path) -> None:
+    """A fresh (zero-residual) actor exported and loaded gives exactly the trot's targets."""
+    trainer = Trainer(replace(FLAT_ENV, num_envs=2), PPOConfig(), seed=0)
+    from vamos_sim.locomotion.clock import ActiveClock
+
+    clock = ActiveClock()
+    trainer.save(tmp_path / "checkpoint.pt", clock)
+    clock.close()
+    trainer.env.close()
+    man = export_policy(tmp_path / "checkpoint.pt", tmp_path / "policy", command="test")
+    assert man["algorithm"] == "PPO" and man["library"] == "rsl-rl-lib"
+    assert man["obs_layout"] == layout_manifest()
+    assert read_policy_manifest(tmp_path / "policy")["policy_sha256"] == man["policy_sha256"]
+    model = build_scene(_flat_terrain(), "spot")
+    policy = load_policy(model, tmp_path / "policy")
+    ctrl = make_policy_controller(model, tmp_path / "policy")
+    assert isinstance(ctrl, SpotController)
+    from vamos_sim.robots import make_trot_controller
+    from vamos_sim.sim.engine import make_initial_state
+    from vamos_sim.sim.scene import initial_qpos
+
+    qpos = np.asarray(initial_qpos(model, _flat_terrain(), "spot", [3.0, 4.0], [3.0, 4.0], [0, 1]))
+    trot = make_trot_controller(model)
+    ctrl2 = SpotController(model, policy)
+    cmds = np.array([[1.0, 0.0], [0.0, 1.0]])
+    for c in (trot, ctrl2):
+        c.reset(qpos, cmds)
+    st = make_initial_state(model, qpos)
+    nq = model.nq
+    for k in range(3):
+        q, v = st[:, 1 : 1 + nq], st[:, 1 + nq : 1 + nq + model.nv]
+        np.testing.assert_allclose(ctrl2(q, v, 0.01 * k), trot(q, v, 0.01 * k), atol=1e-6)
+
+
+def test_missing_policy_falls_back_to_the_trot_with_a_warning(tmp_path: Path) -> None:
+    model = build_scene(_flat_terrain(), "spot")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ctrl = make_policy_controller(model, tmp_path / "nothing_here")
+    assert isinstance(ctrl, SpotController)
+    assert type(ctrl.policy).__name__ == "TrotGait"
+    assert len(caught) == 1 and "perceptive trot" in str(caught[0].message)
+
+
+SHIPPED = policy_dir() / "manifest.json"
+
+
+@pytest.mark.skipif(not SHIPPED.is_file(), reason="no policy shipped in policies/spot_proxy yet")
+def test_shipped_policy_loads_matches_layout_and_walks_2m_on_flat() -> None:
+    from vamos_sim.data import label_rollouts
+    from vamos_sim.robots._registry import use_controller
+
+    man = read_policy_manifest(policy_dir())
+    assert man["obs_layout"] == layout_manifest() and man["obs_dim"] == OBS_DIM
+    for key in ("iterations", "env_steps", "wall_time_s", "seed", "training_command"):
+        assert key in man
+    starts = np.array([[2.0, 5.0], [2.0, 4.0], [2.0, 6.0], [2.5, 5.0]])
+    with use_controller("spot", make_policy_controller):
+        lab = label_rollouts("spot", _flat_terrain(), starts, np.zeros(4), seed=0)
+    assert lab.success.all(), lab.cause
+    assert np.all(lab.distance_m >= 2.0), lab.distance_m
