@@ -186,26 +186,39 @@ def _save(
 
 @dataclass(frozen=True, kw_only=True)
 class EvalPolicyConfig:
-    """Evaluate a Spot controller per terrain kind and difficulty (up and down)."""
+    """Evaluate Spot controllers per terrain kind and difficulty (up and down), through
+    label_rollouts, side by side in one run."""
 
     robot: Literal["spot"] = "spot"
     """Robot to evaluate."""
     episodes: int = 100
-    """Rollouts per terrain."""
-    controller: Literal["policy", "trot"] = "policy"
-    """The shipped learned policy (policies/spot_proxy) or the perceptive trot."""
+    """Rollouts per scene and controller."""
+    controllers: tuple[Literal["policy", "trot"], ...] = ("policy", "trot")
+    """The shipped learned policy (policies/spot_proxy) and / or the perceptive trot."""
+    scenes: tuple[str, ...] = ()
+    """Scene names to run (default: all; see vamos_sim.locomotion.evaluate.SCENES)."""
     json: bool = False
     """Print the figures as JSON instead of a table."""
     seed: int = 0
-    """Seed of the starts."""
+    """Seed of the terrains and starts (the same for every controller)."""
 
 
 def run_eval(cfg: EvalPolicyConfig) -> int:
-    """Print success and velocity-tracking error per terrain."""
-    from vamos_sim.locomotion.evaluate import evaluate, format_table
+    """Print success and velocity-tracking error per scene and controller."""
+    from vamos_sim.locomotion.evaluate import SCENES, evaluate, format_table
 
     if cfg.episodes < 1:
         raise UserError(f"--episodes must be >= 1, got {cfg.episodes}.")
-    result = evaluate(cfg.controller, episodes=cfg.episodes, seed=cfg.seed)
-    print(json.dumps(result, indent=1) if cfg.json else format_table(result))
+    known = [s.name for s in SCENES]
+    bad = [s for s in cfg.scenes if s not in known]
+    if bad:
+        raise UserError(f"unknown scene {bad[0]!r}; valid scenes: {', '.join(known)}.")
+    scenes = tuple(cfg.scenes) or None
+    results = [
+        evaluate(c, episodes=cfg.episodes, seed=cfg.seed, scenes=scenes) for c in cfg.controllers
+    ]
+    if cfg.json:
+        print(json.dumps(results, indent=1))
+    else:
+        print("\n\n".join(format_table(r) for r in results))
     return 0

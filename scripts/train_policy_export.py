@@ -1,0 +1,64 @@
+"""Ship the Spot-proxy policy: export a training checkpoint to policies/spot_proxy and measure it.
+
+    .venv/bin/python scripts/train_policy_export.py [--checkpoint PATH] [--eval-episodes 100]
+
+Writes ``policies/spot_proxy/policy.pt`` (TorchScript actor) and ``manifest.json`` (training
+record from the checkpoint, the training command from its ``progress.json``, the observation
+layout) and, with ``--eval-episodes N``, the acceptance scenes of ``vamos_sim.locomotion.evaluate``
+for the exported policy and the perceptive trot in the same run, recorded in the manifest.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import tyro
+
+from vamos_sim.locomotion.evaluate import evaluate, format_table
+from vamos_sim.locomotion.policy import export_policy
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass(frozen=True, kw_only=True)
+class ExportArgs:
+    """Export and (optionally) evaluate."""
+
+    checkpoint: Path = ROOT / "policies/spot_proxy/train_state/checkpoint.pt"
+    """Training checkpoint (its progress.json beside it names the training command)."""
+    out: Path = ROOT / "policies/spot_proxy"
+    """Policy folder."""
+    eval_episodes: int = 0
+    """Rollouts per acceptance scene and controller (0: export only)."""
+    seed: int = 0
+    """Seed of the evaluation's terrains and starts."""
+
+
+def main(args: ExportArgs) -> None:
+    """Export, evaluate both controllers, record."""
+    progress = args.checkpoint.parent / "progress.json"
+    command = json.loads(progress.read_text())["command"] if progress.is_file() else "unknown"
+    export_policy(args.checkpoint, args.out, command=command)
+    if args.eval_episodes <= 0:
+        return
+    results = [evaluate(c, episodes=args.eval_episodes, seed=args.seed) for c in ("policy", "trot")]
+    for r in results:
+        print(format_table(r), "\n")
+    export_policy(
+        args.checkpoint,
+        args.out,
+        command=command,
+        evaluation={
+            "command": f"scripts/train_policy_export.py --eval-episodes {args.eval_episodes}",
+            "policy": results[0],
+            "trot": results[1],
+        },
+    )
+
+
+if __name__ == "__main__":
+    logging.basicConfig(level=logging.INFO)
+    main(tyro.cli(ExportArgs))
