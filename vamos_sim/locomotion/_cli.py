@@ -132,6 +132,15 @@ def run_train(cfg: TrainPolicyConfig) -> int:
                 info["action_std"],
                 info.get("value_function", info.get("value", 0.0)),
             )
+            if p.iterations % 10 == 0:
+                log.info(
+                    "  per kind (level / falls per 1000 steps): %s",
+                    "  ".join(
+                        f"{k}: {info.get(f'Curriculum/level_{k}', 0.0):.2f} / "
+                        f"{1000 * info.get(f'Episode/fall_rate_{k}', 0.0):.1f}"
+                        for k in trainer.env.grid.kinds
+                    ),
+                )
             due = time.monotonic() - last_save > 60 * cfg.checkpoint_minutes
             over = (
                 cfg.max_active_hours is not None and clock.active_s >= 3600 * cfg.max_active_hours

@@ -214,6 +214,11 @@ class SpotVecEnv(VecEnv):
             self._reset_rows(rows)
         log_info["Curriculum/mean_level"] = float(self.curriculum.levels.mean())
         log_info["Episode/fall_rate"] = float(fell.mean())
+        kinds = self.curriculum.kinds
+        for k, name in enumerate(self.grid.kinds):
+            mine = kinds == k
+            log_info[f"Curriculum/level_{name}"] = float(self.curriculum.levels[mine].mean())
+            log_info[f"Episode/fall_rate_{name}"] = float(fell[mine].mean())
         st = self._state()
         self._obs = self._observe(st)
         extras = {"time_outs": torch.as_tensor(time_out & ~fell), "log": log_info}
