@@ -1,0 +1,223 @@
+"""Data sets: ``vamos-sim collect``, ``load_dataset``, ``data stats``, the way a user meets them.
+
+Tiny sets: 10 m terrains at 0.1 m cells (the rollouts need 10 m: 0.6 m margins and 3.45 m of
+travel), a few rollouts per terrain, Hound (the fast robot) unless Spot is the point.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vamos_sim import cli
+from vamos_sim.data import load_dataset
+from vamos_sim.data.collect import CollectConfig, collect
+from vamos_sim.data.dataset import COLUMNS
+from vamos_sim.data.sampling import sample_starts, travel_distance
+from vamos_sim.data.stats import dataset_stats
+from vamos_sim.terrain import TerrainSetConfig, generate_set
+
+CONSOLE = Path(sys.executable).with_name("vamos-sim")
+
+
+@pytest.fixture(scope="module")
+def terrains(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Five terrains, one per kind, 0.1 m cells."""
+    out = tmp_path_factory.mktemp("t") / "set"
+    generate_set(
+        TerrainSetConfig(out=out, count=5, seed=3, cell_size=0.1, workers=1, progress=False)
+    )
+    return out
+
+
+def _cfg(terrains: Path, out: Path, **kw: object) -> CollectConfig:
+    base: dict[str, object] = dict(
+        robot="hound",
+        terrains=terrains,
+        out=out,
+        per_terrain=4,
+        seed=1,
+        workers=1,
+        shard_terrains=2,
+        progress=False,
+    )
+    base.update(kw)
+    return CollectConfig(**base)  # type: ignore[arg-type]
+
+
+def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [str(CONSOLE), *args], capture_output=True, text=True, timeout=timeout, check=False
+    )
+
+
+def test_collect_end_to_end_rows_columns_stats_and_reproducibility(
+    terrains: Path, tmp_path: Path
+) -> None:
+    """Exactly K x terrains rows, every column, kinds from the terrain set, labels that agree
+    with their causes; the same seed gives byte-identical shards; stats add up."""
+    rep = collect(_cfg(terrains, tmp_path / "a"))
+    assert (rep.rows, rep.shards_built, rep.shards_reused) == (20, 3, 0)
+    ds = load_dataset(tmp_path / "a")
+    assert len(ds) == 20 and ds.robot == "hound"
+    assert set(ds.columns) == {*COLUMNS, "kind"}
+    c = ds.columns
+    np.testing.assert_array_equal(c["terrain_index"], np.repeat(np.arange(5), 4))
+    assert list(dict.fromkeys(c["kind"])) == ["stairs", "ramp", "wfc", "mounds", "irregular_stairs"]
+    np.testing.assert_allclose(c["heading"], c["heading_bin"] * np.pi / 4)
+    assert np.array_equal(c["success"], c["cause"] == "timeout")
+    assert np.all(np.isnan(c["returns"][~ds.labelled]))
+    assert np.all(c["returns"][c["success"]] == 0.0) and np.all(c["returns"][ds.labelled] <= 0)
+    assert ds.terrain(3).kind == "mounds"
+    # Same settings, another directory: the same bytes.
+    collect(_cfg(terrains, tmp_path / "b"))
+    for f in sorted((tmp_path / "a").glob("shard_*.npz")):
+        assert f.read_bytes() == (tmp_path / "b" / f.name).read_bytes()
+    # Re-running a finished set does nothing.
+    again = collect(_cfg(terrains, tmp_path / "a"))
+    assert (again.shards_built, again.shards_reused) == (0, 3)
+    s = dataset_stats(ds)
+    assert s["rows"] == 20 and sum(s["causes"].values()) == 20
+    assert sum(v["rows"] for v in s["per_kind"].values()) == 20
+    b = s["class_balance"]
+    assert b["positive"] + b["negative"] == s["labelled"] == int(ds.labelled.sum())
+    # The command line: the table, and --json as one object.
+    out = _cli("data", "stats", str(tmp_path / "a"), "--json")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["rows"] == 20
+    table = _cli("data", "stats", str(tmp_path / "a"))
+    assert "class balance" in table.stdout and "stairs" in table.stdout
+
+
+def test_killed_collection_resumes_to_the_same_data_set(terrains: Path, tmp_path: Path) -> None:
+    """A ``collect`` killed with SIGKILL after its first shard, run again with the same
+    options, finishes only what is missing and gives the uninterrupted run's data set."""
+    args = [
+        "collect",
+        "--robot",
+        "hound",
+        "--terrains",
+        str(terrains),
+        "--per-terrain",
+        "4",
+        "--seed",
+        "1",
+        "--workers",
+        "1",
+        "--shard-terrains",
+        "1",
+        "--no-progress",
+    ]
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([str(CONSOLE), *args, "--out", str(out)], stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + 240
+    try:
+        while time.monotonic() < deadline:
+            try:
+                m = json.loads((out / "manifest.json").read_text())
+                if m.get("rows_done", 0) >= 4:
+                    break
+            except (OSError, ValueError):
+                pass
+            time.sleep(0.05)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    m = json.loads((out / "manifest.json").read_text())
+    assert not m["complete"] and 4 <= m["rows_done"] < 20
+    r = _cli(*args, "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "reused" in r.stdout
+    ref = tmp_path / "ref"
+    assert _cli(*args, "--out", str(ref)).returncode == 0
+    a, b = load_dataset(out), load_dataset(ref)
+    for k in COLUMNS:
+        np.testing.assert_array_equal(a.columns[k], b.columns[k], err_msg=k)
+
+
+def test_damaged_shards_are_named_on_load_and_rebuilt_by_collect(
+    terrains: Path, tmp_path: Path
+) -> None:
+    collect(_cfg(terrains, tmp_path / "d"))
+    shard = tmp_path / "d" / "shard_00001.npz"
+    good = shard.read_bytes()
+    shard.write_bytes(good[: len(good) // 2])  # truncated
+    with pytest.raises(ValueError, match=r"shard_00001\.npz' is corrupted or truncated"):
+        load_dataset(tmp_path / "d")
+    shard.unlink()
+    with pytest.raises(ValueError, match=r"shard_00001\.npz' is missing"):
+        load_dataset(tmp_path / "d")
+    rep = collect(_cfg(terrains, tmp_path / "d"))  # rebuilds only the missing shard
+    assert (rep.shards_built, rep.shards_reused) == (1, 2)
+    assert shard.read_bytes() == good
+
+
+def test_bad_input_is_one_line_exit_2_and_damages_nothing(
+    terrains: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    collect(_cfg(terrains, tmp_path / "h"))
+    before = {p.name: p.read_bytes() for p in (tmp_path / "h").iterdir()}
+    base = ["--terrains", str(terrains), "--no-progress", "--workers", "1"]
+    x = str(tmp_path / "x")
+    same = ["--per-terrain", "4", "--seed", "1", "--shard-terrains", "2"]
+    cases = [
+        (["--robot", "tank", "--out", x], "unknown robot 'tank'; valid robots"),
+        (["--robot", "hound", "--per-terrain", "0", "--out", x], "--per-terrain must be a whole"),
+        (["--robot", "hound", "--per-terrain", "-3", "--out", x], "--per-terrain must be a whole"),
+        (["--robot", "hound", "--backend", "gpu", "--out", x], "backend"),
+        # Another robot's data set in --out: refused without --force.
+        (
+            [*same, "--robot", "spot", "--out", str(tmp_path / "h")],
+            "made with other settings (robot: 'hound' -> 'spot')",
+        ),
+        # A terrain set is not a data set, with or without --force.
+        (["--robot", "hound", "--out", str(terrains), "--force"], "holds a vamos-sim terrain set"),
+        # A directory that is not a terrain set.
+        (["--robot", "hound", "--terrains", str(tmp_path), "--out", x], "terrain"),
+    ]
+    for args, message in cases:
+        code = cli.main(["collect", *base, *args])
+        err = capsys.readouterr().err
+        lines = [e for e in err.splitlines() if e.strip() and "WARNING" not in e]
+        assert code == 2, (args, err)
+        assert len(lines) == 1 and "Traceback" not in err, err
+        assert message in lines[0], (message, lines[0])
+    assert cli.main(["data", "stats", str(terrains)]) == 2
+    assert "data set" in capsys.readouterr().err
+    assert {p.name: p.read_bytes() for p in (tmp_path / "h").iterdir()} == before
+    assert (terrains / "manifest.json").is_file() and len(load_dataset(tmp_path / "h")) == 20
+    assert not (tmp_path / "x").exists() or not any((tmp_path / "x").iterdir())
+
+
+def test_force_replaces_only_its_own_files(terrains: Path, tmp_path: Path) -> None:
+    collect(_cfg(terrains, tmp_path / "f"))
+    rep = collect(_cfg(terrains, tmp_path / "f", per_terrain=2, shard_terrains=5, force=True))
+    assert rep.rows == 10
+    assert sorted(p.name for p in (tmp_path / "f").iterdir()) == [
+        "manifest.json",
+        "shard_00000.npz",
+    ]
+    assert len(load_dataset(tmp_path / "f")) == 10
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_starts_cover_every_bin_and_stay_clear_of_the_edge(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    k = 8 * 3 + 5
+    travel = travel_distance(1.0, 3.0)
+    starts, bins = sample_starts((10.0, 10.0), k, rng, margin_m=0.6, travel_m=travel)
+    counts = np.bincount(bins, minlength=8)
+    assert counts.min() >= 3 and counts.max() <= 4 and counts.sum() == k
+    ahead = starts + travel * np.column_stack([np.cos(bins * np.pi / 4), np.sin(bins * np.pi / 4)])
+    for p in (starts, ahead):
+        assert np.all((p >= 0.6 - 1e-9) & (p <= 10.0 - 0.6 + 1e-9))
+    with pytest.raises(ValueError, match="too small"):
+        sample_starts((4.0, 10.0), 8, rng, margin_m=0.6, travel_m=travel)

@@ -1,0 +1,430 @@
+"""Collect a robot's labelled data set over a terrain set: ``vamos-sim collect``.
+
+For each terrain of the set, ``per_terrain`` rollouts of the robot's own controller through
+``label_rollouts`` (settle phase, then the paper's horizon and terminations): starts and
+headings from ``vamos_sim.data.sampling.sample_starts`` (8 heading bins of 45 deg, positions
+clear of the map's edge), Spot commanded a unit-vector velocity along the heading at its
+nominal speed, Hound driving a straight line. Exactly ``per_terrain x terrains`` rows, rows
+with cause ``invalid``, ``start_fall`` and ``off_map`` included and marked.
+
+**Determinism and resume.** Terrain ``i``'s starts come from ``SeedSequence([seed, i])``, the
+physics is deterministic and independent of threads and batch composition, and shards are
+written byte-reproducibly, so the same settings give the same data set, bit for bit. The
+manifest is written first and rewritten after every shard; a run that is interrupted (Ctrl-C,
+SIGKILL) is finished by running the same command again, which checks every recorded shard's
+sha256 and rolls out only what is missing or damaged. An ``--out`` holding a data set of
+another robot, controller, terrain set or settings is refused unless ``--force``.
+
+**Parallelism.** Shards go to ``workers`` processes, each running the engine on one thread:
+each worker evaluates its own controller, so the (numpy) controllers run in parallel with the
+physics instead of on one main thread while the others wait.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import inspect
+import logging
+import math
+import multiprocessing
+import platform
+import sys
+import time
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vamos_sim.data.dataset import (
+    COLUMNS,
+    FORMAT,
+    FORMAT_VERSION,
+    shard_name,
+    terrain_set_hash,
+    write_shard,
+)
+from vamos_sim.data.labels import CAUSES, LabelConfig
+from vamos_sim.data.rollouts import label_rollouts
+from vamos_sim.data.sampling import heading_of_bin, sample_starts, travel_distance
+from vamos_sim.errors import UserError
+from vamos_sim.outputs import file_sha256, prepare_output, write_manifest
+from vamos_sim.robots import RobotSpec, get_robot, robots
+from vamos_sim.sim.engine import BACKENDS, available_cpus
+from vamos_sim.terrain import load_set
+from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, kw_only=True)
+class CollectConfig:
+    """``vamos-sim collect``: a robot's labelled data set over a terrain set."""
+
+    robot: str
+    """Registered robot name (``vamos-sim robots``: spot, hound)."""
+    terrains: Path
+    """Terrain set directory (``vamos-sim terrains generate``)."""
+    out: Path
+    """Data set directory; created if missing, resumed if it holds this job."""
+    per_terrain: int = 32
+    """Rollouts per terrain (>= 1): starts over the 8 heading bins, positions clear of the
+    map's edge."""
+    seed: int = 0
+    """Seed of the starts (>= 0): terrain i's come from SeedSequence([seed, i])."""
+    workers: int | None = None
+    """Worker processes (>= 1), each stepping the engine on one thread; default: one per
+    available CPU. 1 runs in this process."""
+    backend: Literal["native", "mjx"] = "native"
+    """Physics backend: native MuJoCo on CPU threads, or MJX (GPU machines)."""
+    shard_terrains: int = 20
+    """Terrains per shard file (>= 1): the unit of work, of writing and of resuming."""
+    force: bool = False
+    """Replace a data set in ``out`` made with other settings (only its shards and manifest
+    are removed); anything else in ``out`` is refused whatever ``force`` says."""
+    progress: bool = True
+    """Show a progress bar on a terminal (plain log lines otherwise)."""
+
+
+@dataclass(frozen=True)
+class CollectReport:
+    """What ``collect`` did."""
+
+    out: Path
+    """The data set directory."""
+    rows: int
+    """Rows in the data set."""
+    shards_built: int
+    """Shards rolled out and written by this call."""
+    shards_reused: int
+    """Shards already on disk, checked and kept."""
+    seconds: float
+    """Wall time of this call."""
+    env_steps: int
+    """Physics steps simulated by this call (settle phases included)."""
+
+
+def controller_identity(spec: RobotSpec) -> dict[str, str]:
+    """Name and hash of the controller a robot's data describes: the factory's qualified name,
+    and a sha256 over the source of its package (``vamos_sim.robots`` or wherever the factory
+    lives), the robot's MJCF, and the factory's ``artifact_sha256`` if it has one (a learned
+    policy's checkpoint). Any change to the controller's code, model or weights changes it."""
+    factory = spec.make_controller
+    name = f"{factory.__module__}.{getattr(factory, '__qualname__', repr(factory))}"
+    h = hashlib.sha256()
+    src = inspect.getsourcefile(factory)
+    if src is not None:
+        for f in sorted(Path(src).parent.glob("*.py")):
+            h.update(f.name.encode())
+            h.update(f.read_bytes())
+    h.update(Path(spec.mjcf_path).read_bytes())
+    h.update(str(getattr(factory, "artifact_sha256", "")).encode())
+    return {"name": name, "hash": h.hexdigest()}
+
+
+def _validate(cfg: CollectConfig) -> RobotSpec:
+    if cfg.robot not in robots():
+        raise UserError(f"unknown robot {cfg.robot!r}; valid robots: {', '.join(robots())}")
+    if cfg.backend not in BACKENDS:
+        raise UserError(f"unknown backend {cfg.backend!r}; valid backends: {', '.join(BACKENDS)}")
+    for name in ("per_terrain", "shard_terrains"):
+        v = getattr(cfg, name)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            flag = "--" + name.replace("_", "-")
+            raise UserError(f"{flag} must be a whole number >= 1, got {v!r}")
+    if isinstance(cfg.seed, bool) or not isinstance(cfg.seed, int) or cfg.seed < 0:
+        raise UserError(f"--seed must be a whole number >= 0, got {cfg.seed!r}")
+    if cfg.workers is not None and (
+        isinstance(cfg.workers, bool) or not isinstance(cfg.workers, int) or cfg.workers < 1
+    ):
+        raise UserError(f"--workers must be a whole number >= 1, got {cfg.workers!r}")
+    return get_robot(cfg.robot)
+
+
+def _settings(cfg: CollectConfig, spec: RobotSpec, tmanifest: dict[str, Any]) -> dict[str, Any]:
+    """Everything the rows depend on: a data set with other settings is another data set."""
+    label = LabelConfig()
+    return {
+        "robot": spec.name,
+        "controller": controller_identity(spec),
+        "terrain_set_hash": terrain_set_hash(tmanifest),
+        "terrain_count": len(tmanifest["terrains"]),
+        "per_terrain": cfg.per_terrain,
+        "seed": cfg.seed,
+        "backend": cfg.backend,
+        "shard_terrains": cfg.shard_terrains,
+        "command_speed": spec.command_speed,
+        "settle_s": spec.settle_s,
+        "label_config": dataclasses.asdict(label),
+        "format_version": FORMAT_VERSION,
+    }
+
+
+def _changes(settings: dict[str, Any]) -> Any:
+    def diff(found: dict[str, Any]) -> str | None:
+        old = found.get("settings", {})
+        changed = [k for k in settings if old.get(k) != settings[k]]
+        if not changed:
+            return None
+        k = changed[0]
+        show = (lambda v: v.get("hash", v)[:12]) if k == "controller" else (lambda v: v)
+        if k == "controller":
+            return f"controller: {show(old.get(k, {}))} -> {show(settings[k])}"
+        return f"{k}: {old.get(k)!r} -> {settings[k]!r}"
+
+    return diff
+
+
+def terrain_rows(
+    robot: str,
+    terrain_index: int,
+    terrain: Any,
+    *,
+    per_terrain: int,
+    seed: int,
+    backend: str = "native",
+    num_threads: int | None = 1,
+) -> tuple[dict[str, NDArray[Any]], int]:
+    """The rows of one terrain: ``per_terrain`` rollouts from its own seeded starts.
+
+    Returns (columns of ``COLUMNS``, physics steps simulated)."""
+    spec = get_robot(robot)
+    label = LabelConfig()
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(terrain_index)]))
+    starts, bins = sample_starts(
+        terrain.size,
+        per_terrain,
+        rng,
+        margin_m=label.off_map_margin_m,
+        travel_m=travel_distance(spec.command_speed, label.horizon_s),
+    )
+    headings = heading_of_bin(bins)
+    lab = label_rollouts(
+        robot, terrain, starts, headings, seed=0, backend=backend, num_threads=num_threads
+    )
+    cols = {
+        "terrain_index": np.full(per_terrain, terrain_index, dtype=np.int64),
+        "x": starts[:, 0],
+        "y": starts[:, 1],
+        "heading_bin": bins,
+        "heading": headings,
+        "success": lab.success,
+        "valid": lab.valid,
+        "cause": lab.cause,
+        "returns": lab.returns,
+        "duration_s": lab.duration_s,
+        "settle_drift_m": lab.settle_drift_m,
+    }
+    return cols, lab.env_steps
+
+
+def _shard_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Worker: roll out the terrains of one shard and write it. Runs in a child process."""
+    t0 = time.perf_counter()
+    tset = load_set(job["terrains"])
+    parts, steps = [], 0
+    for i in range(job["start"], job["stop"]):
+        cols, n = terrain_rows(
+            job["robot"],
+            i,
+            tset[i],
+            per_terrain=job["per_terrain"],
+            seed=job["seed"],
+            backend=job["backend"],
+            num_threads=job["num_threads"],
+        )
+        parts.append(cols)
+        steps += n
+    rows = {k: np.concatenate([p[k] for p in parts]) for k in COLUMNS}
+    path = Path(job["out"]) / job["file"]
+    sha = write_shard(path, rows)
+    counts = {c: int(np.count_nonzero(rows["cause"] == c)) for c in CAUSES}
+    return {
+        "file": job["file"],
+        "start": job["start"],
+        "stop": job["stop"],
+        "rows": len(rows["terrain_index"]),
+        "sha256": sha,
+        "counts": counts,
+        "env_steps": steps,
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def collect(cfg: CollectConfig) -> CollectReport:
+    """Collect (or finish) the data set of ``cfg``; see the module docstring."""
+    t0 = time.perf_counter()
+    spec = _validate(cfg)
+    tset = load_set(cfg.terrains)
+    settings = _settings(cfg, spec, dict(tset.manifest))
+    n_terrains = len(tset)
+    owned = ["shard_*.npz", "manifest.json"]
+    prep = prepare_output(
+        cfg.out,
+        FORMAT,
+        force=cfg.force,
+        owned=owned,
+        changes=_changes(settings),
+        ignore=[LOCK_NAME, ".*.tmp"],
+    )
+    with writer_lock(cfg.out):
+        done: dict[str, dict[str, Any]] = {}
+        if prep.state == "resume" and prep.manifest is not None:
+            for rec in prep.manifest.get("shards", []):
+                f = cfg.out / rec["file"]
+                if f.is_file() and file_sha256(f) == rec["sha256"]:
+                    done[rec["file"]] = rec
+                else:
+                    log.warning("shard %s is missing or damaged: rolling it out again", f)
+        jobs = []
+        for k, start in enumerate(range(0, n_terrains, cfg.shard_terrains)):
+            name = shard_name(k)
+            if name in done:
+                continue
+            jobs.append(
+                {
+                    "file": name,
+                    "start": start,
+                    "stop": min(start + cfg.shard_terrains, n_terrains),
+                    "terrains": str(Path(cfg.terrains).resolve()),
+                    "out": str(cfg.out),
+                    "robot": cfg.robot,
+                    "per_terrain": cfg.per_terrain,
+                    "seed": cfg.seed,
+                    "backend": cfg.backend,
+                }
+            )
+        reused = len(done)
+        workers = min(cfg.workers or available_cpus(), max(1, len(jobs)))
+        for j in jobs:  # one process per CPU: one thread each; alone: every CPU
+            j["num_threads"] = 1 if workers > 1 else None
+        planned = n_terrains * cfg.per_terrain
+        stats = {"env_steps": 0, "seconds": 0.0}
+
+        def manifest(complete: bool) -> None:
+            shards = sorted(done.values(), key=lambda r: r["file"])
+            counts = {c: sum(r["counts"][c] for r in shards) for c in CAUSES}
+            write_manifest(
+                cfg.out,
+                FORMAT,
+                FORMAT_VERSION,
+                complete=complete,
+                robot=spec.name,
+                controller=settings["controller"],
+                terrain_set={
+                    "path": str(Path(cfg.terrains).resolve()),
+                    "hash": settings["terrain_set_hash"],
+                    "count": n_terrains,
+                },
+                settings=settings,
+                rows_planned=planned,
+                rows_done=sum(r["rows"] for r in shards),
+                counts=counts,
+                shards=shards,
+                collection={
+                    "workers": workers,
+                    "machine": f"{platform.machine()} {available_cpus()} CPU(s), "
+                    f"{platform.python_implementation()} {platform.python_version()}",
+                    "last_run_env_steps": stats["env_steps"],
+                    "last_run_seconds": round(stats["seconds"], 3),
+                },
+            )
+
+        manifest(complete=not jobs)
+        bar = _progress(cfg, total=len(jobs) + reused, initial=reused)
+        try:
+            for rec in _run_jobs(jobs, workers):
+                done[rec["file"]] = {
+                    k: rec[k] for k in ("file", "start", "stop", "rows", "sha256", "counts")
+                }
+                stats["env_steps"] += rec["env_steps"]
+                stats["seconds"] = time.perf_counter() - t0
+                manifest(complete=len(done) == reused + len(jobs))
+                bar.update(1)
+        except KeyboardInterrupt:
+            log.warning(
+                "interrupted: %d of %d shards are written; run the same command again to "
+                "finish the data set",
+                len(done),
+                reused + len(jobs),
+            )
+            raise
+        finally:
+            bar.close()
+    seconds = time.perf_counter() - t0
+    return CollectReport(
+        out=cfg.out,
+        rows=planned,
+        shards_built=len(jobs),
+        shards_reused=reused,
+        seconds=seconds,
+        env_steps=int(stats["env_steps"]),
+    )
+
+
+def _run_jobs(jobs: list[dict[str, Any]], workers: int) -> Any:
+    """Yield each job's record as it completes: in this process, or on a spawn pool."""
+    if workers <= 1:
+        for j in jobs:
+            yield _shard_job(j)
+        return
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+        pending: set[Future[dict[str, Any]]] = {pool.submit(_shard_job, j) for j in jobs}
+        try:
+            while pending:
+                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for f in finished:
+                    yield f.result()
+        except BaseException:
+            for f in pending:
+                f.cancel()
+            raise
+
+
+class _Progress:
+    """A tqdm bar on a terminal, periodic log lines otherwise, nothing with progress=False."""
+
+    def __init__(self, enabled: bool, total: int, initial: int) -> None:
+        self.total, self.n, self.t0, self.last = total, initial, time.perf_counter(), 0.0
+        self.enabled = enabled
+        self.bar = None
+        if enabled and sys.stderr.isatty():
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=initial, unit="shard", desc="collect")
+
+    def update(self, k: int) -> None:
+        self.n += k
+        if self.bar is not None:
+            self.bar.update(k)
+        elif self.enabled:
+            now = time.perf_counter()
+            if now - self.last > 10.0 or self.n == self.total:
+                self.last = now
+                el = now - self.t0
+                log.info("collect: %d/%d shards, %.0f s elapsed", self.n, self.total, el)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def _progress(cfg: CollectConfig, *, total: int, initial: int) -> _Progress:
+    return _Progress(cfg.progress, total, initial)
+
+
+def run(cfg: CollectConfig) -> int:
+    """CLI entry: collect, then print what was done."""
+    rep = collect(cfg)
+    rate = rep.env_steps / rep.seconds if rep.seconds > 0 else math.nan
+    print(
+        f"{rep.rows} rows in {rep.out} ({rep.shards_built} shards rolled out, "
+        f"{rep.shards_reused} reused) in {rep.seconds:.1f} s; {rep.env_steps} physics steps "
+        f"({rate:,.0f}/s)"
+    )
+    print(f"statistics: vamos-sim data stats {rep.out}")
+    return 0

@@ -1,0 +1,226 @@
+"""Labelled data sets on disk: sharded rows, a manifest, and ``load_dataset``.
+
+A data set is a directory::
+
+    DIR/manifest.json          format "vamos-sim data set", robot, controller (name + hash),
+                               terrain set (path + content hash), settings, shards, counts
+    DIR/shard_00000.npz        the rows of a run of consecutive terrains (one row per rollout)
+
+**Why ``.npz`` shards.** The rows are small (a few dozen bytes each; the default sets are a few
+MB in all) and are read whole for training, so a chunked array store (zarr, HDF5) would add a
+dependency and buy nothing: an ``.npz`` per shard is numpy's own format, needs no extra package,
+is written atomically and byte-reproducibly (``vamos_sim.outputs.write_npz``: the same rows give
+the same sha256, recorded in the manifest), and each shard is verified as it loads. The terrain
+heights are not copied: rows refer to the terrain set by index, and local maps are cropped from
+it at training time.
+
+Columns (every shard holds all of them, one entry per rollout; ``load_dataset`` returns them
+concatenated in terrain order):
+
+========================  ========  ======================================================
+``terrain_index``         int64     index of the terrain in the terrain set
+``x``, ``y``              float64   start of the rollout, metres, terrain frame
+``heading_bin``           int64     0..7: heading ``bin * 45`` degrees
+``heading``               float64   direction of travel, radians (0 = +x, counter-clockwise)
+``success``               bool      timed out without terminating
+``valid``                 bool      the physics did not diverge
+``cause``                 str       ``vamos_sim.data.CAUSES`` (stored as int8 codes)
+``returns``               float64   discounted return (NaN where there is no label)
+``duration_s``            float64   seconds from the end of the settle phase to the end
+``settle_drift_m``        float64   how far the base slid while settling, metres
+========================  ========  ======================================================
+
+``load_dataset`` adds ``kind`` (str, the terrain's kind) from the terrain set's manifest.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from os import PathLike
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vamos_sim.data.labels import CAUSES, LABEL_CAUSES
+from vamos_sim.outputs import MANIFEST, OutputError, check_manifest, file_sha256, write_npz
+from vamos_sim.terrain import Terrain, TerrainSet, load_set
+
+log = logging.getLogger(__name__)
+
+FORMAT = "vamos-sim data set"
+"""The ``format`` of a data set's manifest."""
+FORMAT_VERSION = 1
+"""Version of the layout described above."""
+
+#: Stored columns and their dtypes (``cause`` is stored as ``cause_code``, int8).
+COLUMNS: dict[str, str] = {
+    "terrain_index": "int64",
+    "x": "float64",
+    "y": "float64",
+    "heading_bin": "int64",
+    "heading": "float64",
+    "success": "bool",
+    "valid": "bool",
+    "cause": "str",
+    "returns": "float64",
+    "duration_s": "float64",
+    "settle_drift_m": "float64",
+}
+
+
+def shard_name(index: int) -> str:
+    """File name of shard ``index``."""
+    return f"shard_{index:05d}.npz"
+
+
+def terrain_set_hash(manifest: Mapping[str, Any]) -> str:
+    """Content hash of a terrain set: sha256 over its shards' sha256 digests, in order (the
+    same terrains give the same hash, wherever and whenever they were generated)."""
+    h = hashlib.sha256()
+    for shard in manifest["shards"]:
+        h.update(str(shard["sha256"]).encode())
+    return h.hexdigest()
+
+
+def write_shard(path: Path, rows: Mapping[str, NDArray[Any]]) -> str:
+    """Write one shard's ``rows`` (every column of ``COLUMNS``) atomically; returns its sha256."""
+    members: dict[str, NDArray[Any]] = {}
+    for name, dtype in COLUMNS.items():
+        col = np.asarray(rows[name])
+        if name == "cause":
+            members["cause_code"] = np.asarray([CAUSES.index(str(c)) for c in col], dtype=np.int8)
+        else:
+            members[name] = col.astype(dtype)
+    meta = {"format_version": FORMAT_VERSION, "causes": list(CAUSES)}
+    members["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+    return write_npz(path, members)
+
+
+def read_shard(path: Path) -> dict[str, NDArray[Any]]:
+    """The columns of one shard file (``cause`` decoded to str)."""
+    with np.load(path, allow_pickle=False) as npz:
+        meta = json.loads(npz["meta"].tobytes().decode())
+        causes = tuple(meta["causes"])
+        out = {name: np.asarray(npz[name]) for name in COLUMNS if name != "cause"}
+        out["cause"] = np.asarray(causes, dtype="<U10")[npz["cause_code"].astype(np.int64)]
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Dataset:
+    """A data set read back: its rows as columns, its manifest, and its terrains."""
+
+    root: Path
+    """The data set's directory."""
+    manifest: Mapping[str, Any]
+    """Its manifest (robot, controller, terrain set, settings, shards, counts)."""
+    columns: dict[str, NDArray[Any]]
+    """Column name -> (N,) array; the columns of the module docstring plus ``kind``."""
+    terrains: TerrainSet = field(repr=False)
+    """The terrain set the rows refer to (lazy; ``terrain(i)`` reads one terrain)."""
+
+    def __len__(self) -> int:
+        return len(self.columns["terrain_index"])
+
+    @property
+    def robot(self) -> str:
+        """The robot the rollouts are of."""
+        return str(self.manifest["robot"])
+
+    @property
+    def labelled(self) -> NDArray[np.bool_]:
+        """(N,) rows that are traversability labels (cause timeout, wall or fall)."""
+        return np.isin(self.columns["cause"], LABEL_CAUSES)
+
+    def terrain(self, index: int) -> Terrain:
+        """Terrain ``index`` of the terrain set."""
+        return self.terrains[int(index)]
+
+
+def read_manifest(path: str | PathLike[str]) -> dict[str, Any]:
+    """The manifest of the data set in directory ``path``; a one-line error if there is none."""
+    p = Path(path)
+    where = f"{str(p)!r}"
+    if not p.is_dir():
+        what = "a file" if p.exists() else "missing"
+        raise OutputError(
+            f"no data set at {where} ({what}); make one with `vamos-sim collect --robot ROBOT "
+            "--terrains DIR --out DIR`"
+        )
+    try:
+        m = json.loads((p / MANIFEST).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        raise OutputError(
+            f"{where} holds no readable data-set {MANIFEST}; make one with `vamos-sim collect`"
+        ) from None
+    if not isinstance(m, dict):
+        raise OutputError(f"{str(p / MANIFEST)!r} is not a data-set manifest")
+    check_manifest(m, FORMAT, FORMAT_VERSION, where=where)
+    return m
+
+
+def load_dataset(
+    path: str | PathLike[str],
+    *,
+    terrains: str | PathLike[str] | None = None,
+    verify: bool = True,
+) -> Dataset:
+    """Read the data set in ``path``: every shard (checked against the manifest's sha256 when
+    ``verify``) and its terrain set (its content hash checked against the manifest's).
+
+    terrains: where the terrain set is, if it moved (default: the path the manifest records,
+    relative paths taken from the data set's directory). Raises a one-line ``OutputError``
+    naming the file for an incomplete set, a missing, truncated or corrupted shard, or a terrain
+    set other than the one the rows were collected on.
+    """
+    root = Path(path)
+    m = read_manifest(root)
+    if not m.get("complete"):
+        raise OutputError(
+            f"the data set in {str(root)!r} is incomplete ({m.get('rows_done', 0)} of "
+            f"{m.get('rows_planned', '?')} rows): re-run the same `vamos-sim collect` to finish it"
+        )
+    parts: list[dict[str, NDArray[Any]]] = []
+    for shard in m["shards"]:
+        f = root / shard["file"]
+        if not f.is_file():
+            raise OutputError(f"data set {str(root)!r}: shard {str(f)!r} is missing")
+        if verify and file_sha256(f) != shard["sha256"]:
+            raise OutputError(
+                f"data set {str(root)!r}: shard {str(f)!r} is corrupted or truncated (its "
+                "sha256 differs from the manifest's); re-run the same `vamos-sim collect` to "
+                "rebuild it"
+            )
+        try:
+            cols = read_shard(f)
+        except Exception as e:  # a file whose hash matched but will not decode: say which
+            raise OutputError(
+                f"data set {str(root)!r}: shard {str(f)!r} is unreadable ({type(e).__name__})"
+            ) from None
+        if len(cols["terrain_index"]) != shard["rows"]:
+            raise OutputError(
+                f"data set {str(root)!r}: shard {str(f)!r} holds "
+                f"{len(cols['terrain_index'])} rows, the manifest says {shard['rows']}"
+            )
+        parts.append(cols)
+    columns = {k: np.concatenate([p[k] for p in parts]) for k in COLUMNS}
+    where = Path(terrains) if terrains is not None else Path(m["terrain_set"]["path"])
+    if not where.is_absolute():
+        where = root / where
+    tset = load_set(where)
+    got = terrain_set_hash(tset.manifest)
+    if got != m["terrain_set"]["hash"]:
+        raise OutputError(
+            f"the terrain set at {str(where)!r} is not the one data set {str(root)!r} was "
+            f"collected on (content hash {got[:12]} != {m['terrain_set']['hash'][:12]}); pass "
+            "the right one with terrains=..."
+        )
+    kinds = np.asarray([t["kind"] for t in tset.manifest["terrains"]])
+    columns["kind"] = kinds[columns["terrain_index"]]
+    return Dataset(root=root, manifest=m, columns=columns, terrains=tset)
