@@ -53,7 +53,7 @@ def dataset_stats(ds: Dataset) -> dict[str, Any]:
         "robot": ds.robot,
         "controller": ds.manifest["controller"],
         "rows": len(ds),
-        "terrains": int(len(np.unique(c["terrain_index"]))),
+        "terrains": len(np.unique(c["terrain_index"])),
         "labelled": int(lab.sum()),
         "success_rate": _rate(success, lab),
         "causes": {cause: int((c["cause"] == cause).sum()) for cause in CAUSES},
