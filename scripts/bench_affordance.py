@@ -86,8 +86,7 @@ def main() -> None:
     x, _ = crop_inputs(model.crop, split_known(h), cs, pts, hd)
 
     def mlp_only() -> None:
-        with torch.no_grad():
-            model.net(torch.from_numpy(x))
+        model._probabilities(x, "torch")
 
     score = best_ms(lambda: model.score(h, cs, pts, hd), reps)
     floor = best_ms(mlp_only, reps)

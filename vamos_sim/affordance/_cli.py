@@ -67,7 +67,7 @@ def manifest_hash(manifest: dict[str, Any]) -> str:
 
 def _load(path: Path) -> Any:
     try:
-        from vamos_sim.data import load_dataset  # type: ignore[attr-defined]
+        from vamos_sim.data import load_dataset
     except ImportError as e:  # the data-set layer (issue 7) is not in this checkout yet
         raise UserError(
             f"this vamos-sim has no data-set reader (vamos_sim.data.load_dataset): {e}"

@@ -13,7 +13,9 @@ the same arithmetic in another order.
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -28,8 +30,18 @@ if TYPE_CHECKING:
 HEADING_BINS: NDArray[np.float64] = np.arange(8, dtype=np.float64) * np.float64(math.pi / 4)
 """The 8 training heading bins, radians: bin b is b * 45 deg (0 = +x, counter-clockwise)."""
 
-_BLOCK_ELEMENTS = 1 << 23
-"""Elements of the shifted-sample stack held at once (32 MiB of float32): rows are blocked."""
+_BLOCK_ELEMENTS = 1 << 24
+"""Elements of the shifted-sample stack held at once (64 MiB of float32): rows are blocked."""
+
+
+@contextlib.contextmanager
+def _one_thread() -> Iterator[None]:
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def _shifts(offsets_cells: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.float32]]:
@@ -79,7 +91,8 @@ def dense_map(
             base, frac = _shifts(world_offsets(cfg, np.array([heading]))[0] / cs)
             for r0 in range(0, rows, block):
                 r1 = min(rows, r0 + block)
-                samples = _shifted_samples(grid, base, frac, pad, r0, r1, cols)  # (S, 2, P)
+                with _one_thread():  # ~2,000 small memory-bound ops: threads only add hand-offs
+                    samples = _shifted_samples(grid, base, frac, pad, r0, r1, cols)
                 q = slice(r0 * cols, r1 * cols)
                 out[k, r0:r1] = (
                     _head(model, samples, here[:, q], fp, w_first, b1, lin[1:])
@@ -102,7 +115,6 @@ def _shifted_samples(
     queries of rows r0..r1, each channel contiguous (the first layer's operand as it is)."""
     n = len(base)
     out = torch.empty((2, n, r1 - r0, cols), dtype=torch.float32)
-    tmp = torch.empty((2, r1 - r0, cols), dtype=torch.float32)
     for s in range(n):
         du, dv = int(base[s, 0]), int(base[s, 1])
         fu, fv = float(frac[s, 0]), float(frac[s, 1])
@@ -119,8 +131,7 @@ def _shifted_samples(
                     torch.mul(src, w, out=dst)
                     first = False
                 else:
-                    torch.mul(src, w, out=tmp)
-                    dst.add_(tmp)
+                    dst.add_(src, alpha=w)
         if first:
             dst.zero_()
     return out.reshape(2, n, -1)
@@ -142,12 +153,12 @@ def _head(
     k = fm / fp.sum()
     z_fp = torch.where(fm > 1e-6, fh / fm.clamp_min(1e-6), torch.zeros_like(fh))
     z0 = torch.where(here[1] > 1e-6, here[0] / here[1].clamp_min(1e-6), z_fp)
-    bh.sub_(z0[None] * bm)  # rel (unscaled: the scale is folded into w_first)
-    x = torch.relu(torch.addmm(b1[:, None], w_first, samples.reshape(-1, samples.shape[-1])))
+    bh.addcmul_(z0[None].expand_as(bm), bm, value=-1.0)  # rel (the scale is in w_first)
+    x = torch.addmm(b1[:, None], w_first, samples.reshape(-1, samples.shape[-1])).relu_()
     for i, lin in enumerate(rest):
         x = torch.addmm(lin.bias.detach()[:, None], lin.weight.detach(), x)
         if i < len(rest) - 1:
-            x = torch.relu(x)
+            x.relu_()
     cfg = model.crop
     g = ((k - cfg.known_min) / (cfg.known_full - cfg.known_min)).clamp(0.0, 1.0)
     out: torch.Tensor = torch.sigmoid(x[0]) * g

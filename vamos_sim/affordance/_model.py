@@ -9,9 +9,10 @@ them when exported.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any, Literal
 
@@ -104,7 +105,7 @@ class AffordanceModel:
 
     def _probabilities(self, x: NDArray[np.float32], backend: Backend) -> NDArray[np.float64]:
         if backend == "torch":
-            with torch.no_grad():
+            with torch.no_grad(), _threads_for(len(x)):
                 z = self.net(torch.from_numpy(x)).numpy()
         elif backend == "onnx":
             z = self.onnx_session().run(None, {"inputs": x})[0].reshape(-1)
@@ -154,6 +155,29 @@ class AffordanceModel:
             "hidden": list(self.net.hidden),
             "inputs": "rel (S) then known (S), forward-major over F x L samples",
         }
+
+
+SMALL_BATCH = 8192
+"""Batches up to this many queries run the MLP on one torch thread (see :func:`_threads_for`)."""
+
+
+@contextlib.contextmanager
+def _threads_for(n: int) -> Iterator[None]:
+    """One torch thread for a small batch, then the caller's setting back.
+
+    A few thousand queries are well under a millisecond of MLP on one core; a second thread can
+    only add its wake-up latency, which on a busy machine is the whole cost (measured: 250
+    queries 3.3 ms on one thread, 24 ms on two, load average 5 on 2 cores).
+    """
+    before = torch.get_num_threads()
+    if n > SMALL_BATCH or before == 1:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 def resolve(name_or_path: str | os.PathLike[str]) -> Path:
