@@ -30,8 +30,8 @@ if TYPE_CHECKING:
 HEADING_BINS: NDArray[np.float64] = np.arange(8, dtype=np.float64) * np.float64(math.pi / 4)
 """The 8 training heading bins, radians: bin b is b * 45 deg (0 = +x, counter-clockwise)."""
 
-_BLOCK_ELEMENTS = 1 << 24
-"""Elements of the shifted-sample stack held at once (64 MiB of float32): rows are blocked."""
+_BLOCK_ELEMENTS = 1 << 23
+"""Elements of the shifted-sample stack held at once (32 MiB of float32): rows are blocked."""
 
 
 @contextlib.contextmanager
