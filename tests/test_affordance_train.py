@@ -205,3 +205,24 @@ def test_train_command_writes_a_loadable_model(
     with np.load(png.with_suffix(".npz")) as z:
         assert z["affordance_model"].shape == (8, 60, 80)
     assert png.stat().st_size > 1000
+
+
+def test_difference_features_fold_into_the_first_layer() -> None:
+    import torch
+
+    from vamos_sim.affordance.train import _DiffNet, difference_transform
+
+    crop = FAST.crop
+    t = difference_transform(crop).numpy()
+    s = crop.n_samples
+    assert t.shape == (
+        2 * s + (crop.n_forward - 1) * crop.n_lateral + crop.n_forward * (crop.n_lateral - 1),
+        2 * s,
+    )
+    # The first difference: sample (1, 0) minus sample (0, 0), times 2.
+    assert t[2 * s, crop.n_lateral] == 2.0 and t[2 * s, 0] == -2.0 and np.abs(t[2 * s]).sum() == 4.0
+    torch.manual_seed(0)
+    net = _DiffNet(crop, (16, 8))
+    x = torch.randn(50, 2 * s)
+    with torch.no_grad():
+        np.testing.assert_allclose(net.fold()(x).numpy(), net(x).numpy(), atol=1e-5)

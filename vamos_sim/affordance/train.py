@@ -39,6 +39,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from numpy.typing import NDArray
+from torch import nn
 
 from vamos_sim.affordance._crop import CropConfig, crop_inputs, split_known
 from vamos_sim.affordance._model import AffordanceModel
@@ -89,6 +90,9 @@ class TrainConfig:
     """Augment with the lateral mirror of the crop."""
     unknown_prob: float = 0.3
     """Share of training rows given a random unknown region."""
+    difference_features: bool = True
+    """Train on the crop plus the differences of neighbouring heights (a fixed linear map,
+    folded into the first layer afterwards: the model is the same plain MLP either way)."""
     threads: int = 1
     """torch threads while training (the CI machine has 2 cores, shared)."""
 
@@ -261,7 +265,7 @@ def _loss(
     return F.mse_loss(torch.sigmoid(logits), target)
 
 
-def balanced_loss(net: AffordanceNet, ex: Examples, objective: str) -> float:
+def balanced_loss(net: nn.Module, ex: Examples, objective: str) -> float:
     """Class-balanced loss (mean of the per-class means) over ``ex``, no gradient."""
     with torch.no_grad():
         z = net(torch.from_numpy(ex.x))
@@ -337,7 +341,11 @@ def _fit(
     """Adam on balanced batches with augmentation; early stopping on the validation loss."""
     gen = torch.Generator().manual_seed(cfg.seed)
     torch.manual_seed(cfg.seed)
-    net = AffordanceNet(tr.x.shape[1], cfg.hidden)
+    net: nn.Module = (
+        _DiffNet(cfg.crop, cfg.hidden)
+        if cfg.difference_features
+        else AffordanceNet(tr.x.shape[1], cfg.hidden)
+    )
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     x = torch.from_numpy(tr.x)
     y = torch.from_numpy(tr.success.astype(np.float32))
@@ -367,7 +375,51 @@ def _fit(
             if since >= cfg.patience:
                 break
     net.load_state_dict(best_state)
-    return net.eval(), history
+    plain = net.fold() if isinstance(net, _DiffNet) else net
+    assert isinstance(plain, AffordanceNet)
+    return plain.eval(), history
+
+
+def difference_transform(crop: CropConfig, gain: float = 2.0) -> torch.Tensor:
+    """(n_features, 2 S): the crop inputs, then ``gain`` x the differences of neighbouring
+    relative heights along and across the heading ((F - 1) L + F (L - 1) of them)."""
+    f, lat, s = crop.n_forward, crop.n_lateral, crop.n_samples
+    idx = np.arange(s).reshape(f, lat)
+    pairs = [(idx[1:], idx[:-1]), (idx[:, 1:], idx[:, :-1])]
+    n_diff = sum(a.size for a, _ in pairs)
+    t = np.zeros((2 * s + n_diff, 2 * s), dtype=np.float32)
+    t[np.arange(2 * s), np.arange(2 * s)] = 1.0
+    row = 2 * s
+    for a, b in pairs:
+        for i, j in zip(a.ravel(), b.ravel(), strict=True):
+            t[row, i], t[row, j] = gain, -gain
+            row += 1
+    return torch.from_numpy(t)
+
+
+class _DiffNet(nn.Module):
+    """Training-time network: a fixed linear feature map (:func:`difference_transform`), then
+    the MLP. Being linear, the map folds into the first layer (:meth:`fold`): the shipped model
+    is a plain :class:`AffordanceNet` on the crop inputs. Differences of neighbouring heights
+    are the step edges the labels hinge on; given to the optimiser directly they are better
+    conditioned than as small differences of large relative heights (mounds span metres)."""
+
+    transform: torch.Tensor
+
+    def __init__(self, crop: CropConfig, hidden: tuple[int, ...]) -> None:
+        super().__init__()
+        self.register_buffer("transform", difference_transform(crop))
+        self.inner = AffordanceNet(self.transform.shape[0], hidden)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        out: torch.Tensor = self.inner(x @ self.transform.T)
+        return out
+
+    def fold(self) -> AffordanceNet:
+        """The equivalent plain network on the crop inputs."""
+        arrays = self.inner.to_arrays()
+        arrays["w0"] = (torch.from_numpy(arrays["w0"]) @ self.transform).numpy()
+        return AffordanceNet.from_arrays(arrays)
 
 
 def _balanced_batch(
