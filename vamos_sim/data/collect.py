@@ -3,7 +3,9 @@
 For each terrain of the set, ``per_terrain`` rollouts of the robot's own controller through
 ``label_rollouts`` (settle phase, then the paper's horizon and terminations): starts and
 headings from ``vamos_sim.data.sampling.sample_starts`` (8 heading bins of 45 deg, positions
-clear of the map's edge), Spot commanded a unit-vector velocity along the heading at its
+clear of the map's edge, where the robot can be placed: ``vamos_sim.sim.standable``, no body
+part inside the terrain, every foot or wheel on the ground; a start that is not is drawn
+again, up to 50 times), Spot commanded a unit-vector velocity along the heading at its
 nominal speed, Hound driving a straight line. Exactly ``per_terrain x terrains`` rows, rows
 with cause ``invalid``, ``start_fall`` and ``off_map`` included and marked.
 
@@ -53,6 +55,7 @@ from vamos_sim.data.sampling import heading_of_bin, sample_starts, travel_distan
 from vamos_sim.errors import UserError
 from vamos_sim.outputs import file_sha256, prepare_output, write_manifest
 from vamos_sim.robots import RobotSpec, get_robot, robots
+from vamos_sim.sim import build_scene, initial_qpos, standable
 from vamos_sim.sim.engine import BACKENDS, available_cpus
 from vamos_sim.terrain import load_set
 from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
@@ -125,6 +128,31 @@ def controller_identity(spec: RobotSpec) -> dict[str, str]:
     return {"name": name, "hash": h.hexdigest()}
 
 
+#: The modules whose code decides a data set's rows besides the controller's: sampling,
+#: placement, the engine, the labels.
+_ROW_CODE = (
+    "data/collect.py",
+    "data/sampling.py",
+    "data/rollouts.py",
+    "data/labels.py",
+    "sim/scene.py",
+    "sim/engine.py",
+    "sim/_native.py",
+    "sim/state.py",
+)
+
+
+def rows_code_hash() -> str:
+    """sha256 over the source of ``_ROW_CODE``: a data set made by other code is another data
+    set (a resume would mix the two), even at the same package version."""
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for rel in _ROW_CODE:
+        h.update(rel.encode())
+        h.update((root / rel).read_bytes())
+    return h.hexdigest()
+
+
 def _validate(cfg: CollectConfig) -> RobotSpec:
     if cfg.robot not in robots():
         raise UserError(f"unknown robot {cfg.robot!r}; valid robots: {', '.join(robots())}")
@@ -150,6 +178,7 @@ def _settings(cfg: CollectConfig, spec: RobotSpec, tmanifest: dict[str, Any]) ->
     return {
         "robot": spec.name,
         "controller": controller_identity(spec),
+        "rows_code": rows_code_hash(),
         "terrain_set_hash": terrain_set_hash(tmanifest),
         "terrain_count": len(tmanifest["terrains"]),
         "per_terrain": cfg.per_terrain,
@@ -170,9 +199,12 @@ def _changes(settings: dict[str, Any]) -> Any:
         if not changed:
             return None
         k = changed[0]
-        show = (lambda v: v.get("hash", v)[:12]) if k == "controller" else (lambda v: v)
         if k == "controller":
-            return f"controller: {show(old.get(k, {}))} -> {show(settings[k])}"
+            return (
+                f"controller: {old.get(k, {}).get('hash', '?')[:12]} -> {settings[k]['hash'][:12]}"
+            )
+        if k in ("rows_code", "terrain_set_hash"):
+            return f"{k}: {str(old.get(k))[:12]} -> {settings[k][:12]}"
         return f"{k}: {old.get(k)!r} -> {settings[k]!r}"
 
     return diff
@@ -194,12 +226,19 @@ def terrain_rows(
     spec = get_robot(robot)
     label = LabelConfig()
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(terrain_index)]))
+    model = build_scene(terrain, spec)
+
+    def accept(xy: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.bool_]:
+        q = initial_qpos(model, terrain, spec, xy[:, 0], xy[:, 1], yaw)
+        return standable(model, terrain, q.reshape(len(xy), model.nq), robot=spec)
+
     starts, bins = sample_starts(
         terrain.size,
         per_terrain,
         rng,
         margin_m=label.off_map_margin_m,
         travel_m=travel_distance(spec.command_speed, label.horizon_s),
+        accept=accept,
     )
     headings = heading_of_bin(bins)
     lab = label_rollouts(

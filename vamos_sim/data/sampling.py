@@ -9,6 +9,9 @@ the terrain from which a rollout along its heading stays clear of the edge:
 - at least ``margin_m + travel_m`` from the edge ahead, along the heading, where ``travel_m``
   is how far the robot can go in one horizon (command speed x horizon x a 15% allowance).
 
+Optionally only where the robot can be placed at all (``accept``): a start must be a place the
+robot stands on, as after a reset in Isaac Lab or legged_gym, not the top of a wall.
+
 For a heading ``(c, s)`` that region is a box, so drawing uniformly in it needs no rejection:
 ``x in [m + max(0, -c) t, X - m - max(0, c) t]`` and the same for ``y``. On the paper's 10 m
 terrains with a 3 s horizon at 1 m/s this keeps every start 0.6 m from every edge and 4.05 m
@@ -18,9 +21,15 @@ from the edge it heads for, so no rollout that follows its heading leaves the ma
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numpy.typing import NDArray
+
+#: ``(starts (n, 2) metres, headings (n,) rad) -> (n,) bool``: which starts to keep.
+Accept = Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.bool_]]
+#: Rounds of redrawing the rejected starts before the rest are kept as they are.
+MAX_REDRAWS = 50
 
 #: Heading bins: bin b is ``b * 45`` degrees (0 = +x, counter-clockwise).
 HEADING_BINS = 8
@@ -45,10 +54,15 @@ def sample_starts(
     *,
     margin_m: float,
     travel_m: float,
+    accept: Accept | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """``count`` starts on a terrain of ``size`` = (x, y) metres (origin at its corner).
 
-    Returns (starts (count, 2) metres, terrain frame; heading bins (count,) in 0..7).
+    accept: keeps only starts it accepts (e.g. where the robot can be placed, see
+    ``vamos_sim.sim.standable``): a rejected start is drawn again, in the same heading bin and
+    region, up to ``MAX_REDRAWS`` times, after which it is kept as it is (and its rollout shows
+    what happens there). Returns (starts (count, 2) metres, terrain frame; heading bins
+    (count,) in 0..7).
     Raises ``ValueError`` if the terrain is too small for a rollout of ``travel_m`` in some
     heading (it needs ``2 * margin_m + travel_m`` along each axis).
     """
@@ -73,6 +87,13 @@ def sample_starts(
     hi_x = sx - margin_m - np.maximum(0.0, c) * travel_m
     lo_y = margin_m + np.maximum(0.0, -s) * travel_m
     hi_y = sy - margin_m - np.maximum(0.0, s) * travel_m
-    u = rng.random((count, 2))
-    starts = np.column_stack([lo_x + u[:, 0] * (hi_x - lo_x), lo_y + u[:, 1] * (hi_y - lo_y)])
+    lo, span = np.column_stack([lo_x, lo_y]), np.column_stack([hi_x - lo_x, hi_y - lo_y])
+    starts = lo + rng.random((count, 2)) * span
+    if accept is not None:
+        todo = np.flatnonzero(~accept(starts, theta))
+        for _ in range(MAX_REDRAWS):
+            if not len(todo):
+                break
+            starts[todo] = lo[todo] + rng.random((len(todo), 2)) * span[todo]
+            todo = todo[~accept(starts[todo], theta[todo])]
     return starts, bins

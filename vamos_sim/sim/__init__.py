@@ -5,6 +5,7 @@ Public API::
     build_scene(terrain, robot) -> MjModel      terrain hfield + robot, through MjSpec
     SceneBuilder(robot).build(terrain)           the same, reusing one spec across terrains
     initial_qpos(model, terrain, robot, x, y, yaw), place_robot(...)   rest a robot on terrain
+    standable(model, terrain, qpos)              is a placement a pose it can stand in
     simulate(model, states, controller, commands, ...) -> Trajectory   the batched engine
     make_initial_state, make_backend, BACKENDS, PhysicsBackend          its state and backends
 """
@@ -17,7 +18,14 @@ from vamos_sim.sim.engine import (
     make_initial_state,
     simulate,
 )
-from vamos_sim.sim.scene import SceneBuilder, build_scene, initial_qpos, place_robot, robot_in
+from vamos_sim.sim.scene import (
+    SceneBuilder,
+    build_scene,
+    initial_qpos,
+    place_robot,
+    robot_in,
+    standable,
+)
 
 __all__ = [
     "BACKENDS",
@@ -31,4 +39,5 @@ __all__ = [
     "place_robot",
     "robot_in",
     "simulate",
+    "standable",
 ]

@@ -212,6 +212,69 @@ def initial_qpos(
     return out[0] if xs.ndim == 0 else out.reshape(*xs.shape, model.nq)
 
 
+#: A foot further than this above the ground after placement does not reach it, metres.
+STAND_TOUCH_TOL = 0.02
+#: A wheel further than this above the ground after placement is past what the suspension and
+#: the other wheels can settle, metres (Hound on generated wfc terrains: with a wheel less than
+#: 0.1 m above the ground no placement fell; over the 0.4-0.8 m drops of box edges most did).
+STAND_WHEEL_TOUCH_TOL = 0.1
+#: A body part this far below the ground after placement is inside the terrain, metres.
+STAND_PENETRATION_TOL = 0.01
+
+
+def _geom_low_points(model: mujoco.MjModel, data: mujoco.MjData, g: int) -> NDArray[np.float64]:
+    """(K, 3) world points that bound the bottom of geom ``g`` (box corners, capsule / cylinder
+    end caps, the bottom of a sphere or ellipsoid's bounding box)."""
+    pos, mat, size = data.geom_xpos[g], data.geom_xmat[g].reshape(3, 3), model.geom_size[g]
+    t = model.geom_type[g]
+    if t == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        ends = pos + np.outer([-1.0, 1.0], mat[:, 2] * size[1])
+        return np.asarray(ends - np.array([0.0, 0.0, size[0]]))
+    if t == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return np.asarray([pos - np.array([0.0, 0.0, size[0]])])
+    half = np.asarray(size, dtype=np.float64)
+    if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        half = np.array([size[0], size[0], size[1]])
+    corners = np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1) for k in (-1, 1)]) * half
+    return np.asarray(pos + corners @ mat.T)
+
+
+def standable(
+    model: mujoco.MjModel,
+    terrain: Terrain,
+    qpos: NDArray[np.float64],
+    *,
+    robot: str | RobotSpec | None = None,
+) -> NDArray[np.bool_]:
+    """(N,) whether each placement (``initial_qpos`` output, (N, nq)) is a pose the robot can
+    stand in: no part of the robot more than ``STAND_PENETRATION_TOL`` inside the terrain (a
+    bumper in a riser, a body across a wall), and every foot within ``STAND_TOUCH_TOL`` (a
+    legged robot, ``fit_legs``: its leg reaches the ground) or wheel within
+    ``STAND_WHEEL_TOUCH_TOL`` (the suspension settles the rest) of the ground under it,
+    the lowest one touching by construction. Geometry only: whether the pose
+    also holds up is for the physics (the settle phase) to say. robot: default the registered
+    robot in ``model``."""
+    spec = robot_in(model) if robot is None else _spec_of(robot)
+    q = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
+    spheres = set(_sphere_colliders(model).tolist())
+    touch = STAND_TOUCH_TOL if spec.fit_legs is not None else STAND_WHEEL_TOUCH_TOL
+    robot_geoms = [
+        g for g in range(model.ngeom) if model.geom_bodyid[g] > 0 and model.geom_contype[g] > 0
+    ]
+    data = mujoco.MjData(model)
+    ok = np.ones(len(q), dtype=bool)
+    for i in range(len(q)):
+        data.qpos[:] = q[i]
+        mujoco.mj_kinematics(model, data)
+        for g in robot_geoms:
+            pts = _geom_low_points(model, data, g)
+            gap = pts[:, 2] - terrain.height_at(pts[:, :2])
+            if gap.min() < -STAND_PENETRATION_TOL or (g in spheres and gap.min() > touch):
+                ok[i] = False
+                break
+    return ok
+
+
 def place_robot(
     model: mujoco.MjModel,
     data_or_qpos: mujoco.MjData | NDArray[np.float64],
