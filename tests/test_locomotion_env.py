@@ -52,7 +52,7 @@ def small_env(n: int = 4, episode_s: float = 0.2, **kw: object) -> SpotVecEnv:
 def test_vecenv_contract_shapes_dtypes_timeouts() -> None:
     env = small_env()
     try:
-        assert env.num_envs == 4 and env.num_actions == 12
+        assert env.num_envs == 4 and env.num_actions == 15
         assert env.max_episode_length == 10
         obs = env.get_observations()
         assert isinstance(obs, TensorDict)
@@ -60,7 +60,7 @@ def test_vecenv_contract_shapes_dtypes_timeouts() -> None:
         assert obs["critic"].shape == (4, OBS_DIM + CRITIC_EXTRA)
         saw_timeout = False
         for k in range(12):
-            obs, rew, done, extras = env.step(torch.zeros(4, 12))
+            obs, rew, done, extras = env.step(torch.zeros(4, 15))
             assert rew.shape == (4,) and rew.dtype == torch.float32
             assert done.shape == (4,) and done.dtype == torch.bool
             assert extras["time_outs"].shape == (4,) and extras["time_outs"].dtype == torch.bool
@@ -83,7 +83,7 @@ def test_reset_rows_match_a_fresh_trot() -> None:
     env = small_env(n=6)
     try:
         for _ in range(7):
-            env.step(torch.zeros(6, 12))
+            env.step(torch.zeros(6, 15))
         st = env._state()
         cmd = np.tile([0.8, 0.1, 0.2], (6, 1))
         rows = np.array([1, 4])

@@ -198,6 +198,8 @@ class EnvConfig:
     """Seconds between policy actions (50 Hz; the trot runs at 100 Hz under it)."""
     action_scale: float = 0.2
     """Joint-target residual per unit action, rad (legged_gym: 0.25 on absolute targets)."""
+    command_scale: tuple[float, float, float] = (0.5, 0.3, 0.5)
+    """Trot-command residual per unit action: vx, vy (m/s), yaw rate (rad/s)."""
     action_clip: float = 5.0
     """Actions are clipped to +-this before scaling."""
     num_threads: int = 2

@@ -3,7 +3,8 @@
 A persistent batch of ``num_envs`` environments on the native batched engine
 (``vamos_sim.sim._native.NativeBackend``, full-physics states plus solver warm starts carried
 between steps). One policy step (50 Hz) is two steps of the perceptive trot (100 Hz, 2 physics
-steps of 5 ms each); the action, a residual on the trot's joint targets, is held over both.
+steps of 5 ms each); the action, a residual on the trot's command and joint targets
+(``residual.split_action``), is held over both.
 Environments that fall, leave the grid, diverge or time out are reset individually, anywhere
 on a tile of their curriculum level (``curriculum.Curriculum``). Friction and payload differ
 per model bucket (``RandomizationConfig``); pushes kick the base's planar velocity.
@@ -33,7 +34,7 @@ from vamos_sim.locomotion.observations import (
     height_scan,
     policy_observation,
 )
-from vamos_sim.locomotion.residual import TrotDriver
+from vamos_sim.locomotion.residual import NUM_ACTIONS, TrotDriver, split_action
 from vamos_sim.locomotion.rewards import RewardInputs, reward_terms, total_reward
 from vamos_sim.locomotion.tiles import build_grid
 from vamos_sim.robots import SPOT_JOINTS, DefaultPosePD, LocomotionState, SpotController, get_robot
@@ -53,7 +54,7 @@ class SpotVecEnv(VecEnv):
     def __init__(self, cfg: EnvConfig) -> None:
         self.cfg = cfg
         self.num_envs = n = cfg.num_envs
-        self.num_actions = 12
+        self.num_actions = NUM_ACTIONS
         self.max_episode_length = cfg.max_episode_length
         self.device = "cpu"
         self.episode_length_buf = torch.zeros(n, dtype=torch.long)
@@ -79,14 +80,13 @@ class SpotVecEnv(VecEnv):
         self._init_buckets()
         self.states = np.zeros((n, self._lay.nstate))
         self.warm = np.zeros((n, self.model.nv))
-        self.actions = np.zeros((n, 12))
-        self.last_actions = np.zeros((n, 12))
+        self.actions = np.zeros((n, NUM_ACTIONS))
+        self.last_actions = np.zeros((n, NUM_ACTIONS))
         self._last_qd = np.zeros((n, 12))
         self._start_xy = np.zeros((n, 2))
         self._cmd_dist = np.zeros(n)
         self._push_t = np.zeros(n)
         self._obs: TensorDict | None = None
-        self._next_targets = np.zeros((n, 12))
         self.total_env_steps = 0
         self._reset_rows(np.arange(n))
         self._obs = self._observe(self._state())
@@ -127,7 +127,7 @@ class SpotVecEnv(VecEnv):
     def step(
         self, actions: torch.Tensor
     ) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, object]]:
-        """Apply (N, 12) residual actions for one policy step."""
+        """Apply (N, 15) residual actions (``residual.split_action``) for one policy step."""
         cfg = self.cfg
         a = np.clip(
             actions.detach().cpu().numpy().astype(np.float64), -cfg.action_clip, cfg.action_clip
@@ -136,13 +136,11 @@ class SpotVecEnv(VecEnv):
         self.actions = a
         ok = np.ones(self.num_envs, dtype=bool)
         dt = self.trot.control_dt
-        for j in range(self._sub_steps):
-            if j == 0:
-                trot = self._next_targets
-            else:
-                st = self._state()
-                trot = self.trot.targets(st, self.commands.body_command(base_yaw(st)))
-            targets = trot + cfg.action_scale * a
+        dq, dcmd = split_action(a, cfg.action_scale, cfg.command_scale)
+        for _ in range(self._sub_steps):
+            st = self._state()
+            cmd = self.commands.body_command(base_yaw(st)) + dcmd
+            targets = self.trot.targets(st, cmd) + dq
             ctrl = np.zeros((self.num_envs, self.model.nu))
             ctrl[:, self._act] = np.clip(targets, self._lo, self._hi)
             ok &= self._physics(ctrl)
@@ -291,10 +289,7 @@ class SpotVecEnv(VecEnv):
         yaw = base_yaw(st)
         ground = height_scan(self.terrain, self.origin, st.base_pos, yaw)
         cmd = self.commands.body_command(yaw)
-        # The trot's targets for the coming policy step (its first 100 Hz step), as deployed.
-        phase = self.trot.phase
-        self._next_targets = self.trot.targets(st, cmd)
-        args = (st, cmd, self.actions, phase, self._next_targets, ground)
+        args = (st, cmd, self.actions, self.trot.phase, ground)
         noisy = policy_observation(
             *args, noise_scale=self.cfg.randomization.obs_noise, rng=self.rng
         )

@@ -1,4 +1,4 @@
-"""Observations of the residual-trot policy (Rudin et al. 2022 layout plus the trot's targets).
+"""Observations of the residual-trot policy (Rudin et al. 2022 layout plus the trot's clock).
 
 One function, ``policy_observation``, serves training (``env.SpotVecEnv``) and deployment
 (``policy.ResidualTrotPolicy``), so the two cannot drift apart; ``OBS_LAYOUT`` names each slice
@@ -29,9 +29,8 @@ OBS_LAYOUT: tuple[tuple[str, int, float, float], ...] = (
     ("command", 3, 1.0, 0.0),
     ("joint_pos", 12, 1.0, 0.01),
     ("joint_vel", 12, 0.05, 1.5),
-    ("last_action", 12, 1.0, 0.0),
+    ("last_action", 15, 1.0, 0.0),
     ("gait_phase", 2, 1.0, 0.0),
-    ("trot_targets", 12, 1.0, 0.0),
     ("height_scan", len(SCAN_X) * len(SCAN_Y), HEIGHT_SCALE, 0.1),
 )
 #: Command scales (vx, vy, yaw rate), legged_gym's.
@@ -76,7 +75,6 @@ def policy_observation(
     command: NDArray[np.float64],
     last_action: NDArray[np.float64],
     phase: float,
-    trot_targets: NDArray[np.float64],
     ground: NDArray[np.float64],
     *,
     noise_scale: float = 0.0,
@@ -84,9 +82,9 @@ def policy_observation(
 ) -> NDArray[np.float32]:
     """(N, OBS_DIM) float32 actor observations.
 
-    command: (N, 3) body-frame (vx, vy, yaw rate); last_action: (N, 12) the policy's previous
-    output; phase: the trot's clock, fraction of its period; trot_targets: (N, 12) rad; ground:
-    (N, P) ``height_scan``. noise_scale > 0 adds uniform noise of +-noise_scale x the layout's
+    command: (N, 3) body-frame (vx, vy, yaw rate); last_action: (N, 15) the policy's previous
+    output; phase: the trot's clock at the coming step, fraction of its period; ground: (N, P)
+    ``height_scan``. noise_scale > 0 adds uniform noise of +-noise_scale x the layout's
     level to each term (legged_gym's noise), drawn from ``rng``.
     """
     n = len(command)
@@ -103,7 +101,6 @@ def policy_observation(
         "gait_phase": np.broadcast_to(
             [np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)], (n, 2)
         ),
-        "trot_targets": trot_targets - rest,
         "height_scan": heights,
     }
     parts = []

@@ -4,9 +4,10 @@
 MLP, deterministic output; a few hundred kB) and ``manifest.json`` (algorithm, library and
 version, iterations, env steps, wall time, seed, the training command, the observation layout
 and its hash, the action definition, evaluation figures). ``ResidualTrotPolicy`` runs it: every
-100 Hz step the perceptive trot gives its joint targets; every second step (50 Hz, the training
-rate) the actor reads the observation (``observations.policy_observation``, the training code's
-own) and its residual, held for two steps, is added. ``make_policy_controller(model)`` is the
+second 100 Hz step (50 Hz, the training rate) the actor reads the observation
+(``observations.policy_observation``, the training code's own); its residual (``residual.
+split_action``), held for two steps, offsets the command the perceptive trot is given and is
+added to the trot's joint targets. ``make_policy_controller(model)`` is the
 engine-facing factory (a ``SpotController``); without a shipped policy it falls back to the trot
 with one warning.
 """
@@ -35,7 +36,7 @@ from vamos_sim.locomotion.observations import (
     layout_manifest,
     policy_observation,
 )
-from vamos_sim.locomotion.residual import TrotDriver
+from vamos_sim.locomotion.residual import NUM_ACTIONS, TrotDriver, split_action
 from vamos_sim.robots import LocomotionState, SpotController, make_trot_controller
 from vamos_sim.robots.gait_terrain import terrain_from_model
 from vamos_sim.terrain import Terrain
@@ -80,7 +81,7 @@ def export_policy(
         {"policy": torch.zeros(1, OBS_DIM), "critic": torch.zeros(1, OBS_DIM + CRITIC_EXTRA)},
         batch_size=[1],
     )
-    actor = actor_cls(obs, cfg["obs_groups"], "actor", 12, **kwargs)
+    actor = actor_cls(obs, cfg["obs_groups"], "actor", NUM_ACTIONS, **kwargs)
     actor.load_state_dict(state["model"]["actor_state_dict"])
     actor.eval()
     jit = torch.jit.script(actor.as_jit())
@@ -112,9 +113,11 @@ def export_policy(
         obs_layout=layout_manifest(),
         obs_layout_hash=layout_hash(),
         action={
-            "kind": "residual joint targets on the perceptive trot (vamos_sim.robots.TrotGait)",
-            "size": 12,
+            "kind": "residual on the perceptive trot (vamos_sim.robots.TrotGait): 12 joint-target "
+            "offsets, then (vx, vy, yaw rate) offsets of its command",
+            "size": NUM_ACTIONS,
             "scale_rad": env["action_scale"],
+            "command_scale": list(env["command_scale"]),
             "clip": env["action_clip"],
             "policy_dt_s": env["policy_dt"],
             "trot_dt_s": 0.01,
@@ -151,17 +154,20 @@ class ResidualTrotPolicy:
         origin: tuple[float, float],
         *,
         action_scale: float,
+        command_scale: tuple[float, float, float],
         action_clip: float,
         policy_every: int = 2,
     ) -> None:
         self.actor = actor
         self.terrain, self.origin = terrain, origin
         self.action_scale, self.action_clip = float(action_scale), float(action_clip)
+        self.command_scale = command_scale
         self.policy_every = int(policy_every)
         self.trot = TrotDriver(terrain, origin, 1)
         self._k = 0
-        self._last = np.zeros((1, 12))
-        self._residual = np.zeros((1, 12))
+        self._last = np.zeros((1, NUM_ACTIONS))
+        self._dq = np.zeros((1, 12))
+        self._dcmd = np.zeros((1, 3))
 
     @property
     def control_dt(self) -> float:
@@ -172,23 +178,22 @@ class ResidualTrotPolicy:
         """New episodes: the trot's memory, the clock, the last action."""
         self.trot = TrotDriver(self.terrain, self.origin, num_envs, config=self.trot.gait.config)
         self._k = 0
-        self._last = np.zeros((num_envs, 12))
-        self._residual = np.zeros((num_envs, 12))
+        self._last = np.zeros((num_envs, NUM_ACTIONS))
+        self._dq = np.zeros((num_envs, 12))
+        self._dcmd = np.zeros((num_envs, 3))
 
     def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, 3) body-frame command -> (N, 12) joint targets, rad."""
-        phase = self.trot.phase
-        targets = self.trot.targets(state, command)
         if self._k % self.policy_every == 0:
             ground = height_scan(self.terrain, self.origin, state.base_pos, base_yaw(state))
-            obs = policy_observation(state, command, self._last, phase, targets, ground)
+            obs = policy_observation(state, command, self._last, self.trot.phase, ground)
             with torch.inference_mode():
                 a = self.actor(torch.from_numpy(obs)).numpy().astype(np.float64)
             a = np.clip(np.nan_to_num(a), -self.action_clip, self.action_clip)
             self._last = a
-            self._residual = self.action_scale * a
+            self._dq, self._dcmd = split_action(a, self.action_scale, self.command_scale)
         self._k += 1
-        return targets + self._residual
+        return self.trot.targets(state, command + self._dcmd) + self._dq
 
 
 def load_policy(model: mujoco.MjModel, directory: Path | None = None) -> ResidualTrotPolicy:
@@ -204,6 +209,7 @@ def load_policy(model: mujoco.MjModel, directory: Path | None = None) -> Residua
         terrain,
         origin,
         action_scale=act["scale_rad"],
+        command_scale=tuple(act["command_scale"]),
         action_clip=act["clip"],
         policy_every=round(act["policy_dt_s"] / act["trot_dt_s"]),
     )

@@ -1,8 +1,11 @@
 """The perceptive trot as the base of a residual policy: per-environment resets and its clock.
 
-The learned policy's action is a residual added to the joint targets of the perceptive
-``TrotGait`` (``vamos_sim.robots.gait``): the policy starts where the trot is (a zero residual
-is the trot itself) and PPO only has to learn the corrections. ``TrotDriver`` runs one
+The learned policy's action (``NUM_ACTIONS`` = 15) is a residual on the perceptive ``TrotGait``
+(``vamos_sim.robots.gait``): 12 joint-target offsets added to the trot's targets, and 3 offsets
+of the velocity command the trot is given (vx, vy, yaw rate: the policy can slow the trot down a
+staircase or lean into a turn, coherent changes that joint offsets alone would have to learn).
+The policy starts where the trot is (a zero residual is the trot itself) and PPO only has to
+learn the corrections. ``TrotDriver`` runs one
 ``TrotGait`` over a persistent batch whose environments reset at different times: the gait's
 clock is global (its legs' phases come from one ``time_s``), and ``reset_rows`` re-initialises
 the per-environment memory of the rows that start a new episode exactly as ``TrotGait`` does
@@ -20,6 +23,17 @@ from vamos_sim.robots.gait import roll_pitch, tilt_matrix
 from vamos_sim.robots.gait_terrain import yaw_of_quat
 from vamos_sim.robots.spot import spot_foot_fk
 from vamos_sim.terrain import Terrain
+
+#: Policy outputs: 12 joint-target residuals (``SPOT_JOINTS`` order), then (vx, vy, yaw rate)
+#: residuals on the trot's body-frame command.
+NUM_ACTIONS = 15
+
+
+def split_action(
+    action: NDArray[np.float64], joint_scale: float, command_scale: tuple[float, float, float]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(N, 15) actions -> ((N, 12) joint offsets, rad; (N, 3) command offsets, m/s and rad/s)."""
+    return joint_scale * action[:, :12], np.asarray(command_scale) * action[:, 12:15]
 
 
 class TrotDriver:
