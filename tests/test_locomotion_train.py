@@ -175,3 +175,17 @@ def test_shipped_policy_loads_matches_layout_and_walks_2m_on_flat() -> None:
         lab = label_rollouts("spot", _flat_terrain(), starts, np.zeros(4), seed=0)
     assert lab.success.all(), lab.cause
     assert np.all(lab.distance_m >= 2.0), lab.distance_m
+
+
+def test_eval_policy_cli_runs_and_refuses_unknown_scenes(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from vamos_sim.locomotion._cli import EvalPolicyConfig, run_eval
+
+    with pytest.raises(UserError, match="unknown scene 'moon'"):
+        run_eval(EvalPolicyConfig(scenes=("moon",)))
+    cfg = EvalPolicyConfig(episodes=2, controllers=("trot",), scenes=("flat",), json=True)
+    assert run_eval(cfg) == 0
+    (result,) = json.loads(capsys.readouterr().out)
+    (row,) = result["scenes"]
+    assert row["scene"] == "flat" and row["episodes"] == 2 and row["success"] == 1.0

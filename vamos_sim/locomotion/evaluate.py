@@ -5,7 +5,8 @@ every rollout is ``label_rollouts("spot", ...)`` (settle phase, 1 m/s, 3 s, the 
 terminations) with the controller under test swapped in by ``vamos_sim.robots._registry.
 use_controller``, so the learned policy and the trot go through the same code in the same run.
 
-Reported per scene: ``success`` (the label: no fall, no wall termination, horizon reached),
+Reported per scene: ``success`` (the label: no fall, no wall termination, horizon reached; over
+the labelled rollouts, i.e. without ``off_map`` and ``invalid`` ones),
 ``success_eval`` (``success`` and at least half the commanded 3 m covered along the command),
 the cause counts, and the velocity-tracking error ``|mean planar velocity - command|`` (m/s)
 over the rollouts that reached the horizon.
@@ -41,7 +42,8 @@ class Scene:
     x: tuple[float, float]
     """Start x range, metres."""
     y: tuple[float, float] = (2.0, 8.0)
-    """Start y range, metres."""
+    """Start y range, metres (any-heading scenes keep 3.9 m from the edges: 3 s at up to
+    1.2 m/s stays on the map, which ends ``LabelConfig.off_map_margin_m`` = 0.6 m early)."""
     heading: float | None = None
     """Mean heading (rad; the spread is +-0.5 rad), or None for uniformly random."""
 
@@ -77,20 +79,23 @@ def _kind(kind: str) -> Callable[[int], Terrain]:
     return make
 
 
+#: Start range of any-heading scenes, metres.
+MID = (3.9, 6.1)
+
 #: The acceptance scenes of the issue (stairs: the generator's 0.4 m treads from x = 2 m to 8 m).
 SCENES: tuple[Scene, ...] = (
-    Scene(name="flat", terrain=_flat, x=(2.0, 8.0)),
+    Scene(name="flat", terrain=_flat, x=MID, y=MID),
     Scene(name="stairs_0.15_up", terrain=_stairs(0.15), x=(0.8, 1.2), heading=0.0),
     Scene(name="stairs_0.15_down", terrain=_stairs(0.15), x=(8.8, 9.2), heading=np.pi),
-    Scene(name="stairs_0.15_on_staircase", terrain=_stairs(0.15), x=(3.0, 7.0)),
+    Scene(name="stairs_0.15_on_staircase", terrain=_stairs(0.15), x=MID, y=MID),
     Scene(name="stairs_0.10_up", terrain=_stairs(0.10), x=(0.8, 1.2), heading=0.0),
     Scene(name="stairs_0.10_down", terrain=_stairs(0.10), x=(8.8, 9.2), heading=np.pi),
     Scene(name="ramp_0.3_up", terrain=_ramp(0.3), x=(0.8, 1.2), heading=0.0),
     Scene(name="ramp_0.3_down", terrain=_ramp(0.3), x=(8.8, 9.2), heading=np.pi),
-    Scene(name="ramp_0.3_any", terrain=_ramp(0.3), x=(2.0, 8.0)),
-    Scene(name="rolling_0.25", terrain=_rolling, x=(2.0, 8.0)),
-    Scene(name="mounds", terrain=_kind("mounds"), x=(2.0, 8.0)),
-    Scene(name="irregular_stairs", terrain=_kind("irregular_stairs"), x=(2.0, 8.0)),
+    Scene(name="ramp_0.3_any", terrain=_ramp(0.3), x=MID, y=MID),
+    Scene(name="rolling_0.25", terrain=_rolling, x=MID, y=MID),
+    Scene(name="mounds", terrain=_kind("mounds"), x=MID, y=MID),
+    Scene(name="irregular_stairs", terrain=_kind("irregular_stairs"), x=MID, y=MID),
 )
 
 
@@ -146,12 +151,14 @@ def evaluate_scene(
             vel = disp[reached] / lab.horizon_s
             err += np.linalg.norm(vel - lab.commands[reached], axis=1).tolist()
     n = int(per.sum())
+    labelled = n - causes.get("off_map", 0) - causes.get("invalid", 0)
     return {
         "scene": scene.name,
         "controller": controller,
         "episodes": n,
-        "success": ok / n,
-        "success_eval": ok_eval / n,
+        "labelled": labelled,
+        "success": ok / max(labelled, 1),
+        "success_eval": ok_eval / max(labelled, 1),
         "tracking_error_mps": float(np.mean(err)) if err else None,
         "causes": causes,
     }
@@ -173,12 +180,13 @@ def format_table(result: dict[str, Any]) -> str:
     """A plain-text table of ``evaluate``'s result."""
     lines = [
         f"controller {result['controller']}, {result['episodes_per_scene']} rollouts per scene",
-        f"{'scene':<26} {'success':>8} {'eval':>6} {'track m/s':>10}  causes",
+        f"{'scene':<26} {'success':>8} {'eval':>6} {'track m/s':>10} {'n':>4}  causes",
     ]
     for r in result["scenes"]:
         te = "-" if r["tracking_error_mps"] is None else f"{r['tracking_error_mps']:.3f}"
         causes = " ".join(f"{k}={v}" for k, v in sorted(r["causes"].items()))
         lines.append(
-            f"{r['scene']:<26} {r['success']:>8.2f} {r['success_eval']:>6.2f} {te:>10}  {causes}"
+            f"{r['scene']:<26} {r['success']:>8.2f} {r['success_eval']:>6.2f} {te:>10} "
+            f"{r['labelled']:>4}  {causes}"
         )
     return "\n".join(lines)
