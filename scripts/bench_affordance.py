@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from vamos_sim.affordance import HEADING_BINS, AffordanceModel, CropConfig, load
-from vamos_sim.affordance._crop import crop_inputs, split_known
+from vamos_sim.affordance._crop import crop_inputs, prepare_map
 from vamos_sim.affordance._net import AffordanceNet
 from vamos_sim.affordance.devdata import geometric_columns
 from vamos_sim.affordance.export import deploy_onnx_bytes, onnx_session, run_deploy
@@ -83,7 +83,7 @@ def main() -> None:
     paths = [np.clip(p, 0.5, 15.5) for p in paths]
     pts = np.concatenate(paths)
     hd = rng.uniform(-math.pi, math.pi, len(pts))
-    x, _ = crop_inputs(model.crop, split_known(h), cs, pts, hd)
+    x, _ = crop_inputs(model.crop, prepare_map(model.crop, h, cs), cs, pts, hd)
 
     def mlp_only() -> None:
         model._probabilities(x, "torch")

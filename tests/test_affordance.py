@@ -14,7 +14,7 @@ import pytest
 import torch
 
 from vamos_sim.affordance import HEADING_BINS, AffordanceModel, CropConfig, load
-from vamos_sim.affordance._crop import crop_inputs, split_known
+from vamos_sim.affordance._crop import box_kernel, crop_inputs, prepare_map
 from vamos_sim.affordance._net import AffordanceNet
 from vamos_sim.affordance.export import (
     deploy_onnx_bytes,
@@ -64,7 +64,7 @@ def test_crop_inputs_hand_worked_on_a_ramp() -> None:
     xs = (np.arange(6) + 0.5) * 1.0
     h = np.tile(0.5 * xs, (6, 1)).astype(np.float32)
     p = np.array([[2.5, 2.5], [2.5, 2.5]])
-    x, g = crop_inputs(TINY, split_known(h), 1.0, p, np.array([0.0, math.pi / 2]))
+    x, g = crop_inputs(TINY, prepare_map(TINY, h, 1.0), 1.0, p, np.array([0.0, math.pi / 2]))
     rel, known = x[:, :9].reshape(2, 3, 3), x[:, 9:].reshape(2, 3, 3)
     # Heading +x: forward f = 0, 1, 2 m climbs 0.5 f; lateral does not matter.
     np.testing.assert_allclose(rel[0], np.repeat([[0.0], [0.5], [1.0]], 3, axis=1), atol=1e-6)
@@ -77,7 +77,9 @@ def test_crop_inputs_hand_worked_on_a_ramp() -> None:
 def test_unknown_cells_hand_worked() -> None:
     h = np.ones((6, 6), dtype=np.float32)
     h[2, 3] = np.nan  # the sample 1 m ahead of (2.5, 2.5), heading +x
-    x, g = crop_inputs(TINY, split_known(h), 1.0, np.array([[2.5, 2.5], [3.0, 2.5]]), np.zeros(2))
+    x, g = crop_inputs(
+        TINY, prepare_map(TINY, h, 1.0), 1.0, np.array([[2.5, 2.5], [3.0, 2.5]]), np.zeros(2)
+    )
     rel, known = x[:, :9].reshape(2, 3, 3), x[:, 9:].reshape(2, 3, 3)
     assert known[0, 1, 1] == 0 and rel[0, 1, 1] == 0  # unknown reads as the query's ground
     assert known[0].sum() == 8
@@ -183,6 +185,10 @@ def test_deployment_graph_runs_like_the_value_map_node() -> None:
     s = model.score(h, 0.25, p, HEADING_BINS[k.ravel()])
     assert s.std() > 0.01
     np.testing.assert_allclose(out.ravel(), s, atol=1e-5)
+    # On finer cells the graph box-filters the map first, as score does.
+    fine = onnx_session(deploy_onnx_bytes(model, size=21, cell=0.1))
+    s_fine = model.score(h, 0.1, p * 0.4, HEADING_BINS[k.ravel()])
+    np.testing.assert_allclose(run_deploy(fine, h[None]).ravel(), s_fine, atol=1e-5)
 
 
 def test_bad_input_names_the_problem() -> None:
@@ -236,3 +242,18 @@ def test_save_load_round_trip_and_file_errors(tmp_path: Path) -> None:
         AffordanceModel(AffordanceNet(10, (4,)), CropConfig(), robot="spot")
     with pytest.raises(ValueError, match="CropConfig"):
         CropConfig(resolution_m=0.0)
+
+
+def test_box_filter_hand_worked() -> None:
+    np.testing.assert_allclose(box_kernel(0.05, 0.2), np.array([0.5, 1, 1, 1, 0.5]) / 4)
+    np.testing.assert_allclose(box_kernel(0.08, 0.2), np.array([0.75, 1, 0.75]) / 2.5)
+    np.testing.assert_allclose(box_kernel(0.25, 0.2), [1.0])
+    # A 0.1 m riser at x = 4 m on 0.05 m cells (cell 80 is the first high one) through the box
+    # [1/8, 1/4, 1/4, 1/4, 1/8]: cell 78 sees cell 80 at 1/8 (0.0125), cell 79 sees 80 and 81
+    # (3/8: 0.0375), cell 80 sees 80..82 (5/8), cell 81 7/8, cell 82 all of it.
+    x = (np.arange(200) + 0.5) * 0.05
+    m = prepare_map(CropConfig(), np.tile(np.where(x > 4.0, 0.1, 0.0), (10, 1)), 0.05)
+    row = m.arr[m.pad + 5, m.pad :, 0]
+    np.testing.assert_allclose(
+        row[[77, 78, 79, 80, 81, 82]], [0, 0.0125, 0.0375, 0.0625, 0.0875, 0.1], atol=1e-7
+    )

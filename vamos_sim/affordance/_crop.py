@@ -11,9 +11,12 @@ model's treatment of the heading (SPEC section 4's ``a``): any angle is exact, t
 turned with its query scores the same (up to resampling), and (x, y, a) of ``F(M, x, y, a)`` are
 fixed by construction, the query sitting at the known position ``crop_config.query_xy`` of ``M``.
 
-Resampling. Every sample is a bilinear read of the map at its position, whatever the map's cell
-size (point sampling: a map much finer than ``res`` is not low-pass filtered first, the same in
-training and at deployment).
+Resampling. The map is first averaged over the model's resolution (a separable box filter
+``res`` wide, in cells of the map: :func:`box_kernel`; none when the map's cells are ``res`` or
+coarser), then every sample is a bilinear read of it at its position, whatever the map's cell
+size. The box makes a riser look the same wherever it falls between two samples (it is spread
+over ``res`` instead of over one map cell, which point samples either straddle or split
+unpredictably); it is linear, so the dense path and the deployment graph apply it as well.
 
 Unknown cells. ``NaN`` cells and everything outside the map are *unknown*. With ``h0`` the map
 with unknown cells set to 0 and ``m`` its known mask (1 known, 0 unknown), a sample reads
@@ -132,38 +135,66 @@ def world_offsets(cfg: CropConfig, headings: NDArray[np.float64]) -> NDArray[np.
     return np.stack([dx, dy], axis=-1)
 
 
-def split_known(heights: NDArray[np.floating[Any]]) -> NDArray[np.float32]:
-    """(rows, cols) metres with NaN -> (rows + 2, cols + 2, 2) float32: ``[h0, m]`` padded by one
-    unknown cell (zeros) on every side, the layout :func:`bilinear` reads."""
-    h = np.asarray(heights, dtype=np.float32)
-    known = np.isfinite(h)
-    out = np.zeros((h.shape[0] + 2, h.shape[1] + 2, 2), dtype=np.float32)
-    out[1:-1, 1:-1, 0] = np.where(known, h, 0.0)
-    out[1:-1, 1:-1, 1] = known
+def box_kernel(cell_size: float, resolution_m: float) -> NDArray[np.float64]:
+    """(2 K + 1,) weights summing to 1: a box ``resolution_m`` wide on ``cell_size`` cells (the
+    overlap of each cell with the box; ``[1.0]`` when the box is at most one cell wide)."""
+    w = resolution_m / cell_size
+    if w <= 1.0 + 1e-9:
+        return np.ones(1)
+    k = math.ceil((w - 1.0) / 2.0 - 1e-9)
+    off = np.arange(-k, k + 1, dtype=np.float64)
+    overlap = np.clip(np.minimum(off + 0.5, w / 2) - np.maximum(off - 0.5, -w / 2), 0.0, 1.0)
+    out: NDArray[np.float64] = overlap / overlap.sum()
     return out
 
 
-def bilinear(
-    padded: NDArray[np.float32], cell_size: float, xy: NDArray[np.float64]
-) -> NDArray[np.float32]:
-    """Bilinear ``(Bh, Bm)`` of :func:`split_known`'s array at ``xy`` ((..., 2) metres, map frame).
+@dataclass(frozen=True, eq=False)
+class MapArrays:
+    """A map ready for sampling: ``(h0, m)`` box-filtered, with a border of unknown cells."""
 
-    Returns (..., 2) float32. Outside the map everything is unknown (both 0).
+    arr: NDArray[np.float32]
+    """(rows + 2 P, cols + 2 P, 2) float32: filtered ``h0`` and ``m`` (module doc)."""
+    pad: int
+    """P, cells of border on each side (the filter's radius plus one)."""
+
+
+def prepare_map(cfg: CropConfig, heights: NDArray[np.floating[Any]], cell_size: float) -> MapArrays:
+    """(rows, cols) metres with NaN -> the :class:`MapArrays` that :func:`crop_inputs` reads."""
+    from scipy.ndimage import correlate1d
+
+    h = np.asarray(heights, dtype=np.float32)
+    known = np.isfinite(h)
+    kern = box_kernel(cell_size, cfg.resolution_m)
+    pad = len(kern) // 2 + 1
+    out = np.zeros((h.shape[0] + 2 * pad, h.shape[1] + 2 * pad, 2), dtype=np.float32)
+    out[pad:-pad, pad:-pad, 0] = np.where(known, h, 0.0)
+    out[pad:-pad, pad:-pad, 1] = known
+    if len(kern) > 1:
+        for axis in (0, 1):
+            out = correlate1d(out, kern.astype(np.float32), axis=axis, mode="constant", cval=0.0)
+    return MapArrays(arr=np.ascontiguousarray(out, dtype=np.float32), pad=pad)
+
+
+def bilinear(m: MapArrays, cell_size: float, xy: NDArray[np.float64]) -> NDArray[np.float32]:
+    """Bilinear ``(Bh, Bm)`` of a prepared map at ``xy`` ((..., 2) metres, map frame).
+
+    Returns (..., 2) float32. Far outside the map everything is unknown (both 0).
     """
-    return _bilinear_uv(padded, xy[..., 0] / cell_size, xy[..., 1] / cell_size)
+    return _bilinear_uv(m, xy[..., 0] / cell_size, xy[..., 1] / cell_size)
 
 
 def _bilinear_uv(
-    padded: NDArray[np.float32], u: NDArray[np.floating[Any]], v: NDArray[np.floating[Any]]
+    m: MapArrays, u: NDArray[np.floating[Any]], v: NDArray[np.floating[Any]]
 ) -> NDArray[np.float32]:
     """:func:`bilinear` at positions given in cells (``x / h``, ``y / h``), any shape."""
-    rows, cols = padded.shape[0] - 2, padded.shape[1] - 2
-    width = cols + 2
-    # Continuous index in the padded array: cell centres at (i + 0.5) h, plus the pad's one cell.
-    u = np.clip(u + 0.5, 0.0, cols + 1.0)
-    v = np.clip(v + 0.5, 0.0, rows + 1.0)
-    c0 = np.minimum(u.astype(np.intp), cols)
-    r0 = np.minimum(v.astype(np.intp), rows)
+    padded = m.arr
+    hi_r, hi_c = padded.shape[0] - 2, padded.shape[1] - 2  # last valid corner index
+    width = padded.shape[1]
+    # Continuous index in the padded array: cell centres at (i + 0.5) h, plus the border.
+    u = np.clip(u + (m.pad - 0.5), 0.0, hi_c + 1.0)
+    v = np.clip(v + (m.pad - 0.5), 0.0, hi_r + 1.0)
+    c0 = np.minimum(u.astype(np.intp), hi_c)
+    r0 = np.minimum(v.astype(np.intp), hi_r)
     fu = (u - c0).astype(np.float32, copy=False)[..., None]
     fv = (v - r0).astype(np.float32, copy=False)[..., None]
     # Each cell's (h0, m) pair is 8 bytes: gather them as one float64 each, then view back.
@@ -202,14 +233,14 @@ def gate(cfg: CropConfig, footprint_known: NDArray[np.floating[Any]]) -> NDArray
 
 def crop_inputs(
     cfg: CropConfig,
-    padded: NDArray[np.float32],
+    prepared: MapArrays,
     cell_size: float,
     points: NDArray[np.float64],
     headings: NDArray[np.float64],
 ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """The network inputs and gates of N queries (inputs already validated).
 
-    padded: :func:`split_known` of the map. points: (N, 2) metres, map frame. headings: (N,)
+    prepared: :func:`prepare_map` of the map. points: (N, 2) metres, map frame. headings: (N,)
     radians. Returns (x (N, 2 S) float32: ``rel`` then ``known``, forward-major; gate (N,)).
     """
     fp = cfg.footprint()
@@ -220,8 +251,8 @@ def crop_inputs(
     p = (points / cell_size).astype(np.float32)
     u = p[:, :1] + (o[None, :, 0] * c - o[None, :, 1] * s)
     v = p[:, 1:] + (o[None, :, 0] * s + o[None, :, 1] * c)
-    samples = _bilinear_uv(padded, u, v)
-    at_q = bilinear(padded, cell_size, points)
+    samples = _bilinear_uv(prepared, u, v)
+    at_q = bilinear(prepared, cell_size, points)
     z0 = ground_height(at_q, samples, fp)
     rel = (samples[..., 0] - z0[:, None] * samples[..., 1]) / np.float32(cfg.height_scale_m)
     known = samples[..., 1]

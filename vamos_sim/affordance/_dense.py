@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from numpy.typing import ArrayLike, NDArray
 
-from vamos_sim.affordance._crop import check_map, world_offsets
+from vamos_sim.affordance._crop import check_map, prepare_map, world_offsets
 
 if TYPE_CHECKING:
     from vamos_sim.affordance._model import AffordanceModel
@@ -72,11 +72,11 @@ def dense_map(
     s_n = cfg.n_samples
     fp = torch.from_numpy(cfg.footprint().astype(np.float32))
     radius = float(np.abs(cfg.offsets()).sum(axis=1).max())
-    pad = math.ceil(radius / cs) + 2
-    known = np.isfinite(h)
-    grid = torch.zeros((2, rows + 2 * pad, cols + 2 * pad), dtype=torch.float32)
-    grid[0, pad:-pad, pad:-pad] = torch.from_numpy(np.where(known, h, 0.0).astype(np.float32))
-    grid[1, pad:-pad, pad:-pad] = torch.from_numpy(known.astype(np.float32))
+    prep = prepare_map(cfg, h, cs)  # box-filtered (h0, m) with a border of prep.pad cells
+    pad = max(math.ceil(radius / cs) + 2, prep.pad)
+    extra = pad - prep.pad
+    grid = torch.from_numpy(np.ascontiguousarray(prep.arr.transpose(2, 0, 1)))
+    grid = torch.nn.functional.pad(grid, [extra] * 4)  # (2, rows + 2 pad, cols + 2 pad)
 
     lin = model.net.linears()
     w1 = lin[0].weight.detach()

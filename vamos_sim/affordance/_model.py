@@ -26,7 +26,7 @@ from vamos_sim.affordance._crop import (
     check_map,
     check_queries,
     crop_inputs,
-    split_known,
+    prepare_map,
 )
 from vamos_sim.affordance._net import AffordanceNet
 from vamos_sim.outputs import (
@@ -100,7 +100,7 @@ class AffordanceModel:
         p, a = check_queries(h.shape, cs, points, headings)
         if len(p) == 0:
             return np.zeros(0)
-        x, g = crop_inputs(self.crop, split_known(h), cs, p, a)
+        x, g = crop_inputs(self.crop, prepare_map(self.crop, h, cs), cs, p, a)
         return self._probabilities(x, backend) * g
 
     def _probabilities(self, x: NDArray[np.float32], backend: Backend) -> NDArray[np.float64]:

@@ -35,7 +35,7 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import nn
 
-from vamos_sim.affordance._crop import world_offsets
+from vamos_sim.affordance._crop import box_kernel, world_offsets
 from vamos_sim.affordance._dense import HEADING_BINS
 from vamos_sim.affordance._model import AffordanceModel
 from vamos_sim.outputs import atomic_write
@@ -127,6 +127,8 @@ def _folded_kernels(
 class DeployGraph(nn.Module):
     """(1, n, n) heights (NaN = unknown) -> (n, n, H) affordance; see the module docstring."""
 
+    box: torch.Tensor
+
     def __init__(
         self, model: AffordanceModel, *, size: int, cell: float, headings: NDArray[np.float64]
     ) -> None:
@@ -142,6 +144,10 @@ class DeployGraph(nn.Module):
         for k, (k_rel, k_known, _) in enumerate(folded):
             self.register_buffer(f"k_rel{k}", torch.from_numpy(k_rel)[:, None])
             self.register_buffer(f"k_known{k}", torch.from_numpy(k_known)[:, None])
+        box = box_kernel(cell, cfg.resolution_m).astype(np.float32)
+        self.register_buffer("box", torch.from_numpy(box))
+        self.k_box = len(box)
+        self.pad += len(box) // 2
         self.b1 = nn.Parameter(lin[0].bias.detach().clone(), requires_grad=False)
         self.rest = nn.ModuleList([copy_linear(m) for m in lin[1:]])
 
@@ -151,8 +157,16 @@ class DeployGraph(nn.Module):
         h0 = torch.where(known, heights, torch.zeros_like(heights))
         m = known.to(torch.float32)
         both = F.pad(torch.stack([h0, m]), [self.pad] * 4)  # (2, 1, n + 2p, n + 2p)
+        k = self.k_box
+        if k > 1:  # the box filter of _crop.prepare_map, separable
+            both = F.conv2d(both, self.box.reshape(1, 1, k, 1), padding=(k // 2, 0))
+            both = F.conv2d(both, self.box.reshape(1, 1, 1, k), padding=(0, k // 2))
         n, p, hid = self.size, self.pad, self.hidden
-        z_here = torch.where(m[0] > 0.5, h0[0], torch.zeros_like(h0[0]))
+        bh_here, bm_here = both[0, 0, p : p + n, p : p + n], both[1, 0, p : p + n, p : p + n]
+        here_known = bm_here > 1e-6
+        z_here = torch.where(
+            here_known, bh_here / bm_here.clamp_min(1e-6), torch.zeros_like(bh_here)
+        )
         outs = []
         for k, (tx0, ty0) in enumerate(self.taps):
             k_rel, k_known = getattr(self, f"k_rel{k}"), getattr(self, f"k_known{k}")
@@ -162,7 +176,7 @@ class DeployGraph(nn.Module):
             a_m = F.conv2d(win[1:], k_known)[0]  # (H, n, n)
             fh, fm = a[0, hid], a[1, hid]
             z_fp = torch.where(fm > 1e-6, fh / fm.clamp_min(1e-6), torch.zeros_like(fh))
-            z0 = torch.where(m[0] > 0.5, z_here, z_fp)
+            z0 = torch.where(here_known, z_here, z_fp)
             x = torch.relu(a[0, :hid] - z0[None] * a[1, :hid] + a_m + self.b1[:, None, None])
             x = x.reshape(hid, n * n).transpose(0, 1)
             for i, lin in enumerate(self.rest):

@@ -41,7 +41,7 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import nn
 
-from vamos_sim.affordance._crop import CropConfig, crop_inputs, split_known
+from vamos_sim.affordance._crop import CropConfig, crop_inputs, prepare_map
 from vamos_sim.affordance._model import AffordanceModel
 from vamos_sim.affordance._net import AffordanceNet
 from vamos_sim.affordance.metrics import report
@@ -186,7 +186,9 @@ def build_examples(
         ter = terrain(int(t))
         pts = np.column_stack([columns["x"][rows[sel]], columns["y"][rows[sel]]]).astype(np.float64)
         hd = np.asarray(columns["heading"], dtype=np.float64)[rows[sel]]
-        x[sel], g[sel] = crop_inputs(crop, split_known(ter.heights), ter.cell_size, pts, hd)
+        x[sel], g[sel] = crop_inputs(
+            crop, prepare_map(crop, ter.heights, ter.cell_size), ter.cell_size, pts, hd
+        )
     success = np.asarray(columns["success"], dtype=bool)[rows] & (
         cause_of(columns, rows) == "timeout"
     )
