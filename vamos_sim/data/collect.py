@@ -24,6 +24,7 @@ physics instead of on one main thread while the others wait.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import inspect
@@ -411,7 +412,9 @@ def _run_jobs(jobs: list[dict[str, Any]], workers: int) -> Any:
             yield _shard_job(j)
         return
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_die_with_parent
+    ) as pool:
         pending: set[Future[dict[str, Any]]] = {pool.submit(_shard_job, j) for j in jobs}
         try:
             while pending:
@@ -422,6 +425,17 @@ def _run_jobs(jobs: list[dict[str, Any]], workers: int) -> Any:
             for f in pending:
                 f.cancel()
             raise
+
+
+def _die_with_parent() -> None:
+    """Worker initializer: on Linux, get SIGKILLed when the collecting process dies (a killed
+    ``collect`` must not leave workers writing shards behind it)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # SET_PDEATHSIG
 
 
 class _Progress:
