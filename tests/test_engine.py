@@ -267,3 +267,21 @@ def test_native_backend_flags_mujoco_warnings_even_when_the_state_looks_fine() -
         assert ok.all()
     with pytest.raises(RuntimeError, match="after close"):
         be.step(s0, warm, np.zeros((3, MODEL.nu)), NSUB)
+
+
+def test_backends_do_not_import_the_engine() -> None:
+    """The arrows run one way: the engine opens the backends, the backends share only the
+    state layout (``sim/state.py``), never the engine module itself."""
+    import ast
+    from pathlib import Path
+
+    import vamos_sim.sim as sim_pkg
+
+    root = Path(sim_pkg.__file__).parent
+    for name in ("_native.py", "_mjx.py", "state.py"):
+        tree = ast.parse((root / name).read_text())
+        imported = {
+            n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module
+        } | {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        assert "vamos_sim.sim.engine" not in imported, name
+        assert "vamos_sim.sim" not in imported, name
