@@ -118,6 +118,11 @@ def guarded(prog: str, fn: Callable[[], Any]) -> int:
             raise
         print(f"{prog}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (`vamos-sim data stats DIR | head`): not an error of ours.
+        # Point stdout at devnull so the interpreter's final flush does not fail again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except _USER_ERRORS as e:
         if debug():
             raise
