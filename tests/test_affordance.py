@@ -6,6 +6,7 @@ ONNX against torch); a random-weight network where only the arithmetic is under 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -25,8 +26,8 @@ from vamos_sim.affordance.export import (
 from vamos_sim.outputs import write_manifest
 
 TINY = CropConfig(
-    resolution_m=1.0, forward_min_m=0.0, forward_max_m=2.0, lateral_half_m=1.0,
-    footprint_radius_m=1.0, height_scale_m=1.0,
+    resolution_m=1.0, lateral_resolution_m=1.0, forward_min_m=0.0, forward_max_m=2.0,
+    lateral_half_m=1.0, footprint_radius_m=1.0, height_scale_m=1.0,
 )  # fmt: skip
 
 
@@ -55,8 +56,8 @@ def test_crop_geometry_hand_worked() -> None:
     assert TINY.query_xy == (0.5, 0.0)
     np.testing.assert_allclose(TINY.offsets()[:4], [[0, -1], [0, 0], [0, 1], [1, -1]])
     d = CropConfig()
-    assert (d.n_forward, d.n_lateral) == (23, 9)  # -0.6 .. 3.8 m and -0.8 .. 0.8 m at 0.2 m
-    assert d.footprint().sum() == 21
+    assert (d.n_forward, d.n_lateral) == (36, 7)  # -0.625 .. 3.75 m at 0.125, +-0.75 m at 0.25
+    assert d.footprint().sum() == 25
 
 
 def test_crop_inputs_hand_worked_on_a_ramp() -> None:
@@ -184,11 +185,12 @@ def test_deployment_graph_runs_like_the_value_map_node() -> None:
     p = np.column_stack([(c.ravel() + 0.5) * 0.25, (r.ravel() + 0.5) * 0.25])
     s = model.score(h, 0.25, p, HEADING_BINS[k.ravel()])
     assert s.std() > 0.01
-    np.testing.assert_allclose(out.ravel(), s, atol=1e-5)
-    # On finer cells the graph box-filters the map first, as score does.
-    fine = onnx_session(deploy_onnx_bytes(model, size=21, cell=0.1))
-    s_fine = model.score(h, 0.1, p * 0.4, HEADING_BINS[k.ravel()])
-    np.testing.assert_allclose(run_deploy(fine, h[None]).ravel(), s_fine, atol=1e-5)
+    np.testing.assert_allclose(out.ravel(), s, atol=5e-5)  # float32 sums in another order
+    # On finer cells, with the box filter on, the graph filters the map first, as score does.
+    boxed = random_model(dataclasses.replace(model.crop, box_filter=True))
+    fine = onnx_session(deploy_onnx_bytes(boxed, size=21, cell=0.1))
+    s_fine = boxed.score(h, 0.1, p * 0.4, HEADING_BINS[k.ravel()])
+    np.testing.assert_allclose(run_deploy(fine, h[None]).ravel(), s_fine, atol=5e-5)
 
 
 def test_bad_input_names_the_problem() -> None:
@@ -252,7 +254,11 @@ def test_box_filter_hand_worked() -> None:
     # [1/8, 1/4, 1/4, 1/4, 1/8]: cell 78 sees cell 80 at 1/8 (0.0125), cell 79 sees 80 and 81
     # (3/8: 0.0375), cell 80 sees 80..82 (5/8), cell 81 7/8, cell 82 all of it.
     x = (np.arange(200) + 0.5) * 0.05
-    m = prepare_map(CropConfig(), np.tile(np.where(x > 4.0, 0.1, 0.0), (10, 1)), 0.05)
+    m = prepare_map(
+        CropConfig(resolution_m=0.2, box_filter=True),
+        np.tile(np.where(x > 4.0, 0.1, 0.0), (10, 1)),
+        0.05,
+    )
     row = m.arr[m.pad + 5, m.pad :, 0]
     np.testing.assert_allclose(
         row[[77, 78, 79, 80, 81, 82]], [0, 0.0125, 0.0375, 0.0625, 0.0875, 0.1], atol=1e-7

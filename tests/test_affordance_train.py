@@ -126,7 +126,7 @@ def test_learning_happens_on_held_out_terrains(learned: Any) -> None:
     # by the geometry it sees (kinds whose test terrain holds both labels).
     per_kind = [v["roc_auc"] for v in test["per_kind"].values() if v["roc_auc"] is not None]
     per_kind = [a for a in per_kind if not math.isnan(a)]
-    assert len(per_kind) >= 3 and np.mean(per_kind) >= 0.85, test["per_kind"]  # 0.93 when written
+    assert len(per_kind) >= 3 and np.mean(per_kind) >= 0.85, test["per_kind"]  # 0.92 when written
     assert result.history[0]["train_loss"] > result.history[-1]["train_loss"]
 
 
@@ -215,10 +215,8 @@ def test_difference_features_fold_into_the_first_layer() -> None:
     crop = FAST.crop
     t = difference_transform(crop).numpy()
     s = crop.n_samples
-    assert t.shape == (
-        2 * s + (crop.n_forward - 1) * crop.n_lateral + crop.n_forward * (crop.n_lateral - 1),
-        2 * s,
-    )
+    f, lat = crop.n_forward, crop.n_lateral
+    assert t.shape == (2 * s + (f - 1) * lat + (f - 2) * lat + f * (lat - 1), 2 * s)  # lags 1, 2
     # The first difference: sample (1, 0) minus sample (0, 0), times 2.
     assert t[2 * s, crop.n_lateral] == 2.0 and t[2 * s, 0] == -2.0 and np.abs(t[2 * s]).sum() == 4.0
     torch.manual_seed(0)

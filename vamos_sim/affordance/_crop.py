@@ -5,18 +5,16 @@ row = y, column = x, origin at the outer corner of cell (0, 0), cell ``(r, c)`` 
 its centre ``((c + 0.5) h, (r + 0.5) h)``. A query is a point ``p`` (metres, map frame) and a
 heading ``a`` (radians, 0 = +x, counter-clockwise). The crop is a grid of ``F x L`` samples in the
 *heading frame* of the query: sample ``(i, j)`` lies ``f_i = forward_min + i * res`` metres
-ahead of ``p`` and ``l_j = -lateral_half + j * res`` metres to its left, i.e. at
+ahead of ``p`` and ``l_j = -lateral_half + j * lateral_res`` metres to its left, i.e. at
 ``p + f_i (cos a, sin a) + l_j (-sin a, cos a)``. Turning the crop with the heading is this
 model's treatment of the heading (SPEC section 4's ``a``): any angle is exact, the same scene
 turned with its query scores the same (up to resampling), and (x, y, a) of ``F(M, x, y, a)`` are
 fixed by construction, the query sitting at the known position ``crop_config.query_xy`` of ``M``.
 
-Resampling. The map is first averaged over the model's resolution (a separable box filter
-``res`` wide, in cells of the map: :func:`box_kernel`; none when the map's cells are ``res`` or
-coarser), then every sample is a bilinear read of it at its position, whatever the map's cell
-size. The box makes a riser look the same wherever it falls between two samples (it is spread
-over ``res`` instead of over one map cell, which point samples either straddle or split
-unpredictably); it is linear, so the dense path and the deployment graph apply it as well.
+Resampling. Every sample is a bilinear read of the map at its position, whatever the map's cell
+size (point sampling, the same in training and at deployment). ``box_filter`` optionally
+averages the map over ``res`` first (a separable box, :func:`box_kernel`; linear, so the dense
+path and the deployment graph apply it too); it is off by default (measured worse).
 
 Unknown cells. ``NaN`` cells and everything outside the map are *unknown*. With ``h0`` the map
 with unknown cells set to 0 and ``m`` its known mask (1 known, 0 unknown), a sample reads
@@ -50,14 +48,19 @@ from numpy.typing import ArrayLike, NDArray
 class CropConfig:
     """Geometry of the crop the model sees and its unknown-cell treatment (see module doc)."""
 
-    resolution_m: float = 0.2
-    """Spacing of the crop's samples, metres (the model's own resolution; maps of any cell size
-    are resampled to it). The released deployment code uses 0.25 m maps."""
-    forward_min_m: float = -0.6
+    resolution_m: float = 0.125
+    """Spacing of the crop's samples along the heading, metres (maps of any cell size are
+    resampled to it). Not a divisor of the paper's 0.4 m stair run: at 0.2 m (two samples a
+    run) a staircase whose risers fall on the samples reads as a perfectly even ramp (every
+    sample half-way up a riser), and the model cannot tell 0.12 m stairs from a 0.3 ramp; at
+    0.125 m at most one riser in five falls on a sample."""
+    lateral_resolution_m: float = 0.25
+    """Spacing of the samples across the heading, metres."""
+    forward_min_m: float = -0.625
     """Forward offset of the first sample row, metres (negative: behind the query)."""
-    forward_max_m: float = 3.8
+    forward_max_m: float = 3.75
     """Forward offset of the last sample row, metres: a 3 s rollout at 1 m/s travels 3 m."""
-    lateral_half_m: float = 0.8
+    lateral_half_m: float = 0.75
     """Samples run from -lateral_half to +lateral_half metres to the query's left."""
     footprint_radius_m: float = 0.5
     """Samples within this distance of the query make up its footprint (the gate's neighbourhood
@@ -68,10 +71,15 @@ class CropConfig:
     """Known fraction of the footprint from which the gate is 1 (linear in between)."""
     height_scale_m: float = 0.25
     """Relative heights are divided by this before the network (metres per unit input)."""
+    box_filter: bool = False
+    """Average the map over ``resolution_m`` before sampling (module doc). Off by default: on
+    Hound's labels it lowered held-out ROC-AUC (irregular stairs 0.79 -> 0.66 at 0.2 m)."""
 
     def __post_init__(self) -> None:
         ok = {
             "resolution_m": math.isfinite(self.resolution_m) and self.resolution_m > 0,
+            "lateral_resolution_m": math.isfinite(self.lateral_resolution_m)
+            and self.lateral_resolution_m > 0,
             "forward_max_m": self.forward_max_m > self.forward_min_m,
             "lateral_half_m": self.lateral_half_m >= 0,
             "footprint_radius_m": self.footprint_radius_m >= 0,
@@ -94,7 +102,7 @@ class CropConfig:
     @property
     def n_lateral(self) -> int:
         """L, the number of samples across the heading."""
-        return round(2 * self.lateral_half_m / self.resolution_m) + 1
+        return round(2 * self.lateral_half_m / self.lateral_resolution_m) + 1
 
     @property
     def n_samples(self) -> int:
@@ -109,7 +117,7 @@ class CropConfig:
     def offsets(self) -> NDArray[np.float64]:
         """(S, 2) metres, heading frame: (forward, left) of each sample, forward-major order."""
         f = self.forward_min_m + self.resolution_m * np.arange(self.n_forward)
-        lat = -self.lateral_half_m + self.resolution_m * np.arange(self.n_lateral)
+        lat = -self.lateral_half_m + self.lateral_resolution_m * np.arange(self.n_lateral)
         ff, ll = np.meshgrid(f, lat, indexing="ij")
         return np.column_stack([ff.ravel(), ll.ravel()])
 
@@ -164,7 +172,7 @@ def prepare_map(cfg: CropConfig, heights: NDArray[np.floating[Any]], cell_size: 
 
     h = np.asarray(heights, dtype=np.float32)
     known = np.isfinite(h)
-    kern = box_kernel(cell_size, cfg.resolution_m)
+    kern = box_kernel(cell_size, cfg.resolution_m) if cfg.box_filter else np.ones(1)
     pad = len(kern) // 2 + 1
     out = np.zeros((h.shape[0] + 2 * pad, h.shape[1] + 2 * pad, 2), dtype=np.float32)
     out[pad:-pad, pad:-pad, 0] = np.where(known, h, 0.0)

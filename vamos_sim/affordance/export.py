@@ -144,7 +144,9 @@ class DeployGraph(nn.Module):
         for k, (k_rel, k_known, _) in enumerate(folded):
             self.register_buffer(f"k_rel{k}", torch.from_numpy(k_rel)[:, None])
             self.register_buffer(f"k_known{k}", torch.from_numpy(k_known)[:, None])
-        box = box_kernel(cell, cfg.resolution_m).astype(np.float32)
+        box = (box_kernel(cell, cfg.resolution_m) if cfg.box_filter else np.ones(1)).astype(
+            np.float32
+        )
         self.register_buffer("box", torch.from_numpy(box))
         self.k_box = len(box)
         self.pad += len(box) // 2

@@ -93,6 +93,8 @@ class TrainConfig:
     difference_features: bool = True
     """Train on the crop plus the differences of neighbouring heights (a fixed linear map,
     folded into the first layer afterwards: the model is the same plain MLP either way)."""
+    difference_lags: tuple[int, ...] = (1, 2)
+    """Sample lags of the differences along the heading (``difference_transform``)."""
     threads: int = 1
     """torch threads while training (the CI machine has 2 cores, shared)."""
 
@@ -344,7 +346,7 @@ def _fit(
     gen = torch.Generator().manual_seed(cfg.seed)
     torch.manual_seed(cfg.seed)
     net: nn.Module = (
-        _DiffNet(cfg.crop, cfg.hidden)
+        _DiffNet(cfg.crop, cfg.hidden, cfg.difference_lags)
         if cfg.difference_features
         else AffordanceNet(tr.x.shape[1], cfg.hidden)
     )
@@ -382,12 +384,16 @@ def _fit(
     return plain.eval(), history
 
 
-def difference_transform(crop: CropConfig, gain: float = 2.0) -> torch.Tensor:
-    """(n_features, 2 S): the crop inputs, then ``gain`` x the differences of neighbouring
-    relative heights along and across the heading ((F - 1) L + F (L - 1) of them)."""
+def difference_transform(
+    crop: CropConfig, gain: float = 2.0, forward_lags: tuple[int, ...] = (1, 2)
+) -> torch.Tensor:
+    """(n_features, 2 S): the crop inputs, then ``gain`` x the differences of relative heights
+    ``lag`` samples apart along the heading (each of ``forward_lags``) and of neighbours across
+    it. Lag 2 holds a whole riser in one difference wherever it falls between samples (lag 1
+    splits one that falls on a sample into two halves)."""
     f, lat, s = crop.n_forward, crop.n_lateral, crop.n_samples
     idx = np.arange(s).reshape(f, lat)
-    pairs = [(idx[1:], idx[:-1]), (idx[:, 1:], idx[:, :-1])]
+    pairs = [(idx[k:], idx[:-k]) for k in forward_lags] + [(idx[:, 1:], idx[:, :-1])]
     n_diff = sum(a.size for a, _ in pairs)
     t = np.zeros((2 * s + n_diff, 2 * s), dtype=np.float32)
     t[np.arange(2 * s), np.arange(2 * s)] = 1.0
@@ -408,9 +414,11 @@ class _DiffNet(nn.Module):
 
     transform: torch.Tensor
 
-    def __init__(self, crop: CropConfig, hidden: tuple[int, ...]) -> None:
+    def __init__(
+        self, crop: CropConfig, hidden: tuple[int, ...], forward_lags: tuple[int, ...] = (1, 2)
+    ) -> None:
         super().__init__()
-        self.register_buffer("transform", difference_transform(crop))
+        self.register_buffer("transform", difference_transform(crop, forward_lags=forward_lags))
         self.inner = AffordanceNet(self.transform.shape[0], hidden)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
