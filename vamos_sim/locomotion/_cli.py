@@ -47,7 +47,7 @@ class TrainPolicyConfig:
     num_threads: int = 2
     """Native physics threads (torch always gets one)."""
     checkpoint_minutes: float = 10.0
-    """Write the checkpoint (and copy it to STATE_DIR) this often, active minutes."""
+    """Write the checkpoint (and copy it to STATE_DIR) this often, wall-clock minutes."""
     state_dir: Path | None = DEFAULT_STATE_DIR
     """Where a copy of the latest checkpoint and progress.json go (committed to the repository so
     that the next session resumes); None: nowhere."""

@@ -2,7 +2,8 @@
 
 Environment ``i`` always walks tiles of kind ``i % kinds``; its level starts uniformly in
 ``[0, max_init_level]``. At the end of an episode it moves up a level when it walked farther
-than ``promote_fraction`` of the tile edge, and down when it walked less than
+than ``promote_fraction`` of the tile edge or 80 % of a commanded displacement over 2 m, and
+down when it walked less than
 ``demote_fraction`` of the distance it was commanded to walk, or fell (an episode steered by
 a yaw-rate command walks a curve: only a fall demotes it). An environment that
 passes the top level is sent to a random level (legged_gym), so the hardest tiles never take
@@ -17,6 +18,9 @@ from numpy.typing import NDArray
 from vamos_sim.locomotion.config import CurriculumConfig
 from vamos_sim.locomotion.tiles import TerrainGrid
 
+#: An episode that covered this fraction of a commanded displacement over 2 m is promoted too
+#: (8 s episodes with a new command at 4.5 s rarely end 4 m from their start, legged_gym's bar).
+PROMOTE_OF_COMMAND = 0.8
 #: Starts keep this far from a tile's rim, metres.
 START_MARGIN_M = 0.5
 
@@ -41,9 +45,10 @@ class Curriculum:
         fell: NDArray[np.bool_],
         steered: NDArray[np.bool_] | None = None,
     ) -> None:
-        """End of episode for ``rows``: walked / commanded distances (metres), falls, and which
-        episodes were steered by a yaw-rate command (curved paths: only a fall moves them)."""
-        up = walked > self.cfg.promote_fraction * self.grid.tile_size
+        """End of episode for ``rows``: walked / commanded displacements (metres), falls, and
+        which episodes were steered by a yaw-rate command (curved paths: only a fall moves them)."""
+        far = walked > self.cfg.promote_fraction * self.grid.tile_size
+        up = far | ((walked > PROMOTE_OF_COMMAND * commanded) & (commanded > 2.0))
         down = ((walked < self.cfg.demote_fraction * commanded) | fell) & ~up
         if steered is not None:
             up &= ~steered

@@ -84,7 +84,7 @@ class SpotVecEnv(VecEnv):
         self.last_actions = np.zeros((n, NUM_ACTIONS))
         self._last_qd = np.zeros((n, 12))
         self._start_xy = np.zeros((n, 2))
-        self._cmd_dist = np.zeros(n)
+        self._cmd_disp = np.zeros((n, 2))
         self._push_t = np.zeros(n)
         self._obs: TensorDict | None = None
         self.total_env_steps = 0
@@ -145,7 +145,7 @@ class SpotVecEnv(VecEnv):
             ctrl[:, self._act] = np.clip(targets, self._lo, self._hi)
             ok &= self._physics(ctrl)
             self.commands.advance(dt)
-        self._cmd_dist += np.linalg.norm(self.commands.world[:, :2], axis=1) * cfg.policy_dt
+        self._cmd_disp += self.commands.world[:, :2] * cfg.policy_dt
         self.episode_length_buf += 1
         self.total_env_steps += self.num_envs
         self._push()
@@ -207,7 +207,11 @@ class SpotVecEnv(VecEnv):
         if len(rows):
             walked = np.linalg.norm(xy[rows] - self._start_xy[rows], axis=1)
             self.curriculum.update(
-                rows, walked, self._cmd_dist[rows], fell[rows], self.commands.steered[rows]
+                rows,
+                walked,
+                np.linalg.norm(self._cmd_disp[rows], axis=1),
+                fell[rows],
+                self.commands.steered[rows],
             )
             self._reset_rows(rows)
         log_info["Curriculum/mean_level"] = float(self.curriculum.levels.mean())
@@ -277,7 +281,7 @@ class SpotVecEnv(VecEnv):
         self.last_actions[rows] = 0.0
         self._last_qd[rows] = 0.0
         self._start_xy[rows] = xy
-        self._cmd_dist[rows] = 0.0
+        self._cmd_disp[rows] = 0.0
         self._push_t[rows] = self.rng.uniform(
             1.0, self.cfg.randomization.push_interval_s, len(rows)
         )
