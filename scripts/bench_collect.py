@@ -36,7 +36,8 @@ import numpy as np
 from mujoco import rollout as mj_rollout
 
 from vamos_sim.data import LabelConfig
-from vamos_sim.data.collect import CollectConfig, collect, terrain_rows
+from vamos_sim.data.collect import CollectConfig, collect
+from vamos_sim.data.rows import terrain_rows
 from vamos_sim.robots import get_robot
 from vamos_sim.sim import build_scene, initial_qpos, make_initial_state, simulate
 from vamos_sim.sim.engine import substeps

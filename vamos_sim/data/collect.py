@@ -26,8 +26,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import hashlib
-import inspect
 import logging
 import math
 import multiprocessing
@@ -40,7 +38,6 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 from vamos_sim.data.dataset import (
     COLUMNS,
@@ -51,12 +48,10 @@ from vamos_sim.data.dataset import (
     write_shard,
 )
 from vamos_sim.data.labels import CAUSES, LabelConfig
-from vamos_sim.data.rollouts import label_rollouts
-from vamos_sim.data.sampling import heading_of_bin, sample_starts, travel_distance
+from vamos_sim.data.rows import controller_identity, rows_code_hash, terrain_rows
 from vamos_sim.errors import UserError
 from vamos_sim.outputs import file_sha256, prepare_output, write_manifest
 from vamos_sim.robots import RobotSpec, get_robot, robots
-from vamos_sim.sim import build_scene, initial_qpos, standable
 from vamos_sim.sim.engine import BACKENDS, available_cpus
 from vamos_sim.terrain import load_set
 from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
@@ -109,49 +104,6 @@ class CollectReport:
     """Wall time of this call."""
     env_steps: int
     """Physics steps simulated by this call (settle phases included)."""
-
-
-def controller_identity(spec: RobotSpec) -> dict[str, str]:
-    """Name and hash of the controller a robot's data describes: the factory's qualified name,
-    and a sha256 over the source of its package (``vamos_sim.robots`` or wherever the factory
-    lives), the robot's MJCF, and the factory's ``artifact_sha256`` if it has one (a learned
-    policy's checkpoint). Any change to the controller's code, model or weights changes it."""
-    factory = spec.make_controller
-    name = f"{factory.__module__}.{getattr(factory, '__qualname__', repr(factory))}"
-    h = hashlib.sha256()
-    src = inspect.getsourcefile(factory)
-    if src is not None:
-        for f in sorted(Path(src).parent.glob("*.py")):
-            h.update(f.name.encode())
-            h.update(f.read_bytes())
-    h.update(Path(spec.mjcf_path).read_bytes())
-    h.update(str(getattr(factory, "artifact_sha256", "")).encode())
-    return {"name": name, "hash": h.hexdigest()}
-
-
-#: The modules whose code decides a data set's rows besides the controller's: sampling,
-#: placement, the engine, the labels.
-_ROW_CODE = (
-    "data/collect.py",
-    "data/sampling.py",
-    "data/rollouts.py",
-    "data/labels.py",
-    "sim/scene.py",
-    "sim/engine.py",
-    "sim/_native.py",
-    "sim/state.py",
-)
-
-
-def rows_code_hash() -> str:
-    """sha256 over the source of ``_ROW_CODE``: a data set made by other code is another data
-    set (a resume would mix the two), even at the same package version."""
-    root = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256()
-    for rel in _ROW_CODE:
-        h.update(rel.encode())
-        h.update((root / rel).read_bytes())
-    return h.hexdigest()
 
 
 def _validate(cfg: CollectConfig) -> RobotSpec:
@@ -209,56 +161,6 @@ def _changes(settings: dict[str, Any]) -> Any:
         return f"{k}: {old.get(k)!r} -> {settings[k]!r}"
 
     return diff
-
-
-def terrain_rows(
-    robot: str,
-    terrain_index: int,
-    terrain: Any,
-    *,
-    per_terrain: int,
-    seed: int,
-    backend: str = "native",
-    num_threads: int | None = 1,
-) -> tuple[dict[str, NDArray[Any]], int]:
-    """The rows of one terrain: ``per_terrain`` rollouts from its own seeded starts.
-
-    Returns (columns of ``COLUMNS``, physics steps simulated)."""
-    spec = get_robot(robot)
-    label = LabelConfig()
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(terrain_index)]))
-    model = build_scene(terrain, spec)
-
-    def accept(xy: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.bool_]:
-        q = initial_qpos(model, terrain, spec, xy[:, 0], xy[:, 1], yaw)
-        return standable(model, terrain, q.reshape(len(xy), model.nq), robot=spec)
-
-    starts, bins = sample_starts(
-        terrain.size,
-        per_terrain,
-        rng,
-        margin_m=label.off_map_margin_m,
-        travel_m=travel_distance(spec.command_speed, label.horizon_s),
-        accept=accept,
-    )
-    headings = heading_of_bin(bins)
-    lab = label_rollouts(
-        robot, terrain, starts, headings, seed=0, backend=backend, num_threads=num_threads
-    )
-    cols = {
-        "terrain_index": np.full(per_terrain, terrain_index, dtype=np.int64),
-        "x": starts[:, 0],
-        "y": starts[:, 1],
-        "heading_bin": bins,
-        "heading": headings,
-        "success": lab.success,
-        "valid": lab.valid,
-        "cause": lab.cause,
-        "returns": lab.returns,
-        "duration_s": lab.duration_s,
-        "settle_drift_m": lab.settle_drift_m,
-    }
-    return cols, lab.env_steps
 
 
 def _shard_job(job: dict[str, Any]) -> dict[str, Any]:
