@@ -100,8 +100,9 @@ class AffordanceModel:
         p, a = check_queries(h.shape, cs, points, headings)
         if len(p) == 0:
             return np.zeros(0)
-        x, g = crop_inputs(self.crop, prepare_map(self.crop, h, cs), cs, p, a)
-        return self._probabilities(x, backend) * g
+        with _threads_for(len(p)):
+            x, g = crop_inputs(self.crop, prepare_map(self.crop, h, cs), cs, p, a)
+            return self._probabilities(x, backend) * g
 
     def _probabilities(self, x: NDArray[np.float32], backend: Backend) -> NDArray[np.float64]:
         if backend == "torch":
