@@ -42,12 +42,20 @@ from vamos_sim.terrain import generate, kinds
 
 
 def best_ms(fn: Callable[[], object], repeats: int) -> float:
-    best = math.inf
+    return best_wall_cpu_ms(fn, repeats)[0]
+
+
+def best_wall_cpu_ms(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """Best wall time and best process CPU time (all threads), ms. On a machine shared with
+    other jobs the CPU time is the work itself: with one thread it is what the wall time would
+    be on an idle machine."""
+    wall, cpu = math.inf, math.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
-        best = min(best, time.perf_counter() - t0)
-    return 1e3 * best
+        wall = min(wall, time.perf_counter() - t0)
+        cpu = min(cpu, time.process_time() - c0)
+    return 1e3 * wall, 1e3 * cpu
 
 
 def get_model(name: str) -> tuple[AffordanceModel, str]:
@@ -88,11 +96,11 @@ def main() -> None:
     def mlp_only() -> None:
         model._probabilities(x, "torch")
 
-    score = best_ms(lambda: model.score(h, cs, pts, hd), reps)
+    score, score_cpu = best_wall_cpu_ms(lambda: model.score(h, cs, pts, hd), reps)
     floor = best_ms(mlp_only, reps)
     rr = best_ms(lambda: rerank(paths, model, h, cs), max(3, reps // 4))
     print(
-        f"score 50 paths x 5 points (250 queries): {score:.2f} ms (target 5)"
+        f"score 50 paths x 5 points (250 queries): {score:.2f} ms (cpu {score_cpu:.2f}; target 5)"
         f"  | baseline MLP alone on the cropped inputs: {floor:.2f} ms;"
         f" rerank of the 50 paths densified (4,050 queries): {rr:.1f} ms"
     )
@@ -101,14 +109,15 @@ def main() -> None:
     r, c, k = np.meshgrid(np.arange(rows), np.arange(cols), np.arange(8), indexing="ij")
     all_pts = np.column_stack([(c.ravel() + 0.5) * cs, (r.ravel() + 0.5) * cs])
     all_hd = HEADING_BINS[k.ravel()]
-    dense_ms = best_ms(lambda: model.dense(h, cs), max(2, reps // 5))
+    dense_ms, dense_cpu = best_wall_cpu_ms(lambda: model.dense(h, cs), max(2, reps // 5))
     t0 = time.perf_counter()
     per_query = model.score(h, cs, all_pts, all_hd)
     per_query_ms = 1e3 * (time.perf_counter() - t0)
     diff = np.abs(model.dense(h, cs)[k.ravel(), r.ravel(), c.ravel()] - per_query).max()
     print(
         f"dense map {rows} x {cols} x 8 headings ({len(all_pts):,} queries): {dense_ms:.0f} ms"
-        f" (target 500)  | baseline one score call, a crop per query: {per_query_ms:.0f} ms;"
+        f" (cpu {dense_cpu:.0f}; target 500)"
+        f"  | baseline one score call, a crop per query: {per_query_ms:.0f} ms;"
         f" largest difference {diff:.1e}"
     )
 
