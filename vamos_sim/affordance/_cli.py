@@ -93,52 +93,73 @@ def _test_summary(result: TrainResult) -> dict[str, Any]:
 def run(cfg: TrainAffordanceConfig) -> int:
     """Train, evaluate, export; the model directory is complete only at the end."""
     ds = _load(cfg.data)
-    manifest = dict(getattr(ds, "manifest", {}) or {})
-    if manifest.get("robot") not in (None, cfg.robot):
-        raise UserError(
-            f"--data {str(cfg.data)!r} holds labels of robot {manifest.get('robot')!r}, not "
-            f"--robot {cfg.robot!r}; give that robot's data set."
-        )
     command = "vamos-sim train-affordance " + shlex.join(
         sys.argv[2:] if sys.argv[1:2] == ["train-affordance"] else []
     )
+    write_model(
+        cfg.out, ds, cfg.train, robot=cfg.robot, data=str(cfg.data), command=command,
+        compare=cfg.compare, force=cfg.force,
+    )  # fmt: skip
+    return 0
+
+
+def write_model(
+    out: Path,
+    ds: Any,
+    train: TrainConfig,
+    *,
+    robot: str,
+    data: str,
+    command: str,
+    compare: bool = True,
+    force: bool = False,
+) -> TrainResult:
+    """Train on a data set (anything with ``columns``, ``terrain(i)`` and ``manifest``), then
+    write the model directory ``out`` (module doc). Returns the training result."""
+    manifest = dict(getattr(ds, "manifest", {}) or {})
+    if manifest.get("robot") not in (None, robot):
+        raise UserError(
+            f"--data {data!r} holds labels of robot {manifest.get('robot')!r}, not "
+            f"--robot {robot!r}; give that robot's data set."
+        )
     settings = {
-        "robot": cfg.robot,
-        "data": str(cfg.data),
+        "robot": robot,
+        "data": data,
         "data_manifest_sha256": manifest_hash(manifest),
-        "train": cfg.train.to_dict(),
+        "train": train.to_dict(),
     }
-    prepare_output(cfg.out, FORMAT, force=cfg.force, owned=list(OWNED))
-    write_manifest(cfg.out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)
+    prepare_output(out, FORMAT, force=force, owned=list(OWNED))
+    write_manifest(out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)
 
     t0 = time.perf_counter()
-    ex = build_examples(ds.columns, ds.terrain, cfg.train.crop, start_fall=cfg.train.start_fall)
+    ex = build_examples(ds.columns, ds.terrain, train.crop, start_fall=train.start_fall)
     build_s = time.perf_counter() - t0
     log.info("%d labelled rows (%.1f s to crop)", len(ex.success), build_s)
-    result = train_on_examples(ex, cfg.train, robot=cfg.robot)
+    result = train_on_examples(ex, train, robot=robot)
     comparison = None
-    if cfg.compare:
+    if compare:
         other = train_on_examples(
-            ex, replace(cfg.train, objective=_other(cfg.train.objective)), robot=cfg.robot
+            ex, replace(train, objective=_other(train.objective)), robot=robot
         )
         comparison = {"objective": other.model.objective, "test": _test_summary(other)}
 
     model = result.model
-    export_query_onnx(model, cfg.out / "model.onnx")
-    export_deploy_onnx(model, cfg.out / "deploy_21x21.onnx")
+    export_query_onnx(model, out / "model.onnx")
+    export_deploy_onnx(model, out / "deploy_21x21.onnx")
     write_json(
-        cfg.out / "metrics.json",
+        out / "metrics.json",
         json_ready({"metrics": result.metrics, "split": result.split, "history": result.history}),
     )
     model.save(
-        cfg.out,
+        out,
         **json_ready(
             {
                 "complete": True,
                 "settings": settings,
                 "training_command": command,
-                "seed": cfg.train.seed,
+                "seed": train.seed,
                 "data_manifest_sha256": settings["data_manifest_sha256"],
+                "data_manifest": {k: v for k, v in manifest.items() if k != "shards"},
                 "controller": {
                     k: manifest.get(k)
                     for k in ("controller", "controller_id", "controller_hash")
@@ -152,5 +173,5 @@ def run(cfg: TrainAffordanceConfig) -> int:
         ),
     )
     auc = (result.metrics.get("test", {}).get("all") or {}).get("roc_auc")
-    print(f"wrote {cfg.out}: {cfg.robot} {cfg.train.objective}, test ROC-AUC {auc}")
-    return 0
+    print(f"wrote {out}: {robot} {train.objective}, test ROC-AUC {auc}")
+    return result
