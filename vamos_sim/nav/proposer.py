@@ -1,0 +1,282 @@
+"""Candidate proposers: the planner's part of the loop, pixel paths toward the goal.
+
+A proposer sees what the planner sees, a :class:`PlannerView` (the camera, the robot's pose, the
+goal in pixels, the scene), and returns pixel paths of 5 points each. It never sees the robot's
+identity or an affordance model, so one proposer serves every robot.
+
+:class:`ScriptedProposer` stands in for the trained VAMOS planner (its weights are not
+available): from the routes the scene makes visible (:class:`~vamos_sim.nav.scenarios.Route`),
+it draws candidates the way a sampled VLM spreads them: a route drawn per candidate from the
+routes' weights sharpened or flattened by the temperature, the path along it from the robot
+over a short horizon, pixel noise scaled by the temperature, in mirrored pairs (the paper's
+horizontal-flip augmentation makes a planner's errors symmetric), and with probability
+``mistake_rate`` a planner mistake: the straight line at the goal, through whatever stands on
+it. Only what the camera sees is proposed: a path is cut where it leaves the image or disappears
+behind something (its pixel no longer lands back on it).
+
+:class:`PaliGemmaProposer` wraps :class:`vamos_sim.planner.paligemma.PaliGemmaPlanner` in the same
+interface (an image rendered offscreen where OpenGL works, else a grey image).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vamos_sim.nav.scenarios import Route
+from vamos_sim.planner import CameraRig, RobotPose
+from vamos_sim.terrain import Terrain
+
+PATH_POINTS = 5
+"""Points per candidate (the paper's k = 5)."""
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class PlannerView:
+    """What the planner is given at one planning step."""
+
+    rig: CameraRig
+    """The robot's camera."""
+    pose: RobotPose
+    """The robot's pose (footprint, world frame)."""
+    goal_world: tuple[float, float]
+    """The current goal (x, y), metres, world frame (the course waypoint being sought)."""
+    goal_pixel: NDArray[np.float64]
+    """(2,) the goal in pixels (u, v) of the image (inside it: the loop rotates until it is)."""
+    terrain: Terrain
+    """The scene (for the scripted proposer's visibility test and for rendering)."""
+    routes: tuple[Route, ...]
+    """The routes the scene makes visible."""
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class Proposal:
+    """Candidates of one planning step, in the planner's order (the first: its most likely)."""
+
+    pixel_paths: list[NDArray[np.float64]]
+    """Per candidate, (k, 2) pixels (u, v), k <= 5."""
+    labels: list[str]
+    """Per candidate, the route it follows (scripted) or ``"vlm"``; ``"mistake"`` for a planner
+    mistake."""
+
+
+class Proposer(Protocol):
+    """The planner interface of the closed loop."""
+
+    def propose(self, view: PlannerView, rng: np.random.Generator) -> Proposal:
+        """Candidate pixel paths toward ``view.goal_pixel``."""
+        ...
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScriptedProposerConfig:
+    """How the scripted planner samples."""
+
+    num_candidates: int = 6
+    """Candidates per planning step (an even number gives whole mirrored pairs)."""
+    horizon_m: float = 8.0
+    """Length of each candidate along its route, metres (cut where the camera stops seeing
+    it): long enough to reach past the obstacle or the stairs ahead, as the paper's long-horizon
+    labels do."""
+    temperature: float = 0.3
+    """Spread, dimensionless: route weights are raised to ``1 / temperature`` and the pixel
+    noise is ``pixel_noise * temperature / 0.3`` (the paper: 0.1 navigation, 0.3
+    embodiment, 1.0 obstacle experiments)."""
+    pixel_noise: float = 2.0
+    """Std of the per-point pixel noise at temperature 0.3, pixels (224 x 224 image)."""
+    mistake_rate: float | None = None
+    """Probability of a mistake per candidate (None: the scenario's ``mistake_rate``)."""
+    min_length_m: float = 0.8
+    """Shortest visible candidate kept, metres."""
+
+    def __post_init__(self) -> None:
+        if int(self.num_candidates) != self.num_candidates or self.num_candidates < 1:
+            raise ValueError(f"num_candidates must be >= 1, got {self.num_candidates!r}.")
+        for name in ("horizon_m", "temperature", "min_length_m"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}.")
+        if not (math.isfinite(self.pixel_noise) and self.pixel_noise >= 0):
+            raise ValueError(f"pixel_noise must be >= 0 pixels, got {self.pixel_noise!r}.")
+        if self.mistake_rate is not None and not 0.0 <= self.mistake_rate <= 1.0:
+            raise ValueError(f"mistake_rate must be in [0, 1], got {self.mistake_rate!r}.")
+
+
+def _arc(points: NDArray[np.float64]) -> NDArray[np.float64]:
+    return np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(points, axis=0).T))])
+
+
+def _at(points: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Points at arc lengths s along a polyline (clamped to its ends)."""
+    a = _arc(points)
+    return np.column_stack([np.interp(s, a, points[:, 0]), np.interp(s, a, points[:, 1])])
+
+
+def _project_onto(points: NDArray[np.float64], p: NDArray[np.float64]) -> float:
+    """Arc length of the point of a polyline closest to p."""
+    a, b = points[:-1], points[1:]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+    d = np.hypot(*(a + t[:, None] * ab - p).T)
+    i = int(np.argmin(d))
+    return float(_arc(points)[i] + t[i] * math.hypot(*ab[i]))
+
+
+def route_candidate(
+    route: NDArray[np.float64], position: NDArray[np.float64], horizon_m: float
+) -> NDArray[np.float64]:
+    """(5, 2) world points from near ``position`` along ``route`` over ``horizon_m`` metres.
+
+    The path starts at the robot and joins the route: the first points are blends of the robot's
+    position and the route point ahead (weights 0.3, 0.15, 0, 0, 0), so a robot beside its route
+    is led back onto it."""
+    pts = np.vstack([route, route[-1:]])
+    s0 = _project_onto(pts, position)
+    left = _arc(pts)[-1] - s0
+    s = s0 + min(horizon_m, left) * (np.arange(1, PATH_POINTS + 1) / PATH_POINTS)
+    ahead = _at(pts, s)
+    w = np.array([0.3, 0.15, 0.0, 0.0, 0.0])[:, None]
+    out: NDArray[np.float64] = w * position[None, :] + (1.0 - w) * ahead
+    return out
+
+
+def visible_prefix(
+    rig: CameraRig, pose: RobotPose, terrain: Terrain, world: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+    """Pixels of the first run of points of a world path the camera sees: (n, 2), and their
+    indices (n,) into ``world`` (points too near to be in the image are skipped; the run ends
+    with the first hidden point, kept if it is in the image).
+
+    world: (k, 2) metres on the ground. A point counts if it projects into the image and its
+    pixel unprojects back onto the ground within ``0.25 m + 5 %`` of its distance from the
+    camera (nothing hides it)."""
+    z = terrain.height_at(np.clip(world, 0.0, np.asarray(terrain.size) - 1e-6))
+    pts3 = np.column_stack([world, z])
+    uv, front = rig.project(pts3, pose)
+    inside = front & rig.camera.in_image(uv)
+    ok = inside.copy()
+    if ok.any():
+        back, valid = rig.unproject_to_ground(np.nan_to_num(uv), terrain, pose)
+        rng_m = np.hypot(world[:, 0] - pose.x, world[:, 1] - pose.y)
+        err = np.hypot(*(back[:, :2] - world).T)
+        ok &= valid & (np.nan_to_num(err, nan=np.inf) <= 0.25 + 0.05 * rng_m)
+    first = int(np.argmax(ok)) if ok.any() else len(ok)
+    rest = ok[first:]
+    n = int(np.argmin(rest)) if not rest.all() else len(rest)
+    # The first hidden point stays if it is in the image: its pixel lands on what hides it
+    # (a riser, an obstacle's face), as a planner's pixel would.
+    if first + n < len(ok) and inside[first + n] and n > 0:
+        n += 1
+    return uv[first : first + n], np.arange(first, first + n)
+
+
+class ScriptedProposer:
+    """Candidates from the scene's routes (module docstring)."""
+
+    def __init__(self, config: ScriptedProposerConfig | None = None, *, mistake_rate: float = 0.0):
+        """config: sampling settings; mistake_rate: the scene's rate, used when
+        ``config.mistake_rate`` is None."""
+        self.config = config or ScriptedProposerConfig()
+        rate = self.config.mistake_rate
+        self.mistake_rate = float(mistake_rate if rate is None else rate)
+
+    def propose(self, view: PlannerView, rng: np.random.Generator) -> Proposal:
+        """Pixel paths toward the goal (module docstring)."""
+        cfg = self.config
+        pos = np.array([view.pose.x, view.pose.y])
+        goal = np.asarray(view.goal_world, dtype=np.float64)
+        routes = [r for r in view.routes if not r.mistake]
+        if not routes:
+            routes = [Route(name="straight", points=np.vstack([pos, goal]))]
+        w = np.array([r.weight for r in routes]) ** (1.0 / cfg.temperature)
+        w /= w.sum()
+        noise_px = cfg.pixel_noise * cfg.temperature / 0.3
+        paths: list[NDArray[np.float64]] = []
+        labels: list[str] = []
+        pair: NDArray[np.float64] | None = None
+        for i in range(cfg.num_candidates):
+            mistake = rng.random() < self.mistake_rate
+            if mistake:
+                world = route_candidate(np.vstack([pos, goal]), pos, cfg.horizon_m)
+                name = "mistake"
+            else:
+                r = routes[int(rng.choice(len(routes), p=w))]
+                world = route_candidate(_toward(r.points, goal), pos, cfg.horizon_m)
+                name = r.name
+            uv, idx = visible_prefix(view.rig, view.pose, view.terrain, world)
+            n = len(idx)
+            if n < 2 or np.hypot(*(world[idx[-1]] - pos)) < cfg.min_length_m:
+                continue
+            # Mirrored pairs: every other candidate takes the previous one's noise, flipped.
+            if i % 2 == 0 or pair is None:
+                pair = rng.normal(0.0, noise_px, (PATH_POINTS, 2))
+                eps = pair
+            else:
+                eps = pair * np.array([-1.0, 1.0])
+            ramp = np.linspace(0.3, 1.0, PATH_POINTS)[:, None]  # far points spread more
+            uv = uv + (eps * ramp)[:n]
+            cam = view.rig.camera
+            uv = np.clip(uv, 0.0, [cam.width, cam.height])
+            paths.append(_resample(uv))
+            labels.append(name)
+        return Proposal(pixel_paths=paths, labels=labels)
+
+
+def _toward(route: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The route, ending at the current goal when the goal lies before the route's end (a
+    course waypoint): cut at the route point closest to the goal."""
+    pts = np.asarray(route, dtype=np.float64)
+    s = _project_onto(pts, goal)
+    a = _arc(pts)
+    keep = a < s
+    return np.vstack([pts[keep], _at(pts, np.array([s])), goal[None, :]])
+
+
+def _resample(uv: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(n, 2) pixel polyline -> (5, 2) points evenly spaced along it (n >= 2)."""
+    a = _arc(uv)
+    if a[-1] <= 0:
+        return np.repeat(uv[:1], PATH_POINTS, axis=0)
+    return _at(uv, np.linspace(0.0, a[-1], PATH_POINTS + 1)[1:])
+
+
+class PaliGemmaProposer:
+    """A :class:`vamos_sim.planner.paligemma.PaliGemmaPlanner` as a :class:`Proposer`."""
+
+    def __init__(
+        self, planner: Any, *, num_samples: int = 5, temperature: float | str = "embodiment"
+    ) -> None:
+        """planner: a loaded ``PaliGemmaPlanner``; num_samples and temperature: its sampling."""
+        self.planner = planner
+        self.num_samples = int(num_samples)
+        self.temperature = temperature
+        self._renderer: Any = None
+        self._tried = False
+
+    def _image(self, view: PlannerView) -> NDArray[np.uint8]:
+        if not self._tried:
+            from vamos_sim.planner.render import open_renderer
+
+            self._tried = True
+            self._renderer, _ = open_renderer(view.terrain, view.rig)
+        if self._renderer is not None:
+            img: NDArray[np.uint8] = self._renderer.render(view.pose)
+            return img
+        c = view.rig.camera
+        return np.full((c.height, c.width, 3), 128, dtype=np.uint8)
+
+    def propose(self, view: PlannerView, rng: np.random.Generator) -> Proposal:
+        """Sample the VLM on the rendered view; its paths are already in pixels."""
+        res = self.planner.plan(
+            self._image(view),
+            view.goal_pixel,
+            num_samples=self.num_samples,
+            temperature=self.temperature,
+            seed=int(rng.integers(2**31)),
+        )
+        paths = [np.asarray(p, dtype=np.float64) for p in res.pixel_paths]
+        return Proposal(pixel_paths=paths, labels=["vlm"] * len(paths))

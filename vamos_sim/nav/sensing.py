@@ -1,0 +1,106 @@
+"""What the robot senses in the loop: its pose, the local elevation map and its camera.
+
+The elevation map is the simulator's terrain cropped to ``map_size_m`` (16 m) square around the
+robot, on the terrain's cells, with optional Gaussian height noise and unknown (NaN) patches, as
+a real mapping stack delivers (SPEC section 3, "Compute and Sensors"); cells beyond the terrain
+are unknown. Map frame = the world frame shifted by the map's origin (its corner of cell (0, 0)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vamos_sim.planner import CameraMount, CameraRig, PinholeCamera, RobotPose
+from vamos_sim.terrain import Terrain
+
+
+@dataclass(frozen=True, kw_only=True)
+class SensingConfig:
+    """The robot's sensors in the loop."""
+
+    map_size_m: float = 16.0
+    """Side of the square elevation map around the robot, metres (the paper's 16 m)."""
+    noise_std_m: float = 0.0
+    """Std of Gaussian noise added to every known height, metres (0: exact)."""
+    unknown_fraction: float = 0.0
+    """Expected fraction of the map hidden as unknown (NaN), in 0.5 m patches, in [0, 1)."""
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.map_size_m) and self.map_size_m > 0):
+            raise ValueError(f"map_size_m must be a positive number of metres, got {self.map_size_m!r}.")
+        if not (math.isfinite(self.noise_std_m) and self.noise_std_m >= 0):
+            raise ValueError(f"noise_std_m must be >= 0 metres, got {self.noise_std_m!r}.")
+        if not 0.0 <= self.unknown_fraction < 1.0:
+            raise ValueError(f"unknown_fraction must be in [0, 1), got {self.unknown_fraction!r}.")
+
+
+def elevation_map(
+    terrain: Terrain,
+    centre: NDArray[np.float64],
+    cfg: SensingConfig,
+    rng: np.random.Generator | None = None,
+) -> tuple[NDArray[np.float32], NDArray[np.float64]]:
+    """(heights (n, n) float32 metres, NaN = unknown; origin (2,) world metres of its corner).
+
+    centre: (2,) world metres. n = map_size_m / cell_size; the map is aligned with the terrain's
+    cells, so known cells equal the terrain's exactly (before noise)."""
+    cs = terrain.cell_size
+    n = round(cfg.map_size_m / cs)
+    c0 = np.floor(np.asarray(centre, dtype=np.float64) / cs).astype(int) - n // 2  # (col, row)
+    out = np.full((n, n), np.nan, dtype=np.float32)
+    rows, cols = terrain.shape
+    r_lo, r_hi = max(0, c0[1]), min(rows, c0[1] + n)
+    k_lo, k_hi = max(0, c0[0]), min(cols, c0[0] + n)
+    if r_lo < r_hi and k_lo < k_hi:
+        out[r_lo - c0[1] : r_hi - c0[1], k_lo - c0[0] : k_hi - c0[0]] = terrain.heights[
+            r_lo:r_hi, k_lo:k_hi
+        ]
+    if rng is not None and cfg.noise_std_m > 0:
+        out += rng.normal(0.0, cfg.noise_std_m, out.shape).astype(np.float32)
+    if rng is not None and cfg.unknown_fraction > 0:
+        patch = max(1, round(0.5 / cs))
+        m = -(-n // patch)
+        hide = rng.random((m, m)) < cfg.unknown_fraction
+        out[np.kron(hide, np.ones((patch, patch), dtype=bool))[:n, :n]] = np.nan
+    return out, c0.astype(np.float64) * cs
+
+
+CAMERA_MOUNTS: dict[str, CameraMount] = {
+    "spot": CameraMount(position=(0.35, 0.0, 0.55), pitch=math.radians(15.0)),
+    "hound": CameraMount(position=(0.2, 0.0, 0.3), pitch=math.radians(15.0)),
+}
+"""Each robot's front camera (robot frame: origin at the footprint, x forward, z up)."""
+
+
+def camera_rig(
+    robot: str, *, width: int = 224, height: int = 224, fovy_deg: float = 80.0
+) -> CameraRig:
+    """The robot's camera: the planner's 224 x 224 pinhole image with an 80 deg field of view
+    (``vlm-data`` renders 70 deg; the wider lens keeps both routes of the cross-embodiment
+    scene in view from its start), on the robot's mount."""
+    cam = PinholeCamera.from_fov(width=width, height=height, fovy_deg=fovy_deg)
+    return CameraRig(camera=cam, mount=CAMERA_MOUNTS[robot])
+
+
+def euler(qpos: NDArray[np.float64]) -> tuple[float, float, float]:
+    """(yaw, pitch, roll) radians of the base of a free-joint ``qpos`` (quaternion w x y z at
+    3:7), ``Rz(yaw) Ry(pitch) Rx(roll)``: the :class:`~vamos_sim.planner.RobotPose` convention."""
+    w, x, y, z = (float(v) for v in qpos[3:7])
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    return yaw, pitch, roll
+
+
+def robot_pose(terrain: Terrain, qpos: NDArray[np.float64]) -> RobotPose:
+    """The camera's robot frame from a free-joint ``qpos`` (position, quaternion w x y z first):
+    footprint on the terrain under the base, the base's yaw, pitch and roll."""
+    yaw, pitch, roll = euler(qpos)
+    px = min(max(float(qpos[0]), 0.0), terrain.size[0] - 1e-6)
+    py = min(max(float(qpos[1]), 0.0), terrain.size[1] - 1e-6)
+    ground = float(terrain.height_at(np.array([px, py])))
+    return RobotPose(x=float(qpos[0]), y=float(qpos[1]), z=ground, yaw=yaw, pitch=pitch, roll=roll)
