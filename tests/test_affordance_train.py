@@ -224,3 +224,36 @@ def test_difference_features_fold_into_the_first_layer() -> None:
     x = torch.randn(50, 2 * s)
     with torch.no_grad():
         np.testing.assert_allclose(net.fold()(x).numpy(), net(x).numpy(), atol=1e-5)
+
+
+def test_backshift_hand_worked() -> None:
+    from vamos_sim.affordance._backshift import backshift
+
+    # 10 m x 4 m, flat but for a 0.3 m box at x in [1.0, 1.5] m, y < 2 m.
+    x = (np.arange(200) + 0.5) * 0.05
+    h = np.zeros((80, 200), np.float32)
+    h[:40, (x >= 1.0) & (x < 1.5)] = 0.3
+    ter = Terrain(heights=h, cell_size=0.05)
+    cols = {
+        "terrain_index": np.zeros(4, np.int64),
+        "kind": np.full(4, "custom"),
+        "x": np.array([5.0, 5.0, 5.0, 2.5]),
+        "y": np.array([3.0, 3.0, 3.0, 1.0]),
+        "heading": np.zeros(4),
+        "success": np.array([True, False, False, True]),
+        "valid": np.ones(4, bool),
+        "cause": np.array(["timeout", "wall", "wall", "timeout"]),
+        "duration_s": np.array([3.0, 1.0, 2.0, 3.0]),
+    }
+    ex = build_examples(cols, lambda i: ter, FAST.crop)
+    out = backshift(ex, lambda i: ter, FAST, robot="hound")  # Hound: 1 m/s
+    got = sorted(zip(out.xy[:, 0].round(3), out.success, out.duration.round(3), strict=True))
+    # Row 0 (success): 0.5, 1.0, 1.5 m back; row 1 (wall at 1 s): the same, ending by 2.5 s;
+    # row 2 (wall at 2 s): only 0.5 m (1.0 m would end at 3.0 s > 3 - 0.3); row 3: only 0.5 m
+    # (x = 2.0); 1.0 m back reaches x = 1.5, the box's edge (bilinear height 0.15 m: not flat).
+    assert got == [
+        (2.0, True, 3.5),
+        (3.5, False, 2.5), (3.5, True, 4.5), (4.0, False, 2.0), (4.0, True, 4.0),
+        (4.5, False, 1.5), (4.5, False, 2.5), (4.5, True, 3.5),
+    ]  # fmt: skip
+    assert (out.row == -1).all() and np.all(out.heading == 0.0)

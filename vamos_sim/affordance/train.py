@@ -95,6 +95,9 @@ class TrainConfig:
     folded into the first layer afterwards: the model is the same plain MLP either way)."""
     difference_lags: tuple[int, ...] = (1, 2)
     """Sample lags of the differences along the heading (``difference_transform``)."""
+    backshift_m: tuple[float, ...] = (0.5, 1.0, 1.5)
+    """Back-shift augmentation (``_backshift``): each training row is also a row this many
+    metres further back along its heading, where that approach is flat; () for none."""
     threads: int = 1
     """torch threads while training (the CI machine has 2 cores, shared)."""
 
@@ -140,11 +143,26 @@ class Examples:
     kind: NDArray[np.str_]
     """(N,) terrain kind of each row."""
     row: NDArray[np.int64]
-    """(N,) index of each row in the columns."""
+    """(N,) index of each row in the columns (-1 for an augmented row)."""
+    xy: NDArray[np.float64]
+    """(N, 2) start of each row, metres, terrain frame."""
+    heading: NDArray[np.float64]
+    """(N,) heading of each row, radians."""
+    duration: NDArray[np.float64]
+    """(N,) seconds until the rollout ended (the termination time of a failure)."""
 
     def take(self, sel: NDArray[np.bool_]) -> Examples:
         """The rows where ``sel``."""
         return Examples(**{k: getattr(self, k)[sel] for k in self.__dataclass_fields__})
+
+    def concat(self, other: Examples) -> Examples:
+        """These rows, then ``other``'s."""
+        return Examples(
+            **{
+                k: np.concatenate([getattr(self, k), getattr(other, k)])
+                for k in self.__dataclass_fields__
+            }
+        )
 
 
 def labelled_rows(columns: Mapping[str, NDArray[Any]], start_fall: str) -> NDArray[np.bool_]:
@@ -207,6 +225,11 @@ def build_examples(
         terrain=t_idx,
         kind=np.asarray(columns["kind"]).astype(str)[rows],
         row=rows.astype(np.int64),
+        xy=np.column_stack([columns["x"], columns["y"]]).astype(np.float64)[rows],
+        heading=np.asarray(columns["heading"], dtype=np.float64)[rows],
+        duration=np.asarray(
+            columns.get("duration_s", np.full(len(columns["x"]), np.nan)), dtype=np.float64
+        )[rows],
     )
 
 
@@ -306,14 +329,28 @@ class TrainResult:
     """Training wall time, seconds (examples built outside this)."""
 
 
-def train_on_examples(ex: Examples, cfg: TrainConfig, *, robot: str) -> TrainResult:
-    """Split ``ex`` by terrain, train with early stopping, evaluate (module doc)."""
+def train_on_examples(
+    ex: Examples,
+    cfg: TrainConfig,
+    *,
+    robot: str,
+    terrain: Callable[[int], Terrain] | None = None,
+) -> TrainResult:
+    """Split ``ex`` by terrain, train with early stopping, evaluate (module doc). terrain: the
+    accessor, for the back-shift augmentation of the training rows (``_backshift``); without it
+    there is none."""
     t0 = time.perf_counter()
     split = split_terrains(ex.terrain, ex.kind, cfg)
     parts = {k: ex.take(np.isin(ex.terrain, v)) for k, v in split.items()}
     tr, va = parts["train"], parts["val"]
     if len(tr.success) == 0:
         raise ValueError("no training rows after the split; give the data set more terrains.")
+    if terrain is not None and cfg.backshift_m:
+        from vamos_sim.affordance._backshift import backshift
+
+        extra = backshift(tr, terrain, cfg, robot=robot)
+        log.info("back-shift: %d extra training rows from %d", len(extra.success), len(tr.success))
+        tr = tr.concat(extra)
     if len(va.success) == 0:
         va = tr  # a tiny set (fewer than 3 terrains of every kind): early-stop on training rows
     threads = torch.get_num_threads()
@@ -461,7 +498,7 @@ def train_affordance(
     entry per rollout. terrain: ``terrain_index -> Terrain``. robot: the robot the labels are of.
     """
     ex = build_examples(columns, terrain, cfg.crop, start_fall=cfg.start_fall)
-    return train_on_examples(ex, cfg, robot=robot)
+    return train_on_examples(ex, cfg, robot=robot, terrain=terrain)
 
 
 def with_objective(cfg: TrainConfig, objective: Objective) -> TrainConfig:
