@@ -87,6 +87,12 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run",
         "dense affordance maps of a scene, models side by side: --out map.png [--robot ...]",
     ),
+    "bench": (
+        "vamos_sim.nav.bench",
+        "BenchConfig",
+        "run",
+        "closed-loop runs with and without modulation: --scenario S --robot R --runs N [--json]",
+    ),
 }
 
 

@@ -1,0 +1,145 @@
+"""``vamos-sim bench``: closed-loop benchmarks with and without modulation, in the same run.
+
+    vamos-sim bench --scenario cross-embodiment --robot hound --runs 10 [--seed 0] [--json]
+    vamos-sim bench --all --out DIR [--runs 10]      markdown report, tables and plots
+
+Each invocation runs every run once per selection mode (with: the robot's affordance model
+re-ranks the scripted planner's candidates; without: the planner's first candidate) on the same
+seeds, all of them stepped together (``runner.run_batch``). ``--json`` makes the last line one
+object ``{"scenario", "robot", "runs", "seed", "with_modulation": {...},
+"without_modulation": {...}}`` (``metrics.summarise``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from vamos_sim.errors import UserError
+from vamos_sim.nav.metrics import by_mode, format_table, summarise
+from vamos_sim.nav.proposer import ScriptedProposer, ScriptedProposerConfig
+from vamos_sim.nav.runner import RunConfig, RunResult, run_batch
+from vamos_sim.nav.scenarios import COURSES, expand, get_scenario
+
+log = logging.getLogger(__name__)
+
+FORMAT = "vamos-sim nav report"
+"""The ``format`` of a ``bench --all`` output directory."""
+FORMAT_VERSION = 1
+"""Its layout version."""
+ALL: tuple[tuple[str, str], ...] = (
+    ("cross-embodiment", "hound"),
+    ("cross-embodiment", "spot"),
+    ("obstacle-filter", "hound"),
+    ("obstacle-filter", "spot"),
+    *((c, r) for c in COURSES for r in ("hound", "spot")),
+)
+"""What ``--all`` runs: (scenario, robot)."""
+TEMPERATURES = {"cross-embodiment": 0.3, "obstacle-filter": 1.0}
+"""The paper's sampling temperatures per experiment (navigation courses: 0.1)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class BenchConfig:
+    """``vamos-sim bench``."""
+
+    scenario: str | None = None
+    """Scenario or suite: ``cross-embodiment``, ``obstacle-filter``, ``courses`` or one course
+    (``course-corridor`` ...)."""
+    robot: str = "hound"
+    """``hound`` or ``spot``."""
+    runs: int = 10
+    """Runs per selection mode (>= 1)."""
+    seed: int = 0
+    """Seed of the scene and of the runs (starts, planner samples)."""
+    json: bool = False
+    """End with one JSON line of the results."""
+    all: bool = False
+    """Run every scenario with both robots and write a report to ``--out``."""
+    out: Path | None = None
+    """Report directory of ``--all``."""
+    force: bool = False
+    """Replace a report made with other settings."""
+    affordance: str | None = None
+    """Affordance model directory (default: the robot's shipped model)."""
+    timeout_s: float = 180.0
+    """Time-out of a run, seconds (the paper's 3 minutes)."""
+
+
+def _check(cfg: BenchConfig) -> None:
+    if isinstance(cfg.runs, bool) or int(cfg.runs) != cfg.runs or cfg.runs < 1:
+        raise UserError(f"--runs must be an integer >= 1, got {cfg.runs!r}.")
+    if cfg.all == (cfg.scenario is not None):
+        raise UserError("give either --scenario NAME or --all --out DIR.")
+    if cfg.all and cfg.out is None:
+        raise UserError("--all writes a report: give --out DIR.")
+    if cfg.scenario is not None:
+        expand(cfg.scenario)
+    from vamos_sim.robots import robots
+
+    if cfg.robot not in robots():
+        raise UserError(f"unknown robot {cfg.robot!r}; valid robots: {', '.join(robots())}.")
+
+
+def bench_one(
+    scenario: str, robot: str, *, runs: int, seed: int, affordance: str | None = None,
+    timeout_s: float = 180.0,
+) -> tuple[list[RunResult], dict[str, Any]]:
+    """Run one scenario (not a suite) for one robot in both modes; (results, summary by mode)."""
+    from vamos_sim import affordance as aff
+
+    model = aff.load(affordance if affordance is not None else robot, robot=robot)
+    sc = get_scenario(scenario, seed)
+    prop = ScriptedProposer(
+        ScriptedProposerConfig(temperature=TEMPERATURES.get(scenario, 0.1)),
+        mistake_rate=sc.mistake_rate,
+    )
+    t0 = time.perf_counter()
+    res = run_batch(sc, robot, prop, model, RunConfig(runs=runs, seed=seed, timeout_s=timeout_s))
+    log.info("%s / %s: %d runs x 2 modes in %.1f s", scenario, robot, runs, time.perf_counter() - t0)
+    return res, by_mode(res)
+
+
+def run(cfg: BenchConfig) -> int:
+    """CLI entry."""
+    _check(cfg)
+    if cfg.all:
+        from vamos_sim.nav.report import write_report
+
+        assert cfg.out is not None
+        write_report(cfg.out, runs=cfg.runs, seed=cfg.seed, force=cfg.force, timeout_s=cfg.timeout_s)
+        print(f"report: {cfg.out / 'report.md'}")
+        return 0
+    assert cfg.scenario is not None
+    names = expand(cfg.scenario)
+    everything: list[RunResult] = []
+    per: dict[str, Any] = {}
+    t0 = time.perf_counter()
+    for name in names:
+        res, summ = bench_one(
+            name, cfg.robot, runs=cfg.runs, seed=cfg.seed, affordance=cfg.affordance,
+            timeout_s=cfg.timeout_s,
+        )
+        everything += res
+        per[name] = summ
+        print(format_table(f"{name} / {cfg.robot} ({cfg.runs} runs, seed {cfg.seed})", summ))
+    wall = time.perf_counter() - t0
+    print(f"wall time {wall:.1f} s")
+    if cfg.json:
+        doc: dict[str, Any] = {
+            "scenario": cfg.scenario,
+            "robot": cfg.robot,
+            "runs": cfg.runs,
+            "seed": cfg.seed,
+        }
+        for mode in ("with", "without"):
+            doc[f"{mode}_modulation"] = summarise([r for r in everything if r.mode == mode])
+        if len(names) > 1:
+            doc["scenarios"] = per
+        doc["wall_s"] = round(wall, 1)
+        print(json.dumps(doc))
+    return 0

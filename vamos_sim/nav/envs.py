@@ -1,0 +1,271 @@
+"""Gymnasium environments of the closed-loop scenarios: one step = one planning decision.
+
+    import gymnasium as gym
+    env = gym.make("vamos_sim.nav.envs:vamos_sim/CrossEmbodiment-Hound-v0")   # or after
+    import vamos_sim.nav.envs                                                   # (registers)
+    obs, info = env.reset(seed=0)
+    obs, reward, terminated, truncated, info = env.step(0)    # follow candidate 0
+
+Importing this module registers every scenario x robot as ``vamos_sim/<Scenario>-<Robot>-v0``
+(``CrossEmbodiment``, ``ObstacleFilter``, ``CourseCorridor`` ...; ``Hound``, ``Spot``), the
+gymnasium convention; ``vamos_sim.nav`` itself does not import it.
+
+Observation (a ``Dict``): ``goal`` (2,) the goal in normalised image coordinates (u / width,
+v / height; outside [0, 1] when out of view; clipped to [-4, 4]); ``candidates`` (P, 5, 2) the
+scripted planner's candidate pixel paths, normalised the same way (unused rows 0);
+``candidate_mask`` (P,) which rows hold a candidate; ``elevation`` (64, 64) the 16 m x 16 m map
+around the robot on 0.25 m cells, metres relative to the ground under the robot (unknown: 0);
+``elevation_known`` (64, 64) 1 where known. Row = y, column = x of the world, the robot at the
+centre. Action: ``Discrete(P)``, the candidate to follow (a row without one means row 0);
+:meth:`NavEnv.step_path` gives a pixel path of one's own instead. The robot (its default
+controller, physics) then tracks the path's first m waypoints, re-plans after 20 s, rotates
+while the goal is out of view, until the next decision. Reward 1 on reaching the goal, -1 on a
+fall or a stall (no interventions here), else 0; ``truncated`` at the time-out.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from numpy.typing import NDArray
+
+from vamos_sim.nav.drivers import make_driver
+from vamos_sim.nav.proposer import PATH_POINTS, PlannerView, ScriptedProposer
+from vamos_sim.nav.runner import _candidates_world
+from vamos_sim.nav.scenarios import SCENARIOS, get_scenario
+from vamos_sim.nav.sensing import (
+    SensingConfig,
+    camera_rig,
+    elevation_map,
+    euler,
+    robot_pose,
+)
+from vamos_sim.nav.statemachine import StateMachine, StateMachineConfig
+from vamos_sim.robots import get_robot
+from vamos_sim.sim import initial_qpos, make_backend, make_initial_state
+from vamos_sim.sim.engine import state_layout, substeps
+from vamos_sim.sim.scene import build_scene
+
+MAX_CANDIDATES = 8
+"""Rows of the ``candidates`` observation."""
+MAP_CELLS = 64
+"""Cells per side of the ``elevation`` observation (16 m / 0.25 m)."""
+
+
+class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
+    """One scenario, one robot (module docstring)."""
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 (gymnasium's convention)
+
+    def __init__(
+        self,
+        scenario: str = "cross-embodiment",
+        robot: str = "hound",
+        *,
+        scene_seed: int = 0,
+        timeout_s: float = 180.0,
+        stuck_window_s: float = 8.0,
+        stuck_m: float = 0.3,
+    ) -> None:
+        """scenario, robot: registry names; scene_seed: the scene's seed (``reset(seed)`` seeds
+        the start jitter and the planner); timeout_s: episode time-out, seconds."""
+        self.scenario = get_scenario(scenario, scene_seed)
+        self.robot_spec = get_robot(robot)
+        self.robot = robot
+        self.timeout_s, self.stuck_window_s, self.stuck_m = timeout_s, stuck_window_s, stuck_m
+        self.model = build_scene(self.scenario.terrain, self.robot_spec)
+        self.lay = state_layout(self.model)
+        self.rig = camera_rig(robot)
+        self.proposer = ScriptedProposer(mistake_rate=self.scenario.mistake_rate)
+        self.driver = make_driver(self.model, self.robot_spec)
+        self.nsub = substeps(self.model, self.driver.control_dt)
+        self.phys = make_backend("native", self.model, num_threads=1, max_batch=1)
+        p = MAX_CANDIDATES
+        self.observation_space = spaces.Dict(
+            {
+                "goal": spaces.Box(-4.0, 4.0, (2,), np.float32),
+                "candidates": spaces.Box(0.0, 1.0, (p, PATH_POINTS, 2), np.float32),
+                "candidate_mask": spaces.MultiBinary(p),
+                "elevation": spaces.Box(-50.0, 50.0, (MAP_CELLS, MAP_CELLS), np.float32),
+                "elevation_known": spaces.MultiBinary([MAP_CELLS, MAP_CELLS]),
+            }
+        )
+        self.action_space = spaces.Discrete(p)
+        self._world: list[NDArray[np.float64]] = []
+        self._labels: list[str] = []
+        self._pixels: list[NDArray[np.float64]] = []
+
+    # --- gymnasium API ------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+        super().reset(seed=seed)
+        sc = self.scenario
+        dp, dyaw = sc.start_jitter
+        x, y, yaw = np.asarray(sc.start) + [*self.np_random.uniform(-dp, dp, 2),
+                                             self.np_random.uniform(-dyaw, dyaw)]
+        q = np.asarray(initial_qpos(self.model, sc.terrain, self.robot_spec, x, y, yaw))
+        self.state = make_initial_state(self.model, q[None])
+        self.warm = np.zeros((1, self.model.nv))
+        self.sm = StateMachine(
+            sc.goals, StateMachineConfig(track_m=sc.track_m, goal_m=sc.goal_tolerance_m)
+        )
+        self.t = 0.0
+        self.hist: list[tuple[float, NDArray[np.float64]]] = []
+        self.driver.reset(self.q)
+        for _ in range(round(self.robot_spec.settle_s / self.driver.control_dt)):
+            self.driver.command(self.q, "hold")
+            self._physics(self.driver(self.q, self.qv))
+        outcome = self._advance()
+        return self._observe(), {"outcome": outcome, "labels": list(self._labels)}
+
+    def step(self, action: int) -> tuple[dict[str, NDArray[Any]], float, bool, bool, dict[str, Any]]:
+        a = int(action)
+        if not self._world:
+            outcome = self._advance()
+        else:
+            self.sm.set_plan(self.t, self._world[a if a < len(self._world) else 0])
+            outcome = self._advance()
+        reward = {"goal": 1.0, "fall": -1.0, "stuck": -1.0}.get(outcome, 0.0)
+        terminated = outcome in ("goal", "fall", "stuck")
+        truncated = outcome == "timeout"
+        return self._observe(), reward, terminated, truncated, {"outcome": outcome, "t": self.t,
+                                                                "labels": list(self._labels)}
+
+    def step_path(self, pixel_path: NDArray[np.float64]) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Follow a (k, 2) pixel path of one's own (pixels of the current image)."""
+        view = self._view()
+        world, _ = _candidates_world(view, [np.asarray(pixel_path, dtype=np.float64)])
+        if world:
+            self._world, self._labels, self._pixels = world, ["given"], [np.asarray(pixel_path)]
+        return self.step(0)
+
+    def close(self) -> None:
+        self.phys.close()
+
+    # --- internals ----------------------------------------------------------------------
+    @property
+    def q(self) -> NDArray[np.float64]:
+        return np.asarray(self.state[0, self.lay.qpos])
+
+    @property
+    def qv(self) -> NDArray[np.float64]:
+        return np.asarray(self.state[0, self.lay.qvel])
+
+    def _physics(self, ctrl: NDArray[np.float64]) -> bool:
+        new, warm, ok = self.phys.step(self.state, self.warm, ctrl[None], self.nsub)
+        self.state, self.warm = new, warm
+        return bool(ok[0])
+
+    def _goal_uv(self) -> tuple[NDArray[np.float64], bool]:
+        t = self.scenario.terrain
+        g = np.clip(np.array(self.sm.goal), 0.0, np.asarray(t.size) - 1e-6)
+        uv, front = self.rig.project(np.array([[*self.sm.goal, t.height_at(g)]]), robot_pose(t, self.q))
+        return uv[0], bool(front[0] and self.rig.camera.in_image(uv)[0])
+
+    def _view(self) -> PlannerView:
+        uv, _ = self._goal_uv()
+        return PlannerView(rig=self.rig, pose=robot_pose(self.scenario.terrain, self.q),
+                           goal_world=self.sm.goal, goal_pixel=uv,
+                           terrain=self.scenario.terrain, routes=self.scenario.routes)
+
+    def _advance(self) -> str:
+        """Simulate until the next decision; returns ``plan``, ``goal``, ``fall``, ``stuck`` or
+        ``timeout``. On ``plan``, ``self._world`` holds the candidates."""
+        tilt = math.radians(45.0)
+        sx, sy = self.scenario.terrain.size
+        while True:
+            q = self.q
+            xy = q[:2].copy()
+            yaw, pitch, roll = euler(q)
+            act = self.sm.update(self.t, xy, yaw, lambda: self._goal_uv()[1])
+            if act.mode == "done":
+                return "goal"
+            if act.mode == "plan":
+                view = self._view()
+                prop = self.proposer.propose(view, self.np_random)
+                world, keep = _candidates_world(view, prop.pixel_paths)
+                if world:
+                    self._world = world[:MAX_CANDIDATES]
+                    self._labels = [prop.labels[i] for i in keep][:MAX_CANDIDATES]
+                    self._pixels = [prop.pixel_paths[i] for i in keep][:MAX_CANDIDATES]
+                    return "plan"
+                self.sm.plan_failed(self.t)
+                continue
+            if act.mode == "rotate":
+                self.driver.command(q, "rotate", turn=act.turn)
+                self.hist.clear()
+            elif act.mode == "track":
+                self.driver.command(q, "track", waypoints=act.waypoints)
+            else:
+                self.driver.command(q, "hold")
+            self._world = []
+            ok = self._physics(self.driver(q, self.qv))
+            self.t += self.driver.control_dt
+            self.hist.append((self.t, xy))
+            while self.hist and self.hist[0][0] < self.t - self.stuck_window_s:
+                self.hist.pop(0)
+            if not ok or abs(pitch) > tilt or abs(roll) > tilt or not (
+                0.3 < xy[0] < sx - 0.3 and 0.3 < xy[1] < sy - 0.3
+            ):
+                return "fall"
+            if (self.hist and self.hist[0][0] <= self.t - self.stuck_window_s + 0.05
+                    and float(np.hypot(*(xy - self.hist[0][1]))) < self.stuck_m):
+                return "stuck"
+            if self.t >= self.timeout_s:
+                return "timeout"
+
+    def _observe(self) -> dict[str, NDArray[Any]]:
+        cam = self.rig.camera
+        size = np.array([cam.width, cam.height], dtype=np.float64)
+        uv, _ = self._goal_uv()
+        cands = np.zeros((MAX_CANDIDATES, PATH_POINTS, 2), np.float32)
+        mask = np.zeros(MAX_CANDIDATES, np.int8)
+        if self._world:
+            for i, p in enumerate(self._pixels):
+                cands[i, : len(p)] = np.clip(p / size, 0.0, 1.0)
+                mask[i] = 1
+        t = self.scenario.terrain
+        here = self.q[:2]
+        h, _ = elevation_map(t, here, SensingConfig())
+        k = round(0.25 / t.cell_size)
+        n = MAP_CELLS * k
+        h = h[:n, :n].reshape(MAP_CELLS, k, MAP_CELLS, k)
+        known = np.isfinite(h).all(axis=(1, 3))
+        ground = float(t.height_at(np.clip(here, 0, np.asarray(t.size) - 1e-6)))
+        mean = np.nan_to_num(h).mean(axis=(1, 3))
+        elev = np.where(known, mean - ground, 0.0).astype(np.float32)
+        goal = np.clip(np.nan_to_num(uv / size, nan=-4.0), -4.0, 4.0).astype(np.float32)
+        return {
+            "goal": goal,
+            "candidates": cands,
+            "candidate_mask": mask,
+            "elevation": np.clip(elev, -50.0, 50.0),
+            "elevation_known": known.astype(np.int8),
+        }
+
+
+def _camel(name: str) -> str:
+    return "".join(p.capitalize() for p in name.split("-"))
+
+
+def env_ids() -> list[str]:
+    """Every registered id, ``vamos_sim/<Scenario>-<Robot>-v0``."""
+    return [f"vamos_sim/{_camel(s)}-{r.capitalize()}-v0" for s in SCENARIOS for r in ("hound", "spot")]
+
+
+def register_envs() -> None:
+    """Register every scenario x robot with gymnasium (idempotent)."""
+    for s in SCENARIOS:
+        for r in ("hound", "spot"):
+            env_id = f"vamos_sim/{_camel(s)}-{r.capitalize()}-v0"
+            if env_id not in gym.registry:
+                gym.register(id=env_id, entry_point="vamos_sim.nav.envs:NavEnv",
+                             kwargs={"scenario": s, "robot": r}, max_episode_steps=500)
+
+
+register_envs()

@@ -1,0 +1,107 @@
+"""``vamos-sim bench --all --out DIR``: every scenario, both robots, one markdown report.
+
+DIR holds ``manifest.json`` (format ``"vamos-sim nav report"``), ``results.json`` (every
+summary), ``report.md`` (the paper-style tables: success, interventions on successful runs,
+time-outs, path choices, with and without modulation) and one ``paths_<scenario>_<robot>.png``
+per row (the runs' paths over the scene, both modes). A robot whose affordance model is missing
+is reported as such, not run.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vamos_sim.nav.bench import ALL, FORMAT, FORMAT_VERSION, bench_one
+from vamos_sim.nav.runner import RunResult
+from vamos_sim.nav.scenarios import get_scenario
+from vamos_sim.outputs import atomic_path, atomic_write, prepare_output, write_json, write_manifest
+
+log = logging.getLogger(__name__)
+
+OWNED = ("report.md", "results.json", "paths_*.png")
+"""The files a report directory holds besides its manifest."""
+
+
+def plot_paths(path: Path, scenario: str, seed: int, results: list[RunResult]) -> None:
+    """Top-down heights of the scene with every run's path (with: blue, without: orange)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sc = get_scenario(scenario, seed)
+    t = sc.terrain
+    fig, ax = plt.subplots(figsize=(6, 6 * t.size[1] / t.size[0] + 0.5))
+    ax.imshow(t.heights, origin="lower", extent=(0, t.size[0], 0, t.size[1]), cmap="gray")
+    for r in results:
+        if len(r.path) > 1:
+            p = np.asarray(r.path)
+            ax.plot(p[:, 0], p[:, 1], color="tab:blue" if r.mode == "with" else "tab:orange",
+                    lw=1.0, alpha=0.8)
+    ax.plot(*sc.start[:2], "go")
+    ax.plot(*sc.goal, "r*", ms=12)
+    ax.set_title(f"{scenario}: with (blue) / without (orange) modulation")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=90)
+    plt.close(fig)
+
+
+def _row(scenario: str, robot: str, mode: str, s: dict[str, Any]) -> str:
+    ch = ", ".join(f"{k} {v}" for k, v in s["choices"].items())
+    return (
+        f"| {scenario} | {robot} | {mode} | {s['success_rate']:.0%} | {s['interventions']} | "
+        f"{s['timeouts']} | {ch} |"
+    )
+
+
+def write_report(
+    out: Path, *, runs: int, seed: int, force: bool, timeout_s: float = 180.0,
+    which: tuple[tuple[str, str], ...] = ALL,
+) -> dict[str, Any]:
+    """Run ``which`` ((scenario, robot) pairs) and write the report (module docstring)."""
+    settings = {"runs": runs, "seed": seed, "timeout_s": timeout_s, "which": [list(w) for w in which]}
+    prepare_output(
+        out, FORMAT, force=force, owned=list(OWNED),
+        changes=lambda m: None if m.get("settings") == settings else "other settings",
+    )
+    write_manifest(out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)
+    results: dict[str, Any] = {}
+    lines = [
+        "# vamos-sim closed-loop benchmarks",
+        "",
+        f"`vamos-sim bench --all --out {out} --runs {runs} --seed {seed}`: {runs} runs per mode, "
+        "the same seeds with and without modulation (scripted planner, each robot's shipped "
+        "affordance model, each robot's default controller).",
+        "",
+        "| scenario | robot | modulation | success | interventions (successful runs) | "
+        "time-outs | path choice |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for scenario, robot in which:
+        key = f"{scenario}/{robot}"
+        t0 = time.perf_counter()
+        try:
+            res, summ = bench_one(scenario, robot, runs=runs, seed=seed, timeout_s=timeout_s)
+        except FileNotFoundError as e:
+            results[key] = {"error": str(e)}
+            lines.append(f"| {scenario} | {robot} | - | not run: {e} | | | |")
+            continue
+        summ["wall_s"] = round(time.perf_counter() - t0, 1)
+        results[key] = summ
+        for mode, s in summ.items():
+            if isinstance(s, dict):
+                lines.append(_row(scenario, robot, mode.split("_")[0], s))
+        plot_paths(out / f"paths_{scenario}_{robot}.png", scenario, seed, res)
+    lines += ["", "Paths: `paths_<scenario>_<robot>.png`."]
+    write_json(out / "results.json", results)
+    atomic_write(out / "report.md", "\n".join(lines) + "\n")
+    write_manifest(out, FORMAT, FORMAT_VERSION, complete=True, settings=settings)
+    return results
