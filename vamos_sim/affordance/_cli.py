@@ -135,11 +135,11 @@ def write_model(
     ex = build_examples(ds.columns, ds.terrain, train.crop, start_fall=train.start_fall)
     build_s = time.perf_counter() - t0
     log.info("%d labelled rows (%.1f s to crop)", len(ex.success), build_s)
-    result = train_on_examples(ex, train, robot=robot)
+    result = train_on_examples(ex, train, robot=robot, terrain=ds.terrain)
     comparison = None
     if compare:
         other = train_on_examples(
-            ex, replace(train, objective=_other(train.objective)), robot=robot
+            ex, replace(train, objective=_other(train.objective)), robot=robot, terrain=ds.terrain
         )
         comparison = {"objective": other.model.objective, "test": _test_summary(other)}
 
