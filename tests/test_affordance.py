@@ -263,3 +263,20 @@ def test_box_filter_hand_worked() -> None:
     np.testing.assert_allclose(
         row[[77, 78, 79, 80, 81, 82]], [0, 0.0125, 0.0375, 0.0625, 0.0875, 0.1], atol=1e-7
     )
+
+
+def test_rerank_takes_the_model_directly() -> None:
+    from vamos_sim.planner import rerank
+
+    model = random_model()
+    h = rough_map()
+    cands = [np.array([[1.0, 1.0], [3.0, 2.0]]), np.array([[1.0, 4.0], [4.0, 5.0]])]
+    r = rerank(cands, model, h, 0.1)
+    for pts, s in zip(r.dense_paths, r.point_scores, strict=True):
+        assert s.shape == (len(pts),)
+    dense0 = r.dense_paths[0]
+    heading0 = math.atan2(1.0, 2.0)
+    np.testing.assert_allclose(
+        r.point_scores[0], model.score(h, 0.1, dense0, np.full(len(dense0), heading0))
+    )
+    assert r.scores[0] == r.point_scores[0].min()
