@@ -34,8 +34,16 @@ def main() -> None:
     ex = build_examples(cols, ter, cfg.crop)
     res = train_on_examples(ex, cfg, robot=a.robot)
     res.model.save(a.out, interim=True, note="scripts/bench_nav_dev_affordance.py")
-    print(json.dumps({"rollouts_s": round(t1 - t0, 1), "train_s": round(res.wall_s, 1),
-                      "metrics": res.metrics}, default=str)[:2000])
+    print(
+        json.dumps(
+            {
+                "rollouts_s": round(t1 - t0, 1),
+                "train_s": round(res.wall_s, 1),
+                "metrics": res.metrics,
+            },
+            default=str,
+        )[:2000]
+    )
 
 
 if __name__ == "__main__":

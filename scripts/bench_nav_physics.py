@@ -36,16 +36,20 @@ def main() -> None:
                 starts = np.column_stack([np.full(n, x0 - 1.5), ys])
                 headings = rng.uniform(-0.15, 0.15, n)
                 horizon = (x1 - x0 + 3.0) / 1.0
-                lab = label_rollouts(robot, sc.terrain, starts, headings, seed=seed,
-                                     horizon_s=horizon)
+                lab = label_rollouts(
+                    robot, sc.terrain, starts, headings, seed=seed, horizon_s=horizon
+                )
                 last = lab.path[np.arange(n), lab.path_len - 1]
                 up += int(np.sum(last[:, 0] > x1 + 0.3))
                 total += n
                 causes.update(lab.cause.tolist())
                 rises.append(sc.terrain.params["rise"])
-            print(f"{robot:5s} {lane:6s} on the floor {up}/{total} ({up / total:.0%}) "
-                  f"causes {dict(causes)} rise {min(rises):.3f}-{max(rises):.3f} m "
-                  f"slope {sc.terrain.params['slope']}", flush=True)
+            print(
+                f"{robot:5s} {lane:6s} on the floor {up}/{total} ({up / total:.0%}) "
+                f"causes {dict(causes)} rise {min(rises):.3f}-{max(rises):.3f} m "
+                f"slope {sc.terrain.params['slope']}",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

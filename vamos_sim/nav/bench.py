@@ -86,7 +86,12 @@ def _check(cfg: BenchConfig) -> None:
 
 
 def bench_one(
-    scenario: str, robot: str, *, runs: int, seed: int, affordance: str | None = None,
+    scenario: str,
+    robot: str,
+    *,
+    runs: int,
+    seed: int,
+    affordance: str | None = None,
     timeout_s: float = 180.0,
 ) -> tuple[list[RunResult], dict[str, Any]]:
     """Run one scenario (not a suite) for one robot in both modes; (results, summary by mode)."""
@@ -100,7 +105,9 @@ def bench_one(
     )
     t0 = time.perf_counter()
     res = run_batch(sc, robot, prop, model, RunConfig(runs=runs, seed=seed, timeout_s=timeout_s))
-    log.info("%s / %s: %d runs x 2 modes in %.1f s", scenario, robot, runs, time.perf_counter() - t0)
+    log.info(
+        "%s / %s: %d runs x 2 modes in %.1f s", scenario, robot, runs, time.perf_counter() - t0
+    )
     return res, by_mode(res)
 
 
@@ -111,7 +118,9 @@ def run(cfg: BenchConfig) -> int:
         from vamos_sim.nav.report import write_report
 
         assert cfg.out is not None
-        write_report(cfg.out, runs=cfg.runs, seed=cfg.seed, force=cfg.force, timeout_s=cfg.timeout_s)
+        write_report(
+            cfg.out, runs=cfg.runs, seed=cfg.seed, force=cfg.force, timeout_s=cfg.timeout_s
+        )
         print(f"report: {cfg.out / 'report.md'}")
         return 0
     assert cfg.scenario is not None
@@ -121,7 +130,11 @@ def run(cfg: BenchConfig) -> int:
     t0 = time.perf_counter()
     for name in names:
         res, summ = bench_one(
-            name, cfg.robot, runs=cfg.runs, seed=cfg.seed, affordance=cfg.affordance,
+            name,
+            cfg.robot,
+            runs=cfg.runs,
+            seed=cfg.seed,
+            affordance=cfg.affordance,
             timeout_s=cfg.timeout_s,
         )
         everything += res

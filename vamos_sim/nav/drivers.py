@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.robots import SPOT_JOINTS, PurePursuitController, RobotSpec
+from vamos_sim.robots import SPOT_JOINTS, PurePursuitController, RobotSpec, SpotController
 from vamos_sim.robots._frames import wrap_angle, yaw_of
 
 DriveMode = Literal["hold", "track", "rotate"]
@@ -60,7 +60,9 @@ class HoundDriver:
     def __init__(self, model: mujoco.MjModel, spec: RobotSpec, *, rotate_speed: float = 0.5):
         ctrl = spec.make_controller(model)
         if not isinstance(ctrl, PurePursuitController):
-            raise TypeError(f"Hound's default controller is {type(ctrl).__name__}, not pure pursuit")
+            raise TypeError(
+                f"Hound's default controller is {type(ctrl).__name__}, not pure pursuit"
+            )
         self.pp = ctrl
         self.control_dt = float(ctrl.control_dt)
         self.speed = float(spec.command_speed)
@@ -122,8 +124,11 @@ class SpotDriver:
         turn_first_rad: float = math.radians(60.0),
         lookahead_m: float = 0.6,
     ):
-        self.sc = spec.make_controller(model)
-        self.policy = self.sc.policy
+        sc = spec.make_controller(model)
+        if not isinstance(sc, SpotController):
+            raise TypeError(f"Spot's default controller is {type(sc).__name__}, not SpotController")
+        self.sc = sc
+        self.policy = sc.policy
         self.control_dt = float(self.sc.control_dt)
         self.speed = float(spec.command_speed)
         self.yaw_gain, self.max_yaw_rate = float(yaw_gain), float(max_yaw_rate)

@@ -85,7 +85,7 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         self.nsub = substeps(self.model, self.driver.control_dt)
         self.phys = make_backend("native", self.model, num_threads=1, max_batch=1)
         p = MAX_CANDIDATES
-        self.observation_space = spaces.Dict(
+        self.observation_space = spaces.Dict(  # type: ignore[assignment]
             {
                 "goal": spaces.Box(-4.0, 4.0, (2,), np.float32),
                 "candidates": spaces.Box(0.0, 1.0, (p, PATH_POINTS, 2), np.float32),
@@ -94,7 +94,7 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
                 "elevation_known": spaces.MultiBinary([MAP_CELLS, MAP_CELLS]),
             }
         )
-        self.action_space = spaces.Discrete(p)
+        self.action_space = spaces.Discrete(p)  # type: ignore[assignment]
         self._world: list[NDArray[np.float64]] = []
         self._labels: list[str] = []
         self._pixels: list[NDArray[np.float64]] = []
@@ -106,8 +106,10 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         super().reset(seed=seed)
         sc = self.scenario
         dp, dyaw = sc.start_jitter
-        x, y, yaw = np.asarray(sc.start) + [*self.np_random.uniform(-dp, dp, 2),
-                                             self.np_random.uniform(-dyaw, dyaw)]
+        jitter = np.array(
+            [*self.np_random.uniform(-dp, dp, 2), self.np_random.uniform(-dyaw, dyaw)]
+        )
+        x, y, yaw = np.asarray(sc.start) + jitter
         q = np.asarray(initial_qpos(self.model, sc.terrain, self.robot_spec, x, y, yaw))
         self.state = make_initial_state(self.model, q[None])
         self.warm = np.zeros((1, self.model.nv))
@@ -123,7 +125,9 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         outcome = self._advance()
         return self._observe(), {"outcome": outcome, "labels": list(self._labels)}
 
-    def step(self, action: int) -> tuple[dict[str, NDArray[Any]], float, bool, bool, dict[str, Any]]:
+    def step(
+        self, action: int
+    ) -> tuple[dict[str, NDArray[Any]], float, bool, bool, dict[str, Any]]:
         a = int(action)
         if not self._world:
             outcome = self._advance()
@@ -133,10 +137,17 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         reward = {"goal": 1.0, "fall": -1.0, "stuck": -1.0}.get(outcome, 0.0)
         terminated = outcome in ("goal", "fall", "stuck")
         truncated = outcome == "timeout"
-        return self._observe(), reward, terminated, truncated, {"outcome": outcome, "t": self.t,
-                                                                "labels": list(self._labels)}
+        return (
+            self._observe(),
+            reward,
+            terminated,
+            truncated,
+            {"outcome": outcome, "t": self.t, "labels": list(self._labels)},
+        )
 
-    def step_path(self, pixel_path: NDArray[np.float64]) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+    def step_path(
+        self, pixel_path: NDArray[np.float64]
+    ) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Follow a (k, 2) pixel path of one's own (pixels of the current image)."""
         view = self._view()
         world, _ = _candidates_world(view, [np.asarray(pixel_path, dtype=np.float64)])
@@ -164,14 +175,21 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
     def _goal_uv(self) -> tuple[NDArray[np.float64], bool]:
         t = self.scenario.terrain
         g = np.clip(np.array(self.sm.goal), 0.0, np.asarray(t.size) - 1e-6)
-        uv, front = self.rig.project(np.array([[*self.sm.goal, t.height_at(g)]]), robot_pose(t, self.q))
+        uv, front = self.rig.project(
+            np.array([[*self.sm.goal, t.height_at(g)]]), robot_pose(t, self.q)
+        )
         return uv[0], bool(front[0] and self.rig.camera.in_image(uv)[0])
 
     def _view(self) -> PlannerView:
         uv, _ = self._goal_uv()
-        return PlannerView(rig=self.rig, pose=robot_pose(self.scenario.terrain, self.q),
-                           goal_world=self.sm.goal, goal_pixel=uv,
-                           terrain=self.scenario.terrain, routes=self.scenario.routes)
+        return PlannerView(
+            rig=self.rig,
+            pose=robot_pose(self.scenario.terrain, self.q),
+            goal_world=self.sm.goal,
+            goal_pixel=uv,
+            terrain=self.scenario.terrain,
+            routes=self.scenario.routes,
+        )
 
     def _advance(self) -> str:
         """Simulate until the next decision; returns ``plan``, ``goal``, ``fall``, ``stuck`` or
@@ -209,12 +227,18 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
             self.hist.append((self.t, xy))
             while self.hist and self.hist[0][0] < self.t - self.stuck_window_s:
                 self.hist.pop(0)
-            if not ok or abs(pitch) > tilt or abs(roll) > tilt or not (
-                0.3 < xy[0] < sx - 0.3 and 0.3 < xy[1] < sy - 0.3
+            if (
+                not ok
+                or abs(pitch) > tilt
+                or abs(roll) > tilt
+                or not (0.3 < xy[0] < sx - 0.3 and 0.3 < xy[1] < sy - 0.3)
             ):
                 return "fall"
-            if (self.hist and self.hist[0][0] <= self.t - self.stuck_window_s + 0.05
-                    and float(np.hypot(*(xy - self.hist[0][1]))) < self.stuck_m):
+            if (
+                self.hist
+                and self.hist[0][0] <= self.t - self.stuck_window_s + 0.05
+                and float(np.hypot(*(xy - self.hist[0][1]))) < self.stuck_m
+            ):
                 return "stuck"
             if self.t >= self.timeout_s:
                 return "timeout"
@@ -245,7 +269,7 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
             "candidates": cands,
             "candidate_mask": mask,
             "elevation": np.clip(elev, -50.0, 50.0),
-            "elevation_known": known.astype(np.int8),
+            "elevation_known": np.asarray(known, dtype=np.int8),
         }
 
 
@@ -255,7 +279,9 @@ def _camel(name: str) -> str:
 
 def env_ids() -> list[str]:
     """Every registered id, ``vamos_sim/<Scenario>-<Robot>-v0``."""
-    return [f"vamos_sim/{_camel(s)}-{r.capitalize()}-v0" for s in SCENARIOS for r in ("hound", "spot")]
+    return [
+        f"vamos_sim/{_camel(s)}-{r.capitalize()}-v0" for s in SCENARIOS for r in ("hound", "spot")
+    ]
 
 
 def register_envs() -> None:
@@ -264,8 +290,12 @@ def register_envs() -> None:
         for r in ("hound", "spot"):
             env_id = f"vamos_sim/{_camel(s)}-{r.capitalize()}-v0"
             if env_id not in gym.registry:
-                gym.register(id=env_id, entry_point="vamos_sim.nav.envs:NavEnv",
-                             kwargs={"scenario": s, "robot": r}, max_episode_steps=500)
+                gym.register(
+                    id=env_id,
+                    entry_point="vamos_sim.nav.envs:NavEnv",
+                    kwargs={"scenario": s, "robot": r},
+                    max_episode_steps=500,
+                )
 
 
 register_envs()

@@ -120,7 +120,9 @@ def _project_onto(points: NDArray[np.float64], p: NDArray[np.float64]) -> float:
     """Arc length of the point of a polyline closest to p."""
     a, b = points[:-1], points[1:]
     ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+    t = np.clip(
+        np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1
+    )
     d = np.hypot(*(a + t[:, None] * ab - p).T)
     i = int(np.argmin(d))
     return float(_arc(points)[i] + t[i] * math.hypot(*ab[i]))

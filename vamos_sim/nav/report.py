@@ -41,8 +41,13 @@ def plot_paths(path: Path, scenario: str, seed: int, results: list[RunResult]) -
     for r in results:
         if len(r.path) > 1:
             p = np.asarray(r.path)
-            ax.plot(p[:, 0], p[:, 1], color="tab:blue" if r.mode == "with" else "tab:orange",
-                    lw=1.0, alpha=0.8)
+            ax.plot(
+                p[:, 0],
+                p[:, 1],
+                color="tab:blue" if r.mode == "with" else "tab:orange",
+                lw=1.0,
+                alpha=0.8,
+            )
     ax.plot(*sc.start[:2], "go")
     ax.plot(*sc.goal, "r*", ms=12)
     ax.set_title(f"{scenario}: with (blue) / without (orange) modulation")
@@ -63,13 +68,26 @@ def _row(scenario: str, robot: str, mode: str, s: dict[str, Any]) -> str:
 
 
 def write_report(
-    out: Path, *, runs: int, seed: int, force: bool, timeout_s: float = 180.0,
+    out: Path,
+    *,
+    runs: int,
+    seed: int,
+    force: bool,
+    timeout_s: float = 180.0,
     which: tuple[tuple[str, str], ...] = ALL,
 ) -> dict[str, Any]:
     """Run ``which`` ((scenario, robot) pairs) and write the report (module docstring)."""
-    settings = {"runs": runs, "seed": seed, "timeout_s": timeout_s, "which": [list(w) for w in which]}
+    settings = {
+        "runs": runs,
+        "seed": seed,
+        "timeout_s": timeout_s,
+        "which": [list(w) for w in which],
+    }
     prepare_output(
-        out, FORMAT, force=force, owned=list(OWNED),
+        out,
+        FORMAT,
+        force=force,
+        owned=list(OWNED),
         changes=lambda m: None if m.get("settings") == settings else "other settings",
     )
     write_manifest(out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)

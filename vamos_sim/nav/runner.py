@@ -33,10 +33,11 @@ from vamos_sim.nav.scenarios import Scenario
 from vamos_sim.nav.sensing import SensingConfig, camera_rig, elevation_map, euler, robot_pose
 from vamos_sim.nav.statemachine import StateMachine, StateMachineConfig
 from vamos_sim.planner import Affordance, rerank
-from vamos_sim.robots import get_robot
+from vamos_sim.robots import RobotSpec, get_robot
 from vamos_sim.sim import initial_qpos, make_backend, make_initial_state
 from vamos_sim.sim.engine import state_layout, substeps
 from vamos_sim.sim.scene import build_scene
+from vamos_sim.terrain import Terrain
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +85,9 @@ class RunConfig:
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}.")
         if int(self.max_interventions) != self.max_interventions or self.max_interventions < 0:
-            raise ValueError(f"max_interventions must be an integer >= 0, got {self.max_interventions!r}.")
+            raise ValueError(
+                f"max_interventions must be an integer >= 0, got {self.max_interventions!r}."
+            )
 
 
 @dataclass(kw_only=True, eq=False)
@@ -162,7 +165,8 @@ def run_batch(
     for i in range(cfg.runs):
         r = np.random.default_rng([cfg.seed, i, 0])
         dp, dyaw = scenario.start_jitter
-        starts[i] = np.asarray(scenario.start) + [*r.uniform(-dp, dp, 2), r.uniform(-dyaw, dyaw)]
+        jitter = np.array([*r.uniform(-dp, dp, 2), r.uniform(-dyaw, dyaw)])
+        starts[i] = np.asarray(scenario.start) + jitter
     qpos0 = np.asarray(
         initial_qpos(model, terrain, spec, starts[:, 0], starts[:, 1], starts[:, 2])
     ).reshape(cfg.runs, model.nq)
@@ -191,7 +195,7 @@ def run_batch(
     steps = 0
     with make_backend("native", model, num_threads=cfg.num_threads, max_batch=n) as phys:
         while active.any():
-            for k in np.flatnonzero(active):
+            for k in np.flatnonzero(active).tolist():
                 q, v = states[k, lay.qpos], states[k, lay.qvel]
                 drv, sm, res = drivers[k], machines[k], results[k]
                 if settle_left[k] > 0:
@@ -280,7 +284,7 @@ def run_batch(
                 break
             new, new_warm, ok = phys.step(states[rows], warm[rows], ctrl[rows], nsub)
             states[rows], warm[rows] = new, new_warm
-            for k in rows[~ok]:  # diverged physics: a fall, put back
+            for k in rows[~ok].tolist():  # diverged physics: a fall, put back
                 res = results[k]
                 if res.interventions >= cfg.max_interventions:
                     _finish(res, active, k, t_run[k], "fall")
@@ -347,7 +351,16 @@ def _inside(
     return path[:n]
 
 
-def _put_back(model, terrain, spec, states, warm, k, sm, start) -> None:  # type: ignore[no-untyped-def]
+def _put_back(
+    model: mujoco.MjModel,
+    terrain: Terrain,
+    spec: RobotSpec,
+    states: NDArray[np.float64],
+    warm: NDArray[np.float64],
+    k: int,
+    sm: StateMachine,
+    start: NDArray[np.float64],
+) -> None:
     """Place robot k at its last reached waypoint (or its start), facing the current goal."""
     x, y = sm.reached if sm.reached is not None else (float(start[0]), float(start[1]))
     g = sm.goal

@@ -14,6 +14,7 @@ Frames: world = terrain frame (metres, origin at the corner of cell (0, 0), x al
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -90,7 +91,16 @@ def _grid(size_x: float, size_y: float) -> tuple[NDArray[np.float64], NDArray[np
     return x, y
 
 
-def _box(h: NDArray[np.float64], x, y, x0, x1, y0, y1, z: float) -> None:  # type: ignore[no-untyped-def]
+def _box(
+    h: NDArray[np.float64],
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    x0: float,
+    x1: float,
+    y0: float,
+    y1: float,
+    z: float,
+) -> None:
     """Raise the cells inside [x0, x1) x [y0, y1) to at least z metres, in place."""
     m = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
     h[m] = np.maximum(h[m], z)
@@ -192,7 +202,7 @@ def course_corridor(seed: int) -> Scenario:
     w = 0.8 + float(rng.uniform(-0.05, 0.1))
     xa, yb = 6.0 + float(rng.uniform(-0.5, 0.5)), 9.0
     path = _line((1.5, 2.5), (xa, 2.5), (xa, yb), (10.5, yb))
-    for (ax, ay), (bx, by) in zip(path[:-1], path[1:], strict=True):
+    for (ax, ay), (bx, by) in itertools.pairwise(path):
         _carve(h, x, y, min(ax, bx) - w, max(ax, bx) + w, min(ay, by) - w, max(ay, by) + w)
     return Scenario(
         name="course-corridor",
@@ -204,7 +214,15 @@ def course_corridor(seed: int) -> Scenario:
     )
 
 
-def _carve(h: NDArray[np.float64], x, y, x0, x1, y0, y1) -> None:  # type: ignore[no-untyped-def]
+def _carve(
+    h: NDArray[np.float64],
+    x: NDArray[np.float64],
+    y: NDArray[np.float64],
+    x0: float,
+    x1: float,
+    y0: float,
+    y1: float,
+) -> None:
     h[(x >= x0) & (x < x1) & (y >= y0) & (y < y1)] = 0.0
 
 
@@ -382,7 +400,9 @@ def get_scenario(name: str, seed: int = 0) -> Scenario:
     """Build scenario ``name`` from ``seed``."""
     if name not in SCENARIOS:
         expand(name)  # raises for unknown names
-        raise ValueError(f"{name!r} is a suite of {', '.join(SUITES[name])}; build those one by one.")
+        raise ValueError(
+            f"{name!r} is a suite of {', '.join(SUITES[name])}; build those one by one."
+        )
     return SCENARIOS[name](int(seed))
 
 

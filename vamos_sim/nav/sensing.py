@@ -31,7 +31,9 @@ class SensingConfig:
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.map_size_m) and self.map_size_m > 0):
-            raise ValueError(f"map_size_m must be a positive number of metres, got {self.map_size_m!r}.")
+            raise ValueError(
+                f"map_size_m must be a positive number of metres, got {self.map_size_m!r}."
+            )
         if not (math.isfinite(self.noise_std_m) and self.noise_std_m >= 0):
             raise ValueError(f"noise_std_m must be >= 0 metres, got {self.noise_std_m!r}.")
         if not 0.0 <= self.unknown_fraction < 1.0:

@@ -15,8 +15,8 @@ that gave nothing, before the next) or ``"done"``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -115,10 +115,14 @@ class StateMachine:
             self.plan = None  # a new goal: plan for it
             return self.update(t, xy, yaw, goal_in_view=goal_in_view)
         if self.plan is not None:
-            while self.plan_index < len(self.plan) and math.hypot(
-                *(self.plan[self.plan_index] - xy)
-            ) <= cfg.reach_m:
-                self.reached = (float(self.plan[self.plan_index, 0]), float(self.plan[self.plan_index, 1]))
+            while (
+                self.plan_index < len(self.plan)
+                and math.hypot(*(self.plan[self.plan_index] - xy)) <= cfg.reach_m
+            ):
+                self.reached = (
+                    float(self.plan[self.plan_index, 0]),
+                    float(self.plan[self.plan_index, 1]),
+                )
                 self.plan_index += 1
             if self.plan_index < len(self.plan) and t - self.plan_time < cfg.replan_s:
                 return Action("track", waypoints=self.plan[self.plan_index :])

@@ -1,0 +1,167 @@
+"""Closed-loop runs with physics: a tiny ``bench`` on the command line, bad input, a goal the
+camera can never see (rotate, then time out), the gymnasium face, the PaliGemma adapter as a
+proposer. A tiny affordance model is trained here with the project's own training code on a
+geometric rule (no shipped model needed)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vamos_sim import cli
+from vamos_sim.nav.proposer import PlannerView, ScriptedProposer
+from vamos_sim.nav.runner import RunConfig, run_batch
+from vamos_sim.nav.scenarios import CELL, Scenario, get_scenario
+from vamos_sim.terrain import Terrain, generate
+
+
+@pytest.fixture(scope="module")
+def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from vamos_sim.affordance.devdata import geometric_columns
+    from vamos_sim.affordance.train import TrainConfig, build_examples, train_on_examples
+
+    terrains = [generate(k, seed=i) for i, k in enumerate(("stairs", "ramp") * 3)]
+    cols, ter = geometric_columns(terrains, 150, seed=0)
+    cfg = TrainConfig(max_epochs=4, patience=2, hidden=(16,))
+    res = train_on_examples(build_examples(cols, ter, cfg.crop), cfg, robot="hound")
+    out = tmp_path_factory.mktemp("aff") / "hound"
+    res.model.save(out)
+    return out
+
+
+def test_bench_cli_end_to_end_json(tiny_model: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    argv = [
+        "bench",
+        "--scenario",
+        "cross-embodiment",
+        "--robot",
+        "hound",
+        "--runs",
+        "1",
+        "--seed",
+        "2",
+        "--timeout-s",
+        "15",
+        "--affordance",
+        str(tiny_model),
+        "--json",
+    ]
+    assert cli.main(argv) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    doc = json.loads(out[-1])
+    assert {"scenario", "robot", "runs", "seed", "with_modulation", "without_modulation"} <= set(
+        doc
+    )
+    assert doc["scenario"] == "cross-embodiment" and doc["runs"] == 1 and doc["seed"] == 2
+    for mode in ("with_modulation", "without_modulation"):
+        s = doc[mode]
+        assert {"success_rate", "interventions", "timeouts", "choices"} <= set(s)
+        assert 0.0 <= s["success_rate"] <= 1.0 and sum(s["choices"].values()) == 1
+    assert any("with_modulation" in line for line in out[:-1])  # the table is printed too
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--scenario", "nope"], "valid scenarios: cross-embodiment"),
+        (["--scenario", "cross-embodiment", "--robot", "cat"], "valid robots"),
+        (["--scenario", "cross-embodiment", "--runs", "0"], "--runs must be"),
+        (["--all"], "--out"),
+        ([], "either --scenario"),
+        (["--scenario", "cross-embodiment", "--affordance", "/nonexistent/m"], "train-affordance"),
+    ],
+)
+def test_bench_bad_input(args: list[str], message: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli.main(["bench", *args]) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+class _Flat:
+    """Affordance stand-in (tests only): everything is traversable."""
+
+    def score(self, heights, cell_size, points, headings):  # type: ignore[no-untyped-def]
+        return np.ones(len(points))
+
+
+def test_a_goal_never_in_view_rotates_then_times_out() -> None:
+    h = np.zeros((120, 160), dtype=np.float32)
+    x = (np.arange(160) + 0.5) * CELL
+    y = (np.arange(120) + 0.5) * CELL
+    pillar = (np.abs(x[None, :] - 5.0) < 0.15) & (np.abs(y[:, None] - 3.0) < 0.15)
+    h[pillar] = 5.0  # the goal on a 5 m pillar 3 m ahead: always above the image
+    sc = Scenario(
+        name="unseen",
+        seed=0,
+        terrain=Terrain(h, CELL),
+        start=(2.0, 3.0, 0.0),
+        goal=(5.0, 3.0),
+        goal_tolerance_m=0.5,
+    )
+    for robot in ("hound", "spot"):
+        cfg = RunConfig(runs=1, seed=0, modes=("with",), timeout_s=3.0)
+        (res,) = run_batch(sc, robot, ScriptedProposer(), _Flat(), cfg)
+        assert res.cause == "timeout" and res.plans == 0 and not res.success, (robot, res.events)
+        assert res.time_s == pytest.approx(3.0, abs=0.05)
+
+
+def test_same_seeds_give_the_same_runs() -> None:
+    sc = get_scenario("cross-embodiment", 0)
+    cfg = RunConfig(runs=2, seed=5, timeout_s=4.0)
+    a = run_batch(sc, "hound", ScriptedProposer(), _Flat(), cfg)
+    b = run_batch(sc, "hound", ScriptedProposer(), _Flat(), cfg)
+    assert [r.path for r in a] == [r.path for r in b]
+    # Same run index, same start in both modes (greedy on a flat score = the first candidate).
+    assert a[0].path[:4] == a[2].path[:4]
+
+
+def test_gymnasium_check_env_and_an_episode() -> None:
+    gym = pytest.importorskip("gymnasium")
+    from gymnasium.utils.env_checker import check_env
+
+    import vamos_sim.nav.envs as envs
+
+    assert "vamos_sim/CrossEmbodiment-Hound-v0" in envs.env_ids()
+    env = gym.make("vamos_sim/CrossEmbodiment-Hound-v0", timeout_s=15.0)
+    check_env(env.unwrapped, skip_render_check=True)
+    obs, info = env.reset(seed=1)
+    assert env.observation_space.contains(obs) and info["outcome"] == "plan"
+    assert obs["candidate_mask"].sum() >= 1
+    done, steps = False, 0
+    while not done and steps < 30:
+        obs, _, term, trunc, info = env.step(0)
+        done, steps = term or trunc, steps + 1
+    assert done and info["outcome"] in ("goal", "fall", "stuck", "timeout")
+    env.close()
+
+
+def test_paligemma_adapter_is_a_proposer(tmp_path: Path) -> None:
+    pytest.importorskip("transformers")
+    from vamos_sim.nav.proposer import PaliGemmaProposer
+    from vamos_sim.planner._tiny_paligemma import write_tiny_paligemma
+    from vamos_sim.planner.paligemma import PaliGemmaPlanner
+
+    planner = PaliGemmaPlanner.from_pretrained(write_tiny_paligemma(tmp_path / "tiny"))
+    prop = PaliGemmaProposer(planner, num_samples=2)
+    prop._tried = True  # no offscreen rendering in the test: a grey image
+    from vamos_sim.nav.sensing import camera_rig
+    from vamos_sim.planner import pose_on_terrain
+
+    sc = get_scenario("cross-embodiment", 0)
+    rig = camera_rig("hound")
+    pose = pose_on_terrain(sc.terrain, *sc.start, tilt=False)
+    view = PlannerView(
+        rig=rig,
+        pose=pose,
+        goal_world=sc.goal,
+        goal_pixel=np.array([112.0, 60.0]),
+        terrain=sc.terrain,
+        routes=sc.routes,
+    )
+    out = prop.propose(view, np.random.default_rng(0))
+    assert len(out.labels) == len(out.pixel_paths)
+    for p in out.pixel_paths:  # random weights: any number of paths, each (k, 2) pixels
+        assert p.ndim == 2 and p.shape[1] == 2
