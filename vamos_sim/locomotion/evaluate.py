@@ -15,6 +15,7 @@ over the rollouts that reached the horizon.
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -132,6 +133,7 @@ def evaluate_scene(
     per = np.diff(np.linspace(0, episodes, terrains + 1).round().astype(int))
     causes: dict[str, int] = {}
     ok, ok_eval, err = 0, 0, []
+    t0, physics = time.perf_counter(), 0
     with use_controller("spot", controller_factory(controller)):
         for t, k in enumerate(per):
             if k == 0:
@@ -139,6 +141,7 @@ def evaluate_scene(
             terrain = scene.terrain(seed * 100 + t)
             xy, heading = _starts(scene, int(k), rng)
             lab = label_rollouts("spot", terrain, xy, heading, seed=seed)
+            physics += lab.env_steps
             for c in lab.cause:
                 causes[str(c)] = causes.get(str(c), 0) + 1
             rows = np.arange(len(lab))
@@ -161,6 +164,8 @@ def evaluate_scene(
         "success_eval": ok_eval / max(labelled, 1),
         "tracking_error_mps": float(np.mean(err)) if err else None,
         "causes": causes,
+        "wall_s": round(time.perf_counter() - t0, 1),
+        "physics_steps": physics,
     }
 
 
