@@ -210,7 +210,7 @@ def test_train_command_writes_a_loadable_model(
 def test_difference_features_fold_into_the_first_layer() -> None:
     import torch
 
-    from vamos_sim.affordance.train import _DiffNet, difference_transform
+    from vamos_sim.affordance._features import _DiffNet, difference_transform
 
     crop = FAST.crop
     t = difference_transform(crop).numpy()
