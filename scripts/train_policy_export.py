@@ -35,6 +35,8 @@ class ExportArgs:
     """Rollouts per acceptance scene and controller (0: export only)."""
     seed: int = 0
     """Seed of the evaluation's terrains and starts."""
+    scenes: tuple[str, ...] = ()
+    """Scenes to evaluate (default: all of ``vamos_sim.locomotion.evaluate.SCENES``)."""
 
 
 def main(args: ExportArgs) -> None:
@@ -44,7 +46,11 @@ def main(args: ExportArgs) -> None:
     export_policy(args.checkpoint, args.out, command=command)
     if args.eval_episodes <= 0:
         return
-    results = [evaluate(c, episodes=args.eval_episodes, seed=args.seed) for c in ("policy", "trot")]
+    scenes = tuple(args.scenes) or None
+    results = [
+        evaluate(c, episodes=args.eval_episodes, seed=args.seed, scenes=scenes)
+        for c in ("policy", "trot")
+    ]
     for r in results:
         print(format_table(r), "\n")
     export_policy(
@@ -52,7 +58,8 @@ def main(args: ExportArgs) -> None:
         args.out,
         command=command,
         evaluation={
-            "command": f"scripts/train_policy_export.py --eval-episodes {args.eval_episodes}",
+            "command": f"scripts/train_policy_export.py --eval-episodes {args.eval_episodes}"
+            + (f" --scenes {' '.join(args.scenes)}" if args.scenes else ""),
             "policy": results[0],
             "trot": results[1],
         },
