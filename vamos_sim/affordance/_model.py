@@ -195,7 +195,8 @@ def load(name_or_path: str | os.PathLike[str], *, robot: str | None = None) -> A
     missing model, another format or version, another robot, damaged weights)."""
     path = resolve(name_or_path)
     if not path.is_dir():
-        hint = f"train one with `vamos-sim train-affordance --robot {name_or_path} --out DIR`"
+        cmd = f"vamos-sim train-affordance --robot {name_or_path} --data DIR --out DIR"
+        hint = f"train one with `{cmd}`"
         raise FileNotFoundError(f"no affordance model at {str(path)!r}; {hint}.")
     manifest = read_manifest(path)
     if manifest is None:
