@@ -165,3 +165,39 @@ def test_paligemma_adapter_is_a_proposer(tmp_path: Path) -> None:
     assert len(out.labels) == len(out.pixel_paths)
     for p in out.pixel_paths:  # random weights: any number of paths, each (k, 2) pixels
         assert p.ndim == 2 and p.shape[1] == 2
+
+
+def test_report_writes_tables_and_figures_and_refuses_other_outputs(
+    tiny_model: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from vamos_sim.nav.report import write_report
+    from vamos_sim.outputs import read_manifest
+
+    out = tmp_path / "rep"
+    which = (("cross-embodiment", "hound"), ("cross-embodiment", "spot"))
+    res = write_report(
+        out,
+        runs=1,
+        seed=0,
+        force=False,
+        timeout_s=5.0,
+        which=which,
+        affordances={"hound": str(tiny_model), "spot": str(tmp_path / "missing")},
+    )
+    assert "with_modulation" in res["cross-embodiment/hound"]
+    assert "train-affordance" in res["cross-embodiment/spot"]["error"]
+    text = (out / "report.md").read_text()
+    assert "| cross-embodiment | hound | with |" in text and "not run" in text
+    assert (out / "paths_cross-embodiment_hound.png").read_bytes()[:4] == b"\x89PNG"
+    m = read_manifest(out)
+    assert m is not None and m["format"] == "vamos-sim nav report" and m["complete"]
+    # --all refuses a directory of another kind, and a file, before running anything.
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "mine.txt").write_text("x")
+    afile = tmp_path / "f.txt"
+    afile.write_text("y")
+    for target in (other, afile):
+        assert cli.main(["bench", "--all", "--out", str(target), "--force"]) == 2
+        assert "Traceback" not in capsys.readouterr().err
+    assert (other / "mine.txt").read_text() == "x" and afile.read_text() == "y"

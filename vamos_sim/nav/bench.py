@@ -156,3 +156,29 @@ def run(cfg: BenchConfig) -> int:
         doc["wall_s"] = round(wall, 1)
         print(json.dumps(doc))
     return 0
+
+
+def demo_closed_loop(
+    out: Path, robots: tuple[str, ...], *, runs: int, seed: int = 0, timeout_s: float = 120.0
+) -> dict[str, Any]:
+    """The demo's closed-loop stage: ``cross-embodiment`` with and without modulation for each
+    robot whose shipped affordance model is there (the others are listed as skipped, with the
+    command that makes their model), ``out/results.json`` and one path figure per robot.
+    Returns ``{robot: summary by mode | {"skipped": why}}``."""
+    from vamos_sim.nav.report import plot_paths
+    from vamos_sim.outputs import write_json
+
+    out.mkdir(parents=True, exist_ok=True)
+    doc: dict[str, Any] = {}
+    for robot in robots:
+        try:
+            res, summ = bench_one(
+                "cross-embodiment", robot, runs=runs, seed=seed, timeout_s=timeout_s
+            )
+        except (FileNotFoundError, OSError, ValueError) as e:
+            doc[robot] = {"skipped": str(e)}
+            continue
+        doc[robot] = summ
+        plot_paths(out / f"paths_cross-embodiment_{robot}.png", "cross-embodiment", seed, res)
+    write_json(out / "results.json", {"scenario": "cross-embodiment", "runs": runs, **doc})
+    return doc

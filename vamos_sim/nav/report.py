@@ -75,8 +75,10 @@ def write_report(
     force: bool,
     timeout_s: float = 180.0,
     which: tuple[tuple[str, str], ...] = ALL,
+    affordances: dict[str, str] | None = None,
 ) -> dict[str, Any]:
-    """Run ``which`` ((scenario, robot) pairs) and write the report (module docstring)."""
+    """Run ``which`` ((scenario, robot) pairs) and write the report (module docstring).
+    affordances: robot -> model directory (default: the shipped models)."""
     settings = {
         "runs": runs,
         "seed": seed,
@@ -107,7 +109,14 @@ def write_report(
         key = f"{scenario}/{robot}"
         t0 = time.perf_counter()
         try:
-            res, summ = bench_one(scenario, robot, runs=runs, seed=seed, timeout_s=timeout_s)
+            res, summ = bench_one(
+                scenario,
+                robot,
+                runs=runs,
+                seed=seed,
+                timeout_s=timeout_s,
+                affordance=(affordances or {}).get(robot),
+            )
         except FileNotFoundError as e:
             results[key] = {"error": str(e)}
             lines.append(f"| {scenario} | {robot} | - | not run: {e} | | | |")
