@@ -128,22 +128,33 @@ def _project_onto(points: NDArray[np.float64], p: NDArray[np.float64]) -> float:
     return float(_arc(points)[i] + t[i] * math.hypot(*ab[i]))
 
 
-def route_candidate(
-    route: NDArray[np.float64], position: NDArray[np.float64], horizon_m: float
-) -> NDArray[np.float64]:
-    """(5, 2) world points from near ``position`` along ``route`` over ``horizon_m`` metres.
+DENSE = 24
+"""Samples of a route over the horizon before the visible part is cut out."""
 
-    The path starts at the robot and joins the route: the first points are blends of the robot's
-    position and the route point ahead (weights 0.3, 0.15, 0, 0, 0), so a robot beside its route
-    is led back onto it."""
+
+def route_samples(
+    route: NDArray[np.float64], position: NDArray[np.float64], horizon_m: float, n: int = DENSE
+) -> NDArray[np.float64]:
+    """(n, 2) world points from near ``position`` along ``route`` over ``horizon_m`` metres.
+
+    The path starts at the robot and joins the route: within the first 1.2 m the points are
+    blends of the robot's position and the route point ahead (weight of the robot 0.5 at the
+    robot, falling linearly to 0), so a robot beside its route is led back onto it."""
     pts = np.vstack([route, route[-1:]])
     s0 = _project_onto(pts, position)
     left = _arc(pts)[-1] - s0
-    s = s0 + min(horizon_m, left) * (np.arange(1, PATH_POINTS + 1) / PATH_POINTS)
-    ahead = _at(pts, s)
-    w = np.array([0.3, 0.15, 0.0, 0.0, 0.0])[:, None]
+    d = min(horizon_m, left) * (np.arange(1, n + 1) / n)
+    ahead = _at(pts, s0 + d)
+    w = np.clip(0.5 * (1.0 - d / 1.2), 0.0, None)[:, None]
     out: NDArray[np.float64] = w * position[None, :] + (1.0 - w) * ahead
     return out
+
+
+def route_candidate(
+    route: NDArray[np.float64], position: NDArray[np.float64], horizon_m: float
+) -> NDArray[np.float64]:
+    """(5, 2): :func:`route_samples` resampled to 5 points evenly spaced along them."""
+    return _resample(route_samples(route, position, horizon_m))
 
 
 def visible_prefix(
@@ -151,7 +162,7 @@ def visible_prefix(
 ) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
     """Pixels of the first run of points of a world path the camera sees: (n, 2), and their
     indices (n,) into ``world`` (points too near to be in the image are skipped; the run ends
-    with the first hidden point, kept if it is in the image).
+    before the first hidden point: a planner draws on what it sees).
 
     world: (k, 2) metres on the ground. A point counts if it projects into the image and its
     pixel unprojects back onto the ground within ``0.25 m + 5 %`` of its distance from the
@@ -159,8 +170,7 @@ def visible_prefix(
     z = terrain.height_at(np.clip(world, 0.0, np.asarray(terrain.size) - 1e-6))
     pts3 = np.column_stack([world, z])
     uv, front = rig.project(pts3, pose)
-    inside = front & rig.camera.in_image(uv)
-    ok = inside.copy()
+    ok = front & rig.camera.in_image(uv)
     if ok.any():
         back, valid = rig.unproject_to_ground(np.nan_to_num(uv), terrain, pose)
         rng_m = np.hypot(world[:, 0] - pose.x, world[:, 1] - pose.y)
@@ -169,10 +179,6 @@ def visible_prefix(
     first = int(np.argmax(ok)) if ok.any() else len(ok)
     rest = ok[first:]
     n = int(np.argmin(rest)) if not rest.all() else len(rest)
-    # The first hidden point stays if it is in the image: its pixel lands on what hides it
-    # (a riser, an obstacle's face), as a planner's pixel would.
-    if first + n < len(ok) and inside[first + n] and n > 0:
-        n += 1
     return uv[first : first + n], np.arange(first, first + n)
 
 
@@ -203,15 +209,20 @@ class ScriptedProposer:
         for i in range(cfg.num_candidates):
             mistake = rng.random() < self.mistake_rate
             if mistake:
-                world = route_candidate(np.vstack([pos, goal]), pos, cfg.horizon_m)
+                dense = route_samples(np.vstack([pos, goal]), pos, cfg.horizon_m)
                 name = "mistake"
             else:
                 r = routes[int(rng.choice(len(routes), p=w))]
-                world = route_candidate(_toward(r.points, goal), pos, cfg.horizon_m)
+                dense = route_samples(_toward(r.points, goal), pos, cfg.horizon_m)
                 name = r.name
+            # What the camera sees of it, as 5 points evenly spaced along the seen part.
+            _, idx = visible_prefix(view.rig, view.pose, view.terrain, dense)
+            if len(idx) < 2 or np.hypot(*(dense[idx[-1]] - pos)) < cfg.min_length_m:
+                continue
+            world = _resample(dense[idx])
             uv, idx = visible_prefix(view.rig, view.pose, view.terrain, world)
             n = len(idx)
-            if n < 2 or np.hypot(*(world[idx[-1]] - pos)) < cfg.min_length_m:
+            if n < 2:
                 continue
             # Mirrored pairs: every other candidate takes the previous one's noise, flipped.
             if i % 2 == 0 or pair is None:

@@ -34,7 +34,7 @@ from vamos_sim.nav.sensing import SensingConfig, camera_rig, elevation_map, eule
 from vamos_sim.nav.statemachine import StateMachine, StateMachineConfig
 from vamos_sim.planner import Affordance, rerank
 from vamos_sim.robots import RobotSpec, get_robot
-from vamos_sim.sim import initial_qpos, make_backend, make_initial_state
+from vamos_sim.sim import initial_qpos, make_backend, make_initial_state, standable
 from vamos_sim.sim.engine import state_layout, substeps
 from vamos_sim.sim.scene import build_scene
 from vamos_sim.terrain import Terrain
@@ -361,10 +361,20 @@ def _put_back(
     sm: StateMachine,
     start: NDArray[np.float64],
 ) -> None:
-    """Place robot k at its last reached waypoint (or its start), facing the current goal."""
-    x, y = sm.reached if sm.reached is not None else (float(start[0]), float(start[1]))
+    """Place robot k at the last waypoint it reached (else an earlier one, else its start) where
+    it can stand (``sim.standable``), facing the current goal or as near that as it can."""
+    spots = [*reversed(sm.reached), (float(start[0]), float(start[1]))]
     g = sm.goal
-    yaw = math.atan2(g[1] - y, g[0] - x)
-    q = np.asarray(initial_qpos(model, terrain, spec, x, y, yaw))
+    q = None
+    for x, y in spots:
+        face = math.atan2(g[1] - y, g[0] - x)
+        yaws = face + np.radians([0, 30, -30, 60, -60, 90, -90, 180])
+        qs = np.asarray(initial_qpos(model, terrain, spec, np.full(8, x), np.full(8, y), yaws))
+        ok = standable(model, terrain, qs, robot=spec)
+        if ok.any():
+            q = qs[int(np.argmax(ok))]
+            break
+    if q is None:  # nowhere standable: the start, as the run began
+        q = np.asarray(initial_qpos(model, terrain, spec, start[0], start[1], start[2]))
     states[k] = make_initial_state(model, q[None])[0]
     warm[k] = 0.0

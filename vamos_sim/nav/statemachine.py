@@ -82,7 +82,7 @@ class StateMachine:
         self.plan_time = -math.inf
         self.retry_until = -math.inf
         self.plans = 0
-        self.reached: tuple[float, float] | None = None  # the last tracked waypoint reached
+        self.reached: list[tuple[float, float]] = []  # tracked waypoints reached, in order
 
     @property
     def goal(self) -> tuple[float, float]:
@@ -119,9 +119,8 @@ class StateMachine:
                 self.plan_index < len(self.plan)
                 and math.hypot(*(self.plan[self.plan_index] - xy)) <= cfg.reach_m
             ):
-                self.reached = (
-                    float(self.plan[self.plan_index, 0]),
-                    float(self.plan[self.plan_index, 1]),
+                self.reached.append(
+                    (float(self.plan[self.plan_index, 0]), float(self.plan[self.plan_index, 1]))
                 )
                 self.plan_index += 1
             if self.plan_index < len(self.plan) and t - self.plan_time < cfg.replan_s:
