@@ -91,7 +91,8 @@ class ScriptedProposerConfig:
     mistake_rate: float | None = None
     """Probability of a mistake per candidate (None: the scenario's ``mistake_rate``)."""
     min_length_m: float = 0.8
-    """Shortest visible candidate kept, metres."""
+    """Shortest visible candidate kept (from the robot to its last point), metres; near the goal
+    half the distance to it."""
 
     def __post_init__(self) -> None:
         if int(self.num_candidates) != self.num_candidates or self.num_candidates < 1:
@@ -203,6 +204,8 @@ class ScriptedProposer:
         w = np.array([r.weight for r in routes]) ** (1.0 / cfg.temperature)
         w /= w.sum()
         noise_px = cfg.pixel_noise * cfg.temperature / 0.3
+        # Near the goal a path to it is short: accept half the distance to it.
+        min_length = min(cfg.min_length_m, 0.5 * float(np.hypot(*(goal - pos))))
         paths: list[NDArray[np.float64]] = []
         labels: list[str] = []
         pair: NDArray[np.float64] | None = None
@@ -217,7 +220,7 @@ class ScriptedProposer:
                 name = r.name
             # What the camera sees of it, as 5 points evenly spaced along the seen part.
             _, idx = visible_prefix(view.rig, view.pose, view.terrain, dense)
-            if len(idx) < 2 or np.hypot(*(dense[idx[-1]] - pos)) < cfg.min_length_m:
+            if len(idx) < 2 or np.hypot(*(dense[idx[-1]] - pos)) < min_length:
                 continue
             world = _resample(dense[idx])
             uv, idx = visible_prefix(view.rig, view.pose, view.terrain, world)
