@@ -43,6 +43,9 @@ class DemoConfig:
     rollouts_per_terrain: int = 16
     """Rollouts per terrain and robot: starts uniform in the terrain's interior (1 m margin),
     headings uniform in [0, 2 pi); 0 skips the labels stage."""
+    nav_runs: int = 4
+    """Closed-loop runs per robot and mode on the ``cross-embodiment`` scene, with and without
+    modulation by the shipped affordance models (``vamos-sim bench``); 0 skips the stage."""
 
 
 Stage = Callable[[DemoConfig, dict[str, Any]], None]
@@ -176,8 +179,18 @@ def _prepare_out(out: Path) -> None:
     write_manifest(out, FORMAT, 1, stages=[s.__name__ for s in STAGES])
 
 
+def stage_closed_loop(cfg: DemoConfig, ctx: dict[str, Any]) -> None:
+    """Cross-embodiment closed-loop runs with and without modulation (``out/nav``: figures and
+    ``results.json``); ``ctx["nav"]`` = the summaries (``vamos_sim.nav.bench.demo_closed_loop``)."""
+    if cfg.nav_runs <= 0:
+        return
+    from vamos_sim.nav.bench import demo_closed_loop
+
+    ctx["nav"] = demo_closed_loop(cfg.out / "nav", cfg.robots, runs=cfg.nav_runs)
+
+
 #: The demo's stages, in order; each pipeline stage that lands adds its function to this list.
-STAGES: list[Stage] = [stage_terrains, stage_previews, stage_labels]
+STAGES: list[Stage] = [stage_terrains, stage_previews, stage_labels, stage_closed_loop]
 
 
 def run(cfg: DemoConfig) -> int:
@@ -208,5 +221,15 @@ def run(cfg: DemoConfig) -> int:
             "successes / valid rollouts:"
         )
         print(_label_table(ctx["labels"], cfg.robots))
+    if "nav" in ctx:
+        from vamos_sim.nav.metrics import format_table
+
+        for robot, summ in ctx["nav"].items():
+            if "skipped" in summ:
+                print(f"demo: closed loop, {robot}: skipped ({summ['skipped']})")
+            else:
+                title = f"demo: cross-embodiment closed loop, {robot}, {cfg.nav_runs} runs per mode"
+                print(format_table(title, summ))
+        print(f"demo: closed-loop figures in {cfg.out / 'nav'}")
     print(f"demo: done in {time.perf_counter() - t0:.1f} s")
     return 0
