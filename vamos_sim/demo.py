@@ -3,8 +3,9 @@
 For now: a small terrain set (the ``demo`` preset, 10 terrains of the five kinds), a PNG preview
 of each terrain, a contact sheet of all of them, and traversability labels: each robot's own
 controller rolled out in MuJoCo from random starts and headings on every terrain, labelled the
-paper's way (``labels.json``, a success-rate table per kind and robot on stdout). The demo grows
-with the pipeline: each stage
+paper's way (``labels.json``, a success-rate table per kind and robot on stdout), and closed-loop
+runs of the ``cross-embodiment`` scene with and without modulation (``nav/``, a table on stdout).
+The demo grows with the pipeline: each stage
 is one function ``stage(cfg, ctx) -> None`` in ``STAGES``, run in order; ``ctx`` carries what the
 earlier stages made (paths, objects) to the later ones.
 """
