@@ -78,6 +78,14 @@ def test_failed_plan_holds_then_replans_and_course_waypoints_advance() -> None:
     assert sm.update(3.0, np.array([9.5, 0.0]), 0.0, True).mode == "done"
 
 
+def test_final_approach_drives_straight_to_the_goal() -> None:
+    sm = _sm(approach_m=1.5, goal_m=0.8)
+    a = sm.update(0.0, np.array([8.8, 0.0]), math.pi, goal_in_view=False)  # facing away
+    assert a.mode == "track" and a.waypoints is not None
+    assert a.waypoints.tolist() == [[10.0, 0.0]]
+    assert sm.update(0.1, np.array([9.3, 0.0]), 0.0, False).mode == "done"
+
+
 def test_state_machine_config_is_validated() -> None:
     with pytest.raises(ValueError, match="track_m"):
         StateMachineConfig(track_m=6)

@@ -10,7 +10,9 @@ together by the engine's backend (``vamos_sim.nav.runner``).
 - **Spot**: the default :class:`~vamos_sim.robots.SpotController`'s locomotion policy (the
   perceptive trot until a learned policy ships) given a body-frame (vx, vy, yaw rate)
   command: toward the next waypoint at the robot's command speed, slowed while the heading is
-  off and stopped past ``turn_first_rad`` (it turns first); "rotate" is a yaw rate alone.
+  off, and past ``turn_first_rad`` it turns first; "rotate" is a yaw rate. The trot stands
+  still (feet planted, no turning) under a 0.05 m/s planar command, so turning walks forward at
+  ``turn_speed`` (0.1 m/s) while it turns.
 """
 
 from __future__ import annotations
@@ -123,6 +125,7 @@ class SpotDriver:
         max_yaw_rate: float = 1.0,
         turn_first_rad: float = math.radians(60.0),
         lookahead_m: float = 0.6,
+        turn_speed: float = 0.1,
     ):
         sc = spec.make_controller(model)
         if not isinstance(sc, SpotController):
@@ -133,6 +136,9 @@ class SpotDriver:
         self.speed = float(spec.command_speed)
         self.yaw_gain, self.max_yaw_rate = float(yaw_gain), float(max_yaw_rate)
         self.turn_first_rad, self.lookahead_m = float(turn_first_rad), float(lookahead_m)
+        # The trot stands still under TrotGaitConfig.stand_speed (0.05 m/s) whatever the yaw
+        # rate: turning in place walks forward this slowly, m/s.
+        self.turn_speed = float(turn_speed)
         self._act = np.array(
             [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, j) for j in SPOT_JOINTS]
         )
@@ -163,7 +169,8 @@ class SpotDriver:
         """(3,) body-frame (vx m/s, vy m/s, yaw rate rad/s) for the current mode."""
         yaw = float(yaw_of(qpos[3:7]))
         if self._mode == "rotate":
-            return np.array([0.0, 0.0, math.copysign(0.8 * self.max_yaw_rate, self._turn)])
+            wz = math.copysign(0.8 * self.max_yaw_rate, self._turn)
+            return np.array([self.turn_speed, 0.0, wz])
         if self._mode != "track" or self._wp is None:
             return np.zeros(3)
         xy = qpos[:2]
@@ -172,7 +179,7 @@ class SpotDriver:
         target = self._wp[far[0]] if len(far) else self._wp[-1]
         to = target - xy
         e = float(wrap_angle(np.array(math.atan2(to[1], to[0]) - yaw)))
-        v = 0.0 if abs(e) > self.turn_first_rad else self.speed * math.cos(e) ** 2
+        v = self.turn_speed if abs(e) > self.turn_first_rad else self.speed * math.cos(e) ** 2
         v = min(v, 1.5 * float(np.hypot(*to)))  # ease in on the last waypoint
         wz = max(-self.max_yaw_rate, min(self.max_yaw_rate, self.yaw_gain * e))
         # The travel direction in the body frame (the trot walks sideways too).

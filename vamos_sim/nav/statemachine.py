@@ -2,8 +2,9 @@
 
 Receding horizon: plan, track the first ``m`` of the 5 predicted waypoints, re-plan on reaching
 them or after ``replan_s`` (20 s); while the goal is outside the camera's image, rotate in place
-toward it until it is in view. Course waypoints (about every 10 m on long courses) are sought
-one after the other; the run ends at the goal (``done``), or by the caller's time-out.
+toward it until it is in view; within ``approach_m`` of the final goal, drive straight to it.
+Course waypoints (about every 10 m on long courses) are sought one after the other; the run ends
+at the goal (``done``), or by the caller's time-out.
 
 Each control step the runner calls :meth:`StateMachine.update` with what the robot senses and
 gets an :class:`Action`: ``"plan"`` (the runner plans and calls :meth:`StateMachine.set_plan`, or
@@ -39,6 +40,10 @@ class StateMachineConfig:
     """A course waypoint (not the goal) is passed within this distance, metres."""
     goal_m: float = 0.8
     """The goal is reached within this distance, metres."""
+    approach_m: float = 1.5
+    """Within this distance of the final goal the robot drives straight to it without planning,
+    metres (the planner's paths to a goal this near are too short for the camera to see: the
+    ground under the image's bottom edge is 0.4-0.7 m ahead)."""
     retry_s: float = 1.0
     """After a planning step that gave no usable candidate, hold still this long before
     planning again, seconds."""
@@ -46,7 +51,7 @@ class StateMachineConfig:
     def __post_init__(self) -> None:
         if int(self.track_m) != self.track_m or not 1 <= self.track_m <= 5:
             raise ValueError(f"track_m must be an integer in [1, 5], got {self.track_m!r}.")
-        for name in ("replan_s", "reach_m", "waypoint_m", "goal_m", "retry_s"):
+        for name in ("replan_s", "reach_m", "waypoint_m", "goal_m", "approach_m", "retry_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}.")
@@ -110,6 +115,8 @@ class StateMachine:
         d = math.hypot(self.goal[0] - xy[0], self.goal[1] - xy[1])
         if last and d <= cfg.goal_m:
             return Action("done")
+        if last and d <= cfg.approach_m:
+            return Action("track", waypoints=np.array([self.goal], dtype=np.float64))
         if not last and d <= cfg.waypoint_m:
             self.goal_index += 1
             self.plan = None  # a new goal: plan for it
