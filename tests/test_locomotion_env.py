@@ -125,6 +125,7 @@ def test_commands_settle_then_heading_hold_by_hand() -> None:
         cmds.advance(0.01)
     speed = np.linalg.norm(cmds.world, axis=1)
     np.testing.assert_allclose(speed, 1.0)
+    np.testing.assert_allclose(cmds.since_onset, 0.0, atol=1e-9)  # the stall clock restarts
     # A base turned 0.3 rad away from its start heading is turned back at gain x error.
     body = cmds.body_command(np.full(3, 0.3))
     np.testing.assert_allclose(body[:, 2], -0.3)

@@ -33,6 +33,8 @@ class Commands:
         self._t = np.zeros(n)
         self._next = np.zeros(n)
         self._still = np.zeros(n, dtype=bool)
+        self.since_onset = np.zeros(n)
+        """(N,) seconds since the planar command now in force (or the one to come) began."""
         self.steered = np.zeros(n, dtype=bool)
         """(N,) the episode had a constant yaw-rate command (its path curves: the curriculum
         does not judge it by distance)."""
@@ -40,6 +42,7 @@ class Commands:
     def reset(self, rows: NDArray[np.intp], yaw: NDArray[np.float64]) -> None:
         """New episodes for ``rows`` whose bases face ``yaw`` (radians)."""
         self._t[rows] = 0.0
+        self.since_onset[rows] = 0.0
         self._yaw0[rows] = yaw
         self._still[rows] = self.rng.random(len(rows)) < self.cfg.zero_fraction
         self.steered[rows] = False
@@ -66,10 +69,13 @@ class Commands:
     def advance(self, dt: float) -> None:
         """Move every environment's clock on by ``dt`` seconds; draw due commands."""
         self._t += dt
+        self.since_onset += dt
         due = np.flatnonzero(self._t >= self._next)
         if len(due):
             self._draw(due)
             self._next[due] += self.cfg.resample_s
+            self.since_onset[due] = 0.0
+        self.since_onset[np.abs(self._t - self.cfg.settle_s) < 0.5 * dt] = 0.0
         settling = self._t < self.cfg.settle_s
         self.world = np.where(settling[:, None], 0.0, self._goal)
 

@@ -209,6 +209,12 @@ class EnvConfig:
     fall_vz: float = -1.0
     """Terminate when the base drops faster than this, m/s (the labels' fall), after the first
     0.3 s of an episode (placement settles)."""
+    wall_speed: float = 0.3
+    """Terminate as a stall (the labels' wall) when the speed along a planar command over
+    0.5 m/s drops below this, m/s, from ``wall_grace_s`` after the command began: the tracking
+    reward alone let a policy start too slowly for the labels' 0.5 s grace."""
+    wall_grace_s: float = 0.5
+    """Seconds after a command starts before the stall test applies (the labels' 0.5 s)."""
     min_base_height_m: float = 0.18
     """Terminate when the base is this close to the ground under it (body contact), metres."""
     seed: int = 0

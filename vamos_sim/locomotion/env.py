@@ -167,7 +167,16 @@ class SpotVecEnv(VecEnv):
             | ((vz < cfg.fall_vz) & ~early)
             | (st.base_pos[:, 2] - ground < cfg.min_base_height_m)
         )
-        fell &= ok
+        world_v = self.states[:, self._lay.qvel][:, :3]
+        wc = self.commands.world
+        speed_cmd = np.linalg.norm(wc, axis=1)
+        along = np.sum(world_v[:, :2] * wc, axis=1) / np.maximum(speed_cmd, 1e-9)
+        stalled = (
+            (speed_cmd > 0.5)
+            & (self.commands.since_onset >= cfg.wall_grace_s)
+            & (along < cfg.wall_speed)
+        )
+        fell = (fell | stalled) & ok
         sx, sy = self.terrain.size
         xy = st.base_pos[:, :2] - np.asarray(self.origin)
         off_grid = (
@@ -175,7 +184,6 @@ class SpotVecEnv(VecEnv):
         )
         time_out = (self.episode_length_buf.numpy() >= self.max_episode_length) | off_grid | ~ok
         c, s = np.cos(yaw), np.sin(yaw)
-        world_v = self.states[:, self._lay.qvel][:, :3]
         heading_v = np.column_stack(
             [
                 c * world_v[:, 0] + s * world_v[:, 1],
@@ -216,6 +224,7 @@ class SpotVecEnv(VecEnv):
             self._reset_rows(rows)
         log_info["Curriculum/mean_level"] = float(self.curriculum.levels.mean())
         log_info["Episode/fall_rate"] = float(fell.mean())
+        log_info["Episode/stall_rate"] = float(stalled.mean())
         kinds = self.curriculum.kinds
         for k, name in enumerate(self.grid.kinds):
             mine = kinds == k
