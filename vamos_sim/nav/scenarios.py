@@ -174,9 +174,12 @@ def obstacle_filter(seed: int) -> Scenario:
     off = float(rng.uniform(-0.5, 0.5))
     _box(h, x, y, 6.5, 7.3, 3.0 + off, 7.0 + off, WALL)
     goal = (12.0, 5.0)
+    # The detours pass 0.8 m clear of the wall's ends; their corners lie within 37 deg of the
+    # start's heading, inside the camera's view (at 5.5 m ahead and 3 m aside, 40 deg: the
+    # scripted planner lost them at the image's edge and proposed only mistakes).
     routes = (
-        Route(name="left", points=_line((1.5, 5.0), (5.5, 8.0 + off), (8.3, 8.0 + off), goal)),
-        Route(name="right", points=_line((1.5, 5.0), (5.5, 2.0 + off), (8.3, 2.0 + off), goal)),
+        Route(name="left", points=_line((1.5, 5.0), (6.0, 7.8 + off), (8.1, 7.8 + off), goal)),
+        Route(name="right", points=_line((1.5, 5.0), (6.0, 2.2 + off), (8.1, 2.2 + off), goal)),
         Route(name="straight", points=_line((1.5, 5.0), goal), mistake=True),
     )
     return Scenario(
