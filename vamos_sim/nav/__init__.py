@@ -1,0 +1,56 @@
+"""Closed-loop navigation in simulation: the paper's experiments, with and without modulation.
+
+Public API::
+
+    get_scenario(name, seed), scenarios(), SCENARIOS, COURSES, Scenario, Route   scenes
+    ScriptedProposer, ScriptedProposerConfig, PaliGemmaProposer, Proposer,       the planner's
+    PlannerView, Proposal                                                        part
+    StateMachine, StateMachineConfig, Action                                     SPEC section 6
+    run_batch, RunConfig, RunResult                                              batched runs
+    summarise, by_mode                                                           the metrics
+    SensingConfig, elevation_map, camera_rig                                     what is sensed
+    vamos_sim.nav.bench                                                          ``vamos-sim bench``
+    vamos_sim.nav.envs                                                           gymnasium envs
+                                                                                 (registered on
+                                                                                 its import)
+"""
+
+from vamos_sim.nav.metrics import by_mode, summarise
+from vamos_sim.nav.proposer import (
+    PaliGemmaProposer,
+    PlannerView,
+    Proposal,
+    Proposer,
+    ScriptedProposer,
+    ScriptedProposerConfig,
+)
+from vamos_sim.nav.runner import RunConfig, RunResult, run_batch
+from vamos_sim.nav.scenarios import COURSES, SCENARIOS, Route, Scenario, get_scenario, scenarios
+from vamos_sim.nav.sensing import SensingConfig, camera_rig, elevation_map
+from vamos_sim.nav.statemachine import Action, StateMachine, StateMachineConfig
+
+__all__ = [
+    "COURSES",
+    "SCENARIOS",
+    "Action",
+    "PaliGemmaProposer",
+    "PlannerView",
+    "Proposal",
+    "Proposer",
+    "Route",
+    "RunConfig",
+    "RunResult",
+    "Scenario",
+    "ScriptedProposer",
+    "ScriptedProposerConfig",
+    "SensingConfig",
+    "StateMachine",
+    "StateMachineConfig",
+    "by_mode",
+    "camera_rig",
+    "elevation_map",
+    "get_scenario",
+    "run_batch",
+    "scenarios",
+    "summarise",
+]
