@@ -92,7 +92,7 @@ class RunConfig:
 
 @dataclass(kw_only=True, eq=False)
 class RunResult:
-    """The outcome of one run. Times in seconds from the end of the first settle phase."""
+    """The outcome of one run. Times in seconds of the run itself (settle phases excluded)."""
 
     run: int
     """Run index (same index = same seed in both modes)."""
