@@ -11,6 +11,8 @@ the robot's half width either side):
 - ``flat``: rows on any kind whose path has a height range under 3 cm: both should be high;
 - ``tall box``: rows whose path meets a vertical face of more than 0.3 m (up, between two
   samples 5 cm apart) within 2 m of the start: both should fail (neither passes a tall wall).
+
+Then the stairs rows split by direction (up, down, along a level), where the two robots differ.
 """
 
 from __future__ import annotations
@@ -55,6 +57,15 @@ def groups(ds: Dataset) -> dict[str, np.ndarray]:
     }
 
 
+def stairs_split(ds: Dataset) -> dict[str, np.ndarray]:
+    """Labelled rows of the ``stairs`` kind by the net height change over the first 2 m of the
+    path: up (> 0.1 m), down (< -0.1 m), along a level (|change| < 0.02 m)."""
+    prof = path_profiles(ds)
+    net = prof[:, 40] - prof[:, 0]
+    st = ds.labelled & (ds.columns["kind"] == "stairs")
+    return {"up": st & (net > 0.1), "down": st & (net < -0.1), "level": st & (np.abs(net) < 0.02)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("datasets", nargs="+")
@@ -69,6 +80,19 @@ def main() -> None:
             rate = float(ds.columns["success"][m].mean()) if m.any() else float("nan")
             cells.append(f"{int(m.sum())}, {rate:.2f}")
         print(f"| `{path}` | {ds.robot} | " + " | ".join(cells) + " |")
+    print("\nstairs kind by direction over the first 2 m (rows, success, walls, falls):")
+    for path in args.datasets:
+        ds = load_dataset(path)
+        c = ds.columns
+        parts = []
+        for name, m in stairs_split(ds).items():
+            walls, falls = (
+                int((c["cause"][m] == "wall").sum()),
+                int((c["cause"][m] == "fall").sum()),
+            )
+            rate = float(c["success"][m].mean()) if m.any() else float("nan")
+            parts.append(f"{name}: {int(m.sum())}, {rate:.2f}, {walls}, {falls}")
+        print(f"  {ds.robot}: " + "; ".join(parts))
 
 
 if __name__ == "__main__":
