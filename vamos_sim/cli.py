@@ -8,6 +8,9 @@ Errors: every command runs inside ``vamos_sim._cli_errors.guarded``, so a comman
 (``vamos_sim.errors.UserError`` or a ``ValueError`` naming the value and the fix): the user sees
 ``vamos-sim CMD: error: MESSAGE`` on one line and exit status 2; tyro's parse errors are the same
 one line; ``VAMOS_SIM_DEBUG=1`` shows tracebacks. A new command needs nothing but its entry below.
+
+``--quiet``, given to any command, is taken here: no progress bar or progress lines and no log
+lines below WARNING (``vamos_sim.logs.setup_cli_logging``); what the command prints stays.
 """
 
 from __future__ import annotations
@@ -96,6 +99,10 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
 }
 
 
+#: Taken by the dispatcher from any command's options: no progress, warnings and errors only.
+QUIET = "--quiet"
+
+
 def _usage(prefix: Sequence[str] = ()) -> str:
     """The command list (those starting with the words ``prefix``, if given)."""
     names = _names(prefix)
@@ -103,6 +110,7 @@ def _usage(prefix: Sequence[str] = ()) -> str:
     group = " ".join(prefix) or "COMMAND"
     lines = [f"usage: vamos-sim {group} [options]   (vamos-sim COMMAND --help for options)", ""]
     lines += [f"  {name:<{width}}  {COMMANDS[name][3]}" for name in names]
+    lines += ["", f"Every command also takes {QUIET}: no progress bar or log lines, warnings only."]
     return "\n".join(lines)
 
 
@@ -112,7 +120,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     from vamos_sim.logs import setup_cli_logging
 
     args = list(sys.argv[1:] if argv is None else argv)
-    setup_cli_logging()
+    quiet = QUIET in args
+    args = [a for a in args if a != QUIET]
+    setup_cli_logging(quiet=quiet)
     # Longest match first, so "terrains generate" wins over a hypothetical "terrains".
     for name in sorted(COMMANDS, key=lambda k: -len(k.split())):
         if args[: len(name.split())] == name.split():
@@ -140,7 +150,8 @@ def _run(name: str, args: list[str]) -> object:
 
     module_name, cfg_name, run_name, help_ = COMMANDS[name]
     module = importlib.import_module(module_name)
-    cfg = parse(getattr(module, cfg_name), args, prog=f"vamos-sim {name}", description=help_)
+    description = f"{help_} ({QUIET}: no progress bar or log lines, warnings only)"
+    cfg = parse(getattr(module, cfg_name), args, prog=f"vamos-sim {name}", description=description)
     return getattr(module, run_name)(cfg)
 
 

@@ -50,6 +50,7 @@ from vamos_sim.data.dataset import (
 from vamos_sim.data.labels import CAUSES, LabelConfig
 from vamos_sim.data.rows import controller_identity, rows_code_hash, terrain_rows
 from vamos_sim.errors import UserError
+from vamos_sim.logs import progress
 from vamos_sim.outputs import file_sha256, prepare_output, write_manifest
 from vamos_sim.robots import RobotSpec, get_robot, robots
 from vamos_sim.sim.engine import BACKENDS, available_cpus
@@ -276,7 +277,9 @@ def collect(cfg: CollectConfig) -> CollectReport:
             )
 
         manifest(complete=not jobs)
-        bar = _progress(cfg, total=len(jobs) + reused, initial=reused)
+        bar = progress(
+            len(jobs) + reused, desc="collect", unit="shard", initial=reused, enabled=cfg.progress
+        )
         try:
             for rec in _run_jobs(jobs, workers):
                 done[rec["file"]] = {
@@ -338,38 +341,6 @@ def _die_with_parent() -> None:
 
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # SET_PDEATHSIG
-
-
-class _Progress:
-    """A tqdm bar on a terminal, periodic log lines otherwise, nothing with progress=False."""
-
-    def __init__(self, enabled: bool, total: int, initial: int) -> None:
-        self.total, self.n, self.t0, self.last = total, initial, time.perf_counter(), 0.0
-        self.enabled = enabled
-        self.bar = None
-        if enabled and sys.stderr.isatty():
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, initial=initial, unit="shard", desc="collect")
-
-    def update(self, k: int) -> None:
-        self.n += k
-        if self.bar is not None:
-            self.bar.update(k)
-        elif self.enabled:
-            now = time.perf_counter()
-            if now - self.last > 10.0 or self.n == self.total:
-                self.last = now
-                el = now - self.t0
-                log.info("collect: %d/%d shards, %.0f s elapsed", self.n, self.total, el)
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
-def _progress(cfg: CollectConfig, *, total: int, initial: int) -> _Progress:
-    return _Progress(cfg.progress, total, initial)
 
 
 def run(cfg: CollectConfig) -> int:

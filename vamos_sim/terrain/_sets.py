@@ -31,9 +31,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from vamos_sim._resources import resource
+from vamos_sim.logs import progress
 from vamos_sim.outputs import identify, prepare_output, remove_stale_temps
 from vamos_sim.terrain import _shards
 from vamos_sim.terrain._checks import check_difficulty
@@ -80,7 +80,7 @@ class TerrainSetConfig:
     are removed). Without it such an ``out`` is refused; anything else in ``out`` (another
     kind of output, files of your own) is refused whatever ``force`` says."""
     progress: bool = True
-    """Show a progress bar (tqdm, on stderr)."""
+    """Show progress: a bar on a terminal, periodic log lines otherwise (``vamos_sim.logs``)."""
 
 
 @dataclass(frozen=True)
@@ -381,7 +381,7 @@ def _generate_locked(
         for f in files
     ]
     results: dict[str, dict[str, Any]] = {}
-    bar = tqdm(total=cfg.count, unit="terrain", desc="terrains", disable=not cfg.progress)
+    bar = progress(cfg.count, desc="terrains", unit="terrain", enabled=cfg.progress)
     try:
         for res in _run_jobs(jobs, cfg.workers):
             results[res["file"]] = res
