@@ -17,22 +17,26 @@ SIGKILL) is finished by running the same command again, which checks every recor
 sha256 and rolls out only what is missing or damaged. An ``--out`` holding a data set of
 another robot, controller, terrain set or settings is refused unless ``--force``.
 
-**Parallelism.** Shards go to ``workers`` processes, each running the engine on one thread:
-each worker evaluates its own controller, so the (numpy) controllers run in parallel with the
-physics instead of on one main thread while the others wait.
+**Parallelism.** Each shard is one job of an executor (``vamos_sim.executors``): with
+``--executor local`` (the default) ``workers`` processes on this machine, with ``--executor ray``
+one Ray task per shard on a cluster (``--address``). Either way each job runs the engine on one
+thread and evaluates its own controller, so the (numpy) controllers run in parallel with the
+physics instead of on one main thread while the others wait. A job is a pure function of its
+shard's terrains and the settings (``_shard_job``): it returns the rows and this process writes
+the shard, atomically, once; so a Ray task that is retried after its worker died writes nothing
+twice, the workers need no file system in common with this process, and both executors give the
+same bytes. Each job also reports the hash of the code that made its rows: a worker running
+other vamos-sim code is refused.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import logging
 import math
-import multiprocessing
 import platform
-import sys
 import time
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -50,11 +54,12 @@ from vamos_sim.data.dataset import (
 from vamos_sim.data.labels import CAUSES, LabelConfig
 from vamos_sim.data.rows import controller_identity, rows_code_hash, terrain_rows
 from vamos_sim.errors import UserError
+from vamos_sim.executors import EXECUTORS, Executor, make_executor
 from vamos_sim.logs import progress
 from vamos_sim.outputs import file_sha256, prepare_output, write_manifest
 from vamos_sim.robots import RobotSpec, get_robot, robots
 from vamos_sim.sim.engine import BACKENDS, available_cpus
-from vamos_sim.terrain import load_set
+from vamos_sim.terrain import TerrainSet, load_set
 from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
 
 log = logging.getLogger(__name__)
@@ -76,8 +81,14 @@ class CollectConfig:
     seed: int = 0
     """Seed of the starts (>= 0): terrain i's come from SeedSequence([seed, i])."""
     workers: int | None = None
-    """Worker processes (>= 1), each stepping the engine on one thread; default: one per
-    available CPU. 1 runs in this process."""
+    """Worker processes (>= 1) of ``--executor local``, each stepping the engine on one thread;
+    default: one per available CPU. 1 runs in this process."""
+    executor: Literal["local", "ray"] = "local"
+    """Where the shards are rolled out: ``local`` (worker processes on this machine) or ``ray``
+    (one task per shard on a Ray cluster; ``pip install -e '.[ray]'``). Same rows either way."""
+    address: str | None = None
+    """Ray cluster to join (``--executor ray``): ``HOST:PORT`` of a ``ray start --head``, or
+    ``auto``; default: ``RAY_ADDRESS``, else a new local cluster on this machine's CPUs."""
     backend: Literal["native", "mjx"] = "native"
     """Physics backend: native MuJoCo on CPU threads, or MJX (GPU machines)."""
     shard_terrains: int = 20
@@ -112,6 +123,14 @@ def _validate(cfg: CollectConfig) -> RobotSpec:
         raise UserError(f"unknown robot {cfg.robot!r}; valid robots: {', '.join(robots())}")
     if cfg.backend not in BACKENDS:
         raise UserError(f"unknown backend {cfg.backend!r}; valid backends: {', '.join(BACKENDS)}")
+    if cfg.executor not in EXECUTORS:
+        raise UserError(
+            f"unknown executor {cfg.executor!r}; valid executors: {', '.join(EXECUTORS)}"
+        )
+    if cfg.address is not None and cfg.executor != "ray":
+        raise UserError(
+            f"--address {cfg.address!r} is for --executor ray; drop it, or add --executor ray"
+        )
     for name in ("per_terrain", "shard_terrains"):
         v = getattr(cfg, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -165,15 +184,16 @@ def _changes(settings: dict[str, Any]) -> Any:
 
 
 def _shard_job(job: dict[str, Any]) -> dict[str, Any]:
-    """Worker: roll out the terrains of one shard and write it. Runs in a child process."""
+    """Worker: roll out the terrains of one shard (``job["terrains"]``: the ``Terrain`` of each
+    index ``start .. stop - 1``) and return its rows. Runs in a worker process or a Ray task;
+    writes nothing (the caller writes the shard)."""
     t0 = time.perf_counter()
-    tset = load_set(job["terrains"])
     parts, steps = [], 0
-    for i in range(job["start"], job["stop"]):
+    for i, terrain in zip(range(job["start"], job["stop"]), job["terrains"], strict=True):
         cols, n = terrain_rows(
             job["robot"],
             i,
-            tset[i],
+            terrain,
             per_terrain=job["per_terrain"],
             seed=job["seed"],
             backend=job["backend"],
@@ -181,19 +201,32 @@ def _shard_job(job: dict[str, Any]) -> dict[str, Any]:
         )
         parts.append(cols)
         steps += n
-    rows = {k: np.concatenate([p[k] for p in parts]) for k in COLUMNS}
-    path = Path(job["out"]) / job["file"]
-    sha = write_shard(path, rows)
-    counts = {c: int(np.count_nonzero(rows["cause"] == c)) for c in CAUSES}
     return {
         "file": job["file"],
+        "columns": {k: np.concatenate([p[k] for p in parts]) for k in COLUMNS},
+        "rows_code": rows_code_hash(),
+        "env_steps": steps,
+        "seconds": time.perf_counter() - t0,
+    }
+
+
+def _write(out: Path, res: dict[str, Any], job: dict[str, Any], rows_code: str) -> dict[str, Any]:
+    """Write the shard of job result ``res`` atomically; return its manifest record."""
+    if res["rows_code"] != rows_code:
+        raise UserError(
+            f"a worker rolled out shard {res['file']} with other vamos-sim code (rows code "
+            f"{res['rows_code'][:12]} != {rows_code[:12]} here): install this same vamos-sim "
+            "on every worker"
+        )
+    rows = res["columns"]
+    sha = write_shard(out / res["file"], rows)
+    return {
+        "file": res["file"],
         "start": job["start"],
         "stop": job["stop"],
         "rows": len(rows["terrain_index"]),
         "sha256": sha,
-        "counts": counts,
-        "env_steps": steps,
-        "seconds": time.perf_counter() - t0,
+        "counts": {c: int(np.count_nonzero(rows["cause"] == c)) for c in CAUSES},
     }
 
 
@@ -202,6 +235,15 @@ def collect(cfg: CollectConfig) -> CollectReport:
     t0 = time.perf_counter()
     spec = _validate(cfg)
     tset = load_set(cfg.terrains)
+    # Opened first, so that a cluster that cannot be used fails before --out is touched.
+    with make_executor(cfg.executor, workers=cfg.workers, address=cfg.address) as ex:
+        return _collect(cfg, spec, tset, ex, t0)
+
+
+def _collect(
+    cfg: CollectConfig, spec: RobotSpec, tset: TerrainSet, ex: Executor, t0: float
+) -> CollectReport:
+    """``collect`` once its executor is open."""
     settings = _settings(cfg, spec, dict(tset.manifest))
     n_terrains = len(tset)
     owned = ["shard_*.npz", "manifest.json"]
@@ -232,8 +274,6 @@ def collect(cfg: CollectConfig) -> CollectReport:
                     "file": name,
                     "start": start,
                     "stop": min(start + cfg.shard_terrains, n_terrains),
-                    "terrains": str(Path(cfg.terrains).resolve()),
-                    "out": str(cfg.out),
                     "robot": cfg.robot,
                     "per_terrain": cfg.per_terrain,
                     "seed": cfg.seed,
@@ -241,9 +281,10 @@ def collect(cfg: CollectConfig) -> CollectReport:
                 }
             )
         reused = len(done)
-        workers = min(cfg.workers or available_cpus(), max(1, len(jobs)))
-        for j in jobs:  # one process per CPU: one thread each; alone: every CPU
-            j["num_threads"] = 1 if workers > 1 else None
+        workers = min(ex.slots, max(1, len(jobs)))
+        for j in jobs:  # one process (or Ray task) per CPU: one thread each; alone: every CPU
+            j["num_threads"] = 1 if workers > 1 or ex.name == "ray" else None
+        by_file = {j["file"]: j for j in jobs}
         planned = n_terrains * cfg.per_terrain
         stats = {"env_steps": 0, "seconds": 0.0}
 
@@ -268,6 +309,7 @@ def collect(cfg: CollectConfig) -> CollectReport:
                 counts=counts,
                 shards=shards,
                 collection={
+                    "executor": cfg.executor,
                     "workers": workers,
                     "machine": f"{platform.machine()} {available_cpus()} CPU(s), "
                     f"{platform.python_implementation()} {platform.python_version()}",
@@ -281,11 +323,10 @@ def collect(cfg: CollectConfig) -> CollectReport:
             len(jobs) + reused, desc="collect", unit="shard", initial=reused, enabled=cfg.progress
         )
         try:
-            for rec in _run_jobs(jobs, workers):
-                done[rec["file"]] = {
-                    k: rec[k] for k in ("file", "start", "stop", "rows", "sha256", "counts")
-                }
-                stats["env_steps"] += rec["env_steps"]
+            for res in ex.map_unordered(_shard_job, _with_terrains(jobs, tset)):
+                rec = _write(cfg.out, res, by_file[res["file"]], settings["rows_code"])
+                done[rec["file"]] = rec
+                stats["env_steps"] += res["env_steps"]
                 stats["seconds"] = time.perf_counter() - t0
                 manifest(complete=len(done) == reused + len(jobs))
                 bar.update(1)
@@ -310,37 +351,12 @@ def collect(cfg: CollectConfig) -> CollectReport:
     )
 
 
-def _run_jobs(jobs: list[dict[str, Any]], workers: int) -> Any:
-    """Yield each job's record as it completes: in this process, or on a spawn pool."""
-    if workers <= 1:
-        for j in jobs:
-            yield _shard_job(j)
-        return
-    ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_die_with_parent
-    ) as pool:
-        pending: set[Future[dict[str, Any]]] = {pool.submit(_shard_job, j) for j in jobs}
-        try:
-            while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in finished:
-                    yield f.result()
-        except BaseException:
-            for f in pending:
-                f.cancel()
-            raise
-
-
-def _die_with_parent() -> None:
-    """Worker initializer: on Linux, get SIGKILLed when the collecting process dies (a killed
-    ``collect`` must not leave workers writing shards behind it)."""
-    if sys.platform.startswith("linux"):
-        import ctypes
-        import signal
-
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # SET_PDEATHSIG
+def _with_terrains(jobs: list[dict[str, Any]], tset: TerrainSet) -> Iterator[dict[str, Any]]:
+    """Each job with its shard's terrains, read from the set as the executor asks for it (so
+    the workers need not see the terrain set's directory, and only the shards in flight are
+    in memory)."""
+    for j in jobs:
+        yield {**j, "terrains": tset[j["start"] : j["stop"]]}
 
 
 def run(cfg: CollectConfig) -> int:
