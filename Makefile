@@ -10,7 +10,7 @@ STAMP := $(VENV)/.installed
 install: $(STAMP)
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet "torch==2.13.0" -e ".[test,mjx,vlm]"
+	$(PY) -m pip install --quiet "torch==2.13.0" -e ".[test,mjx,vlm,ray]"
 	@touch $(STAMP)
 
 demo: install
