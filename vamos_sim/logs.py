@@ -86,12 +86,14 @@ class _BarAwareHandler(logging.StreamHandler[TextIO]):
 
 def setup_cli_logging(level: int = logging.INFO, *, quiet: bool = False) -> None:
     """The command line's logging: ``LEVEL name: message`` on stderr, MuJoCo's warnings
-    included (:func:`route_mujoco_warnings`). ``quiet``: warnings and errors only, and no
-    progress (:func:`set_quiet`)."""
+    included (:func:`route_mujoco_warnings`). ``quiet``: warnings and errors only on stderr,
+    and no progress (:func:`set_quiet`); log files a command adds (``train-policy``'s
+    ``train.log``) still get every line."""
     set_quiet(quiet)
     handler = _BarAwareHandler(sys.stderr)
     handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
-    logging.basicConfig(level=logging.WARNING if quiet else level, handlers=[handler])
+    handler.setLevel(logging.WARNING if quiet else logging.NOTSET)
+    logging.basicConfig(level=level, handlers=[handler])
     route_mujoco_warnings()
 
 

@@ -46,6 +46,7 @@ from vamos_sim.affordance._features import _DiffNet
 from vamos_sim.affordance._model import AffordanceModel
 from vamos_sim.affordance._net import AffordanceNet
 from vamos_sim.affordance.metrics import report
+from vamos_sim.logs import progress
 from vamos_sim.terrain import Terrain
 
 log = logging.getLogger(__name__)
@@ -395,6 +396,8 @@ def _fit(
     pos, neg = torch.nonzero(y > 0.5).ravel(), torch.nonzero(y < 0.5).ravel()
     steps = max(1, len(y) // cfg.batch_size)
     best, best_state, since, history = math.inf, copy.deepcopy(net.state_dict()), 0, []
+    # Early stopping may end it sooner: the time left shown is that of max_epochs.
+    bar = progress(cfg.max_epochs, desc="train-affordance", unit="epoch")
     for epoch in range(cfg.max_epochs):
         net.train()
         total = 0.0
@@ -410,12 +413,14 @@ def _fit(
         val = balanced_loss(net, va, cfg.objective)
         history.append({"epoch": epoch, "train_loss": total / steps, "val_loss": val})
         log.info("epoch %d: train %.4f  val %.4f", epoch, total / steps, val)
+        bar.update()
         if val < best - 1e-5:
             best, best_state, since = val, copy.deepcopy(net.state_dict()), 0
         else:
             since += 1
             if since >= cfg.patience:
                 break
+    bar.close()
     net.load_state_dict(best_state)
     plain = net.fold() if isinstance(net, _DiffNet) else net
     assert isinstance(plain, AffordanceNet)

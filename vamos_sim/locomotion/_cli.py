@@ -20,6 +20,7 @@ import torch
 from vamos_sim.errors import UserError
 from vamos_sim.locomotion.clock import ActiveClock
 from vamos_sim.locomotion.config import EnvConfig, PPOConfig
+from vamos_sim.logs import progress
 from vamos_sim.outputs import prepare_output, write_json, write_manifest
 
 log = logging.getLogger(__name__)
@@ -114,9 +115,11 @@ def run_train(cfg: TrainPolicyConfig) -> int:
     signal.signal(signal.SIGTERM, _graceful)
     signal.signal(signal.SIGINT, _graceful)
     last_save = time.monotonic()
+    bar = progress(cfg.iterations, desc="train-policy", unit="iteration")
     try:
         for _ in range(cfg.iterations):
             info = trainer.iteration(clock)
+            bar.update()
             p = trainer.progress
             log.info(
                 "it %d  steps %d  active %.0f s  return %.3f  len %.0f  level %.2f  falls %.4f  "
@@ -153,6 +156,7 @@ def run_train(cfg: TrainPolicyConfig) -> int:
         else:
             _save(trainer, clock, out, cfg, command, {})
     finally:
+        bar.close()
         clock.close()
         trainer.env.close()
     return 0

@@ -14,19 +14,30 @@ the map, diverged physics) or when stuck (the base moved less than ``stuck_m`` i
 start), facing the goal, and settles again; the next fall or stall after ``max_interventions``
 ends the run as failed. A run that has not reached the goal after ``timeout_s`` (3 min) is a
 time-out.
+
+**Observers.** Inside ``with observe(obs):`` every ``run_batch`` tells ``obs`` (a
+:class:`RunObserver`) what it does: the batch's scene and jobs, each run's base pose every 0.5 s,
+every planning step (the candidates in pixels and in the world, their scores, the choice, the
+elevation map) and the results. ``vamos_sim.viz`` records rerun recordings this way, without an
+argument threaded through ``bench`` and its report; nothing is observed outside such a block.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import functools
 import logging
 import math
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Literal, Protocol
 
 import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.logs import progress
 from vamos_sim.nav.drivers import make_driver
 from vamos_sim.nav.proposer import PlannerView, Proposer
 from vamos_sim.nav.scenarios import Scenario
@@ -123,6 +134,61 @@ class RunResult:
     """Base (x, y) every 0.5 s, metres, world frame."""
 
 
+@dataclass(frozen=True, kw_only=True, eq=False)
+class PlanStep:
+    """One planning step as an observer sees it."""
+
+    view: PlannerView
+    """What the planner was given (camera rig, robot pose, goal in the world and in pixels)."""
+    pixel_paths: list[NDArray[np.float64]]
+    """Every candidate proposed, (k, 2) pixels (u, v), in the planner's order."""
+    labels: list[str]
+    """Per proposed candidate, its route (``"mistake"`` for a planner mistake)."""
+    keep: list[int]
+    """Indices into ``pixel_paths`` of the candidates that reached the ground and were scored."""
+    candidates: list[NDArray[np.float64]]
+    """Per scored candidate, (k, 2) world (x, y) metres, from the robot's position."""
+    scores: NDArray[np.float64]
+    """(len(candidates),) affordance score of each, in [0, 1]."""
+    chosen: int
+    """Index into ``candidates`` of the one taken (this run's selection mode)."""
+    heights: NDArray[np.float32]
+    """(rows, cols) the robot's elevation map, metres (NaN: unknown)."""
+    origin: NDArray[np.float64]
+    """(2,) world (x, y) of the elevation map's corner, metres."""
+
+
+class RunObserver(Protocol):
+    """What :func:`run_batch` reports inside :func:`observe` (job ``k`` runs ``jobs[k]``)."""
+
+    def start(self, scenario: Scenario, robot: str, jobs: Sequence[tuple[Selection, int]]) -> None:
+        """A batch begins: its scene, robot and (mode, run) jobs."""
+
+    def pose(self, k: int, t: float, qpos: NDArray[np.float64]) -> None:
+        """Job ``k``'s generalised position at run time ``t`` s (every 0.5 s)."""
+
+    def plan(self, k: int, t: float, step: PlanStep) -> None:
+        """Job ``k`` planned at run time ``t`` s."""
+
+    def end(self, results: Sequence[RunResult]) -> None:
+        """The batch ended; ``results[k]`` is job ``k``'s."""
+
+
+_OBSERVER: contextvars.ContextVar[RunObserver | None] = contextvars.ContextVar(
+    "vamos_sim_nav_observer", default=None
+)
+
+
+@contextlib.contextmanager
+def observe(observer: RunObserver) -> Iterator[RunObserver]:
+    """Report every :func:`run_batch` inside this block to ``observer`` (module docstring)."""
+    token = _OBSERVER.set(observer)
+    try:
+        yield observer
+    finally:
+        _OBSERVER.reset(token)
+
+
 def _candidates_world(
     view: PlannerView, pixel_paths: list[NDArray[np.float64]]
 ) -> tuple[list[NDArray[np.float64]], list[int]]:
@@ -193,7 +259,11 @@ def run_batch(
         drivers[k].reset(states[k, lay.qpos])
     ctrl = np.zeros((n, model.nu))
     steps = 0
-    with make_backend("native", model, num_threads=cfg.num_threads, max_batch=n) as phys:
+    obs = _OBSERVER.get()
+    if obs is not None:
+        obs.start(scenario, robot, jobs)
+    bar = progress(n, desc=f"bench {scenario.name}/{robot}", unit="run")
+    with bar, make_backend("native", model, num_threads=cfg.num_threads, max_batch=n) as phys:
         while active.any():
             for k in np.flatnonzero(active).tolist():
                 q, v = states[k, lay.qpos], states[k, lay.qvel]
@@ -207,6 +277,8 @@ def run_batch(
                 yaw, pitch, roll = euler(q)
                 if steps % max(1, round(0.5 / dt)) == 0:
                     res.path.append((float(xy[0]), float(xy[1])))
+                    if obs is not None:
+                        obs.pose(k, float(t), q)
                 if res.choice == "none":
                     for name, (x0, x1, y0, y1) in scenario.regions.items():
                         if x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1:
@@ -235,7 +307,10 @@ def run_batch(
                         terrain=terrain,
                         routes=scenario.routes,
                     )
-                    chosen = _plan(view, proposer, affordance, res, cfg, map_rngs[k], rngs[k])
+                    notify = None if obs is None else functools.partial(obs.plan, k, float(t))
+                    chosen = _plan(
+                        view, proposer, affordance, res, cfg, map_rngs[k], rngs[k], notify
+                    )
                     if chosen is None:
                         sm.plan_failed(t)
                     else:
@@ -298,8 +373,12 @@ def run_batch(
             settle_left[rows[settling]] -= 1
             t_run[rows[~settling]] += dt
             steps += 1
+            bar.update(n - int(active.sum()) - bar.n)
+        bar.update(n - bar.n)
     for k, res in enumerate(results):
         res.plans = machines[k].plans
+    if obs is not None:
+        obs.end(results)
     return results
 
 
@@ -319,6 +398,7 @@ def _plan(
     cfg: RunConfig,
     map_rng: np.random.Generator,
     rng: np.random.Generator,
+    notify: Callable[[PlanStep], None] | None = None,
 ) -> NDArray[np.float64] | None:
     """One planning step: propose, unproject, score, choose. Returns (k, 2) world waypoints."""
     prop = proposer.propose(view, rng)
@@ -338,6 +418,20 @@ def _plan(
     res.offered.append([prop.labels[i] for i in keep])
     res.chosen.append(prop.labels[keep[pick]])
     res.scores.append([round(float(s), 4) for s in rr.scores])
+    if notify is not None:
+        notify(
+            PlanStep(
+                view=view,
+                pixel_paths=prop.pixel_paths,
+                labels=prop.labels,
+                keep=keep,
+                candidates=[np.vstack([here, w]) for w in world],
+                scores=np.asarray(rr.scores, dtype=np.float64),
+                chosen=int(pick),
+                heights=heights,
+                origin=np.asarray(origin, dtype=np.float64),
+            )
+        )
     return world[pick]
 
 

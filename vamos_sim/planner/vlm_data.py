@@ -51,6 +51,7 @@ from typing import Any, Literal
 import numpy as np
 
 from vamos_sim.errors import UserError
+from vamos_sim.logs import progress
 from vamos_sim.outputs import (
     atomic_write,
     prepare_output,
@@ -317,6 +318,7 @@ def run(cfg: VlmDataConfig) -> int:
     terrains: list[Terrain] = []
     trajectories: list[Trajectory] = []
     reused = 0
+    bar = progress(cfg.terrains, desc="vlm-data trajectories", unit="terrain")
     for i in range(cfg.terrains):
         terrain = _terrain(cfg, i)
         terrains.append(terrain)
@@ -324,6 +326,7 @@ def run(cfg: VlmDataConfig) -> int:
         if shard.exists():
             trajectories += _load_shard(shard, terrain, i)
             reused += 1
+            bar.update()
             continue
         made = _make_trajectories(cfg, terrain, i)
         _save_shard(shard, terrain, made)
@@ -331,6 +334,8 @@ def run(cfg: VlmDataConfig) -> int:
         log.info(
             "terrain %d/%d (%s): %d trajectories", i + 1, cfg.terrains, terrain.kind, len(made)
         )
+        bar.update()
+    bar.close()
     if reused:
         log.info("resumed: reused %d of %d trajectory shards", reused, cfg.terrains)
     pools: dict[str, list[PathLabel]] = {"short": [], "long": []}
