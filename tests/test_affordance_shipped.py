@@ -20,14 +20,15 @@ import numpy as np
 import pytest
 
 from vamos_sim.affordance import AffordanceModel, load
-from vamos_sim.affordance._model import POLICIES, SHIPPED
+from vamos_sim.robots import get_robot
 
 CELL = 0.05
 HIGH, LOW = 0.6, 0.4
 
 
 def _model(robot: str) -> AffordanceModel:
-    if not (POLICIES / SHIPPED[robot]).is_dir():
+    shipped = get_robot(robot).affordance_model
+    if shipped is None or not shipped.is_dir():
         pytest.skip(f"no shipped {robot} model in policies/ yet")
     return load(robot, robot=robot)
 

@@ -54,6 +54,12 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run",
         "hindsight path labels (image, prompt, target) for fine-tuning the planner: --out DIR",
     ),
+    "robots list": (
+        "vamos_sim.robots._cli",
+        "RobotsListConfig",
+        "run_list",
+        "every registered robot (built-in or from a plugin) and where it came from [--json]",
+    ),
     "collect": (
         "vamos_sim.data.collect",
         "CollectConfig",

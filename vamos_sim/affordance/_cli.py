@@ -33,6 +33,7 @@ from vamos_sim.affordance.train import (
 )
 from vamos_sim.errors import UserError
 from vamos_sim.outputs import prepare_output, write_json, write_manifest
+from vamos_sim.robots import check_robot
 
 log = logging.getLogger(__name__)
 
@@ -45,8 +46,8 @@ class TrainAffordanceConfig:
     """``vamos-sim train-affordance --robot hound --data DIR --out PATH``."""
 
     robot: str
-    """The robot whose labels the data set holds (``spot`` or ``hound``); checked against the
-    data set's manifest."""
+    """The robot whose labels the data set holds (a registered robot: ``vamos-sim robots
+    list``); checked against the data set's manifest."""
     data: Path
     """A data set directory (``vamos_sim.data.load_dataset``)."""
     out: Path
@@ -92,6 +93,7 @@ def _test_summary(result: TrainResult) -> dict[str, Any]:
 
 def run(cfg: TrainAffordanceConfig) -> int:
     """Train, evaluate, export; the model directory is complete only at the end."""
+    check_robot(cfg.robot)
     ds = _load(cfg.data)
     command = "vamos-sim train-affordance " + shlex.join(
         sys.argv[2:] if sys.argv[1:2] == ["train-affordance"] else []

@@ -36,6 +36,7 @@ from vamos_sim.outputs import (
     read_manifest,
     write_manifest,
 )
+from vamos_sim.robots import get_robot, robots
 
 log = logging.getLogger(__name__)
 
@@ -46,9 +47,8 @@ FORMAT_VERSION = 1
 WEIGHTS = "weights.npz"
 """The weights' file name inside a model directory."""
 POLICIES = resource("policies", must_exist=False)
-"""Where the shipped models live: the package's ``policies/`` (the repository's, linked)."""
-SHIPPED = {"spot": "spot_affordance", "hound": "hound_affordance"}
-"""Robot name -> shipped model directory under :data:`POLICIES`."""
+"""Where the built-in robots' models ship: the package's ``policies/`` (the repository's, linked).
+Which model belongs to which robot is the robot's ``RobotSpec.affordance_model``."""
 
 Backend = Literal["torch", "onnx"]
 
@@ -182,16 +182,24 @@ def _threads_for(n: int) -> Iterator[None]:
 
 
 def resolve(name_or_path: str | os.PathLike[str]) -> Path:
-    """``"spot"`` / ``"hound"`` -> the shipped model's directory; anything else is a path."""
+    """A registered robot's name -> the directory of the model it ships
+    (``RobotSpec.affordance_model``); anything else is a path."""
     s = os.fspath(name_or_path)
-    if s in SHIPPED:
-        return POLICIES / SHIPPED[s]
+    if s in robots():
+        shipped = get_robot(s).affordance_model
+        if shipped is None:
+            raise FileNotFoundError(
+                f"robot {s!r} ships no affordance model; train one with `vamos-sim "
+                f"train-affordance --robot {s} --data DIR --out DIR` and give that directory."
+            )
+        return Path(shipped)
     return Path(s)
 
 
 def load(name_or_path: str | os.PathLike[str], *, robot: str | None = None) -> AffordanceModel:
-    """Load a model: ``"spot"`` or ``"hound"`` (the models shipped in ``policies/``) or a model
-    directory. robot: if given, the model must describe that robot. Errors name the problem (a
+    """Load a model: a registered robot's name (the model it ships, ``RobotSpec.
+    affordance_model``: ``"hound"``'s in ``policies/``) or a model directory. robot: if given,
+    the model must describe that robot. Errors name the problem (a
     missing model, another format or version, another robot, damaged weights)."""
     path = resolve(name_or_path)
     if not path.is_dir():

@@ -26,6 +26,7 @@ from numpy.typing import NDArray
 from vamos_sim.affordance._dense import HEADING_BINS
 from vamos_sim.affordance._model import AffordanceModel, load
 from vamos_sim.outputs import atomic_path
+from vamos_sim.robots import BUILTIN_ROBOTS, robots
 from vamos_sim.terrain import Terrain, generate, kinds, load_set
 
 log = logging.getLogger(__name__)
@@ -171,8 +172,9 @@ class AffordanceMapConfig:
 
     out: Path
     """PNG to write (the maps go to the same name with ``.npz``)."""
-    robot: tuple[str, ...] = ("spot", "hound")
-    """Models to compare: ``spot`` / ``hound`` (shipped) or model directories."""
+    robot: tuple[str, ...] = BUILTIN_ROBOTS
+    """Models to compare: registered robots' names (the model each ships; ``vamos-sim robots
+    list``) or model directories (``vamos-sim train-affordance --out``)."""
     terrain: str = "stairs_ramp"
     """A scene (stairs_ramp, wall, flat), a generator kind, or a terrain-set directory."""
     seed: int = 0
@@ -190,14 +192,16 @@ def run(cfg: AffordanceMapConfig) -> int:
     if cfg.out.suffix.lower() != ".png":
         raise ValueError(f"--out {str(cfg.out)!r} must end in .png (the figure).")
     if not cfg.robot:
-        raise ValueError("--robot needs at least one model (spot, hound or a model directory).")
+        raise ValueError(
+            f"--robot needs at least one model ({', '.join(robots())} or a model directory)."
+        )
     if not (np.isfinite(cfg.cell_size) and cfg.cell_size > 0):
         raise ValueError(f"--cell-size must be a positive number of metres, got {cfg.cell_size}.")
     models: dict[str, AffordanceModel] = {r: load(r) for r in cfg.robot}
     terrain = resample(resolve_terrain(cfg.terrain, seed=cfg.seed, index=cfg.index), cfg.cell_size)
     maps = {}
     for name, model in models.items():
-        maps[f"{model.robot}" if name in ("spot", "hound") else name] = model.dense(
+        maps[f"{model.robot}" if name in robots() else name] = model.dense(
             terrain.heights, terrain.cell_size
         )
         log.info("%s: dense map %s", name, maps[list(maps)[-1]].shape)

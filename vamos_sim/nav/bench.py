@@ -24,6 +24,7 @@ from vamos_sim.nav.metrics import by_mode, format_table, summarise
 from vamos_sim.nav.proposer import ScriptedProposer, ScriptedProposerConfig
 from vamos_sim.nav.runner import RunConfig, RunResult, run_batch
 from vamos_sim.nav.scenarios import COURSES, expand, get_scenario
+from vamos_sim.robots import BUILTIN_ROBOTS, check_robot
 
 log = logging.getLogger(__name__)
 
@@ -31,14 +32,13 @@ FORMAT = "vamos-sim nav report"
 """The ``format`` of a ``bench --all`` output directory."""
 FORMAT_VERSION = 1
 """Its layout version."""
-ALL: tuple[tuple[str, str], ...] = (
-    ("cross-embodiment", "hound"),
-    ("cross-embodiment", "spot"),
-    ("obstacle-filter", "hound"),
-    ("obstacle-filter", "spot"),
-    *((c, r) for c in COURSES for r in ("hound", "spot")),
+ALL: tuple[tuple[str, str], ...] = tuple(
+    (s, r)
+    for s in ("cross-embodiment", "obstacle-filter", *COURSES)
+    for r in sorted(BUILTIN_ROBOTS)
 )
-"""What ``--all`` runs: (scenario, robot)."""
+"""What ``--all`` runs: (scenario, robot), the built-in robots (the paper's report); a plugin
+robot runs with ``--scenario S --robot NAME --affordance DIR``."""
 TEMPERATURES = {"cross-embodiment": 0.3, "obstacle-filter": 1.0}
 """The paper's sampling temperatures per experiment (navigation courses: 0.1)."""
 
@@ -51,7 +51,7 @@ class BenchConfig:
     """Scenario or suite: ``cross-embodiment``, ``obstacle-filter``, ``courses`` or one course
     (``course-corridor`` ...)."""
     robot: str = "hound"
-    """``hound`` or ``spot``."""
+    """A registered robot (``vamos-sim robots list``)."""
     runs: int = 10
     """Runs per selection mode (>= 1)."""
     seed: int = 0
@@ -79,10 +79,7 @@ def _check(cfg: BenchConfig) -> None:
         raise UserError("--all writes a report: give --out DIR.")
     if cfg.scenario is not None:
         expand(cfg.scenario)
-    from vamos_sim.robots import robots
-
-    if cfg.robot not in robots():
-        raise UserError(f"unknown robot {cfg.robot!r}; valid robots: {', '.join(robots())}.")
+    check_robot(cfg.robot)
 
 
 def bench_one(

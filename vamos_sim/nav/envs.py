@@ -45,7 +45,7 @@ from vamos_sim.nav.sensing import (
     robot_pose,
 )
 from vamos_sim.nav.statemachine import StateMachine, StateMachineConfig
-from vamos_sim.robots import get_robot
+from vamos_sim.robots import get_robot, robots
 from vamos_sim.sim import initial_qpos, make_backend, make_initial_state
 from vamos_sim.sim.engine import state_layout, substeps
 from vamos_sim.sim.scene import build_scene
@@ -278,17 +278,16 @@ def _camel(name: str) -> str:
 
 
 def env_ids() -> list[str]:
-    """Every registered id, ``vamos_sim/<Scenario>-<Robot>-v0``."""
-    return [
-        f"vamos_sim/{_camel(s)}-{r.capitalize()}-v0" for s in SCENARIOS for r in ("hound", "spot")
-    ]
+    """Every registered id, ``vamos_sim/<Scenario>-<Robot>-v0``, for every registered robot."""
+    return [f"vamos_sim/{_camel(s)}-{_camel(r)}-v0" for s in SCENARIOS for r in robots()]
 
 
 def register_envs() -> None:
-    """Register every scenario x robot with gymnasium (idempotent)."""
+    """Register every scenario x registered robot with gymnasium (idempotent; call it again
+    after ``vamos_sim.robots.reload_robots`` to add a newly installed plugin's)."""
     for s in SCENARIOS:
-        for r in ("hound", "spot"):
-            env_id = f"vamos_sim/{_camel(s)}-{r.capitalize()}-v0"
+        for r in robots():
+            env_id = f"vamos_sim/{_camel(s)}-{_camel(r)}-v0"
             if env_id not in gym.registry:
                 gym.register(
                     id=env_id,

@@ -14,7 +14,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.errors import UserError
 from vamos_sim.planner import CameraMount, CameraRig, PinholeCamera, RobotPose
+from vamos_sim.robots import get_robot
 from vamos_sim.terrain import Terrain
 
 
@@ -71,11 +73,13 @@ def elevation_map(
     return out, c0.astype(np.float64) * cs
 
 
-CAMERA_MOUNTS: dict[str, CameraMount] = {
-    "spot": CameraMount(position=(0.35, 0.0, 0.55), pitch=math.radians(15.0)),
-    "hound": CameraMount(position=(0.2, 0.0, 0.3), pitch=math.radians(15.0)),
-}
-"""Each robot's front camera (robot frame: origin at the footprint, x forward, z up)."""
+def camera_mount(robot: str) -> CameraMount:
+    """The robot's front camera mount (its ``RobotSpec.camera``; robot frame: origin at the
+    footprint, x forward, z up)."""
+    spec = get_robot(robot)
+    if spec.camera is None:
+        raise UserError(f"robot {robot!r} has no camera (RobotSpec.camera); give it a RobotCamera.")
+    return CameraMount(position=spec.camera.position, pitch=spec.camera.pitch)
 
 
 def camera_rig(
@@ -85,7 +89,7 @@ def camera_rig(
     (``vlm-data`` renders 70 deg; the wider lens keeps both routes of the cross-embodiment
     scene in view from its start), on the robot's mount."""
     cam = PinholeCamera.from_fov(width=width, height=height, fovy_deg=fovy_deg)
-    return CameraRig(camera=cam, mount=CAMERA_MOUNTS[robot])
+    return CameraRig(camera=cam, mount=camera_mount(robot))
 
 
 def euler(qpos: NDArray[np.float64]) -> tuple[float, float, float]:

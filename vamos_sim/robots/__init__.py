@@ -2,8 +2,12 @@
 
 Public API::
 
-    get_robot(name) -> RobotSpec, robots()      the registry ("spot", "hound")
-    RobotSpec, BatchController                   the engine contract (base.py)
+    get_robot(name) -> RobotSpec, robots()       the registry: built-ins ("spot", "hound") and
+    robot_sources(), refused_robots()            plugins (entry-point group "vamos_sim.robots")
+    check_robot(name), reload_robots()           validation at a command's boundary; rediscovery
+    RobotSpec, BatchController, NavDriver,       the robot contract (base.py: every part and who
+    RobotCamera, DriveMode                       uses it), checked by validate_robot
+    HoundDriver, SpotDriver                      the built-in robots' closed-loop drivers
     LocomotionPolicy, LocomotionState            Spot: velocity command -> joint targets
     DefaultPosePD, SpotController                Spot: stand-still policy, world-command wrapper
     TrotGait, TrotGaitConfig, make_trot_controller   Spot: perceptive model-based trot (default)
@@ -11,8 +15,20 @@ Public API::
     PurePursuitController, PurePursuitConfig     Hound: pure pursuit on a kinematic bicycle
 """
 
-from vamos_sim.robots._registry import ASSETS, get_robot, robots
-from vamos_sim.robots.base import BatchController, RobotSpec
+from vamos_sim.robots._checks import RobotCheckError, validate_robot
+from vamos_sim.robots._plugins import GROUP as ENTRY_POINT_GROUP
+from vamos_sim.robots._registry import (
+    ASSETS,
+    BUILTIN_ROBOTS,
+    check_robot,
+    get_robot,
+    refused_robots,
+    reload_robots,
+    robot_sources,
+    robots,
+)
+from vamos_sim.robots.base import BatchController, DriveMode, NavDriver, RobotCamera, RobotSpec
+from vamos_sim.robots.drivers import HoundDriver, SpotDriver
 from vamos_sim.robots.gait import (
     TrotGait,
     TrotGaitConfig,
@@ -38,6 +54,8 @@ from vamos_sim.robots.spot import (
 
 __all__ = [
     "ASSETS",
+    "BUILTIN_ROBOTS",
+    "ENTRY_POINT_GROUP",
     "HOUND_DRIVE",
     "HOUND_STEER",
     "SPOT_JOINTS",
@@ -45,17 +63,28 @@ __all__ = [
     "SPOT_STAND_POSE",
     "BatchController",
     "DefaultPosePD",
+    "DriveMode",
+    "HoundDriver",
     "LocomotionPolicy",
     "LocomotionState",
+    "NavDriver",
     "PurePursuitConfig",
     "PurePursuitController",
+    "RobotCamera",
+    "RobotCheckError",
     "RobotSpec",
     "SpotController",
+    "SpotDriver",
     "TrotGait",
     "TrotGaitConfig",
+    "check_robot",
     "get_robot",
     "make_blind_trot_controller",
     "make_trot_controller",
+    "refused_robots",
+    "reload_robots",
+    "robot_sources",
     "robots",
     "spot_leg_ik",
+    "validate_robot",
 ]
