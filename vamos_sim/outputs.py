@@ -37,6 +37,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import hashlib
+import io
 import json
 import logging
 import os
@@ -313,15 +314,29 @@ def write_npz(
     ``np.load(path, allow_pickle=False)`` reads it. level: zlib level. Returns the file's
     sha256."""
     with atomic_path(path) as tmp:
-        with zipfile.ZipFile(tmp, "w", allowZip64=True) as zf:
-            for name, arr in members.items():
-                info = zipfile.ZipInfo(f"{name}.npy", date_time=_NPZ_EPOCH)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                setattr(info, _LEVEL_ATTR, level)
-                with zf.open(info, "w", force_zip64=True) as f:
-                    np.lib.format.write_array(f, np.asarray(arr), allow_pickle=False)
+        _write_zip(tmp, members, level)
         digest = file_sha256(tmp)
     return digest
+
+
+def npz_bytes(members: Mapping[str, NDArray[Any]], *, level: int = 1) -> bytes:
+    """The bytes :func:`write_npz` would write for ``members`` (the same bytes, built in
+    memory): for a worker that hands a shard to the process that writes it."""
+    buf = io.BytesIO()
+    _write_zip(buf, members, level)
+    return buf.getvalue()
+
+
+def _write_zip(
+    target: str | os.PathLike[str] | io.BytesIO, members: Mapping[str, NDArray[Any]], level: int
+) -> None:
+    with zipfile.ZipFile(target, "w", allowZip64=True) as zf:
+        for name, arr in members.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_NPZ_EPOCH)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            setattr(info, _LEVEL_ATTR, level)
+            with zf.open(info, "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asarray(arr), allow_pickle=False)
 
 
 def file_sha256(path: str | os.PathLike[str]) -> str:

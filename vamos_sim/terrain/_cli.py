@@ -12,7 +12,7 @@ import sys
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any, Literal, TypeVar
 
 import tyro
 
@@ -68,7 +68,13 @@ class GenerateArgs:
     shard_size: int | None = None
     """Terrains per shard file (preset paper_1000: 50)."""
     workers: int = 2
-    """Worker processes."""
+    """Worker processes (--executor local)."""
+    executor: Literal["local", "ray"] = "local"
+    """Where shards are built: local processes, or one Ray task per shard (pip install -e
+    '.[ray]'); the same bytes either way."""
+    address: str | None = None
+    """Ray cluster to join (--executor ray): HOST:PORT of a `ray start --head`, or auto;
+    default: RAY_ADDRESS, else a new local cluster."""
     force: bool = False
     """Replace a set in --out made with other settings."""
     progress: bool = True
@@ -84,6 +90,8 @@ def make_set_config(args: GenerateArgs) -> TerrainSetConfig:
     }
     execution: dict[str, Any] = {
         "workers": args.workers,
+        "executor": args.executor,
+        "address": args.address,
         "force": args.force,
         "progress": args.progress,
     }

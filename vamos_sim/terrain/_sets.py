@@ -5,6 +5,9 @@ A set directory holds ``manifest.json`` and shards ``shard_00000.npz``, ``shard_
 represented, to within one) and seed ``terrain_seed(set_seed, i)``, so any one terrain can be
 regenerated alone (``regenerate``). Shards are written atomically and are independent; a re-run
 with the same settings checks the shards already there and builds only the missing or broken ones.
+Each shard is one job of an executor (``vamos_sim.executors``: worker processes here, or one Ray
+task per shard with ``executor="ray"``); a job returns the shard's bytes and this process writes
+them, so either executor gives the same bytes and a retried Ray task writes nothing twice.
 Reading back is ``load_set`` (``_set_load.py``).
 
 Manifest fields: ``format``, ``format_version``, ``package_version``, ``complete``, ``settings``
@@ -22,10 +25,8 @@ import dataclasses
 import hashlib
 import json
 import logging
-import multiprocessing
 import time
 from collections.abc import Iterator
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -33,8 +34,9 @@ from typing import Any
 import numpy as np
 
 from vamos_sim._resources import resource
+from vamos_sim.executors import EXECUTORS, Executor, make_executor
 from vamos_sim.logs import progress
-from vamos_sim.outputs import identify, prepare_output, remove_stale_temps
+from vamos_sim.outputs import atomic_write, identify, prepare_output, remove_stale_temps
 from vamos_sim.terrain import _shards
 from vamos_sim.terrain._checks import check_difficulty
 from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
@@ -74,7 +76,13 @@ class TerrainSetConfig:
     shard_size: int = 50
     """Terrains per shard file (>= 1)."""
     workers: int = 2
-    """Worker processes (>= 1); 1 builds in this process."""
+    """Worker processes (>= 1) of the local executor; 1 builds in this process."""
+    executor: str = "local"
+    """Where shards are built: ``local`` (``workers`` processes) or ``ray`` (one task per shard
+    on a Ray cluster; ``pip install -e '.[ray]'``). The same bytes either way."""
+    address: str | None = None
+    """Ray cluster to join (``executor="ray"``): ``HOST:PORT`` of a ``ray start --head``, or
+    ``auto``; None: ``RAY_ADDRESS``, else a new local cluster."""
     force: bool = False
     """Replace a terrain set in ``out`` made with other settings (only its shards and manifest
     are removed). Without it such an ``out`` is refused; anything else in ``out`` (another
@@ -134,6 +142,10 @@ def validate_config(cfg: TerrainSetConfig) -> tuple[str, ...]:
         v = getattr(cfg, name)
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ValueError(f"{name} must be a whole number >= 1, got {v!r}")
+    if cfg.executor not in EXECUTORS:
+        raise ValueError(
+            f"unknown executor {cfg.executor!r}; valid executors: {', '.join(EXECUTORS)}"
+        )
     if cfg.cell_size is not None and not (
         isinstance(cfg.cell_size, int | float)
         and not isinstance(cfg.cell_size, bool)
@@ -287,20 +299,32 @@ def _prepare_out(cfg: TerrainSetConfig, settings: dict[str, Any]) -> list[dict[s
     return []
 
 
-def _build_shard(job: dict[str, Any]) -> dict[str, Any]:
-    """Check the shard ``job["file"]`` in ``job["out"]``; (re)build it unless it is good.
-
-    Module-level and fed plain data, so it runs in spawned worker processes. Returns
-    ``{file, records, sha256, built}``.
-    """
+def _check_existing(job: dict[str, Any]) -> dict[str, Any] | None:
+    """``{file, records, sha256, built: False}`` if the shard ``job["file"]`` in ``job["out"]``
+    is good, else None (logging why, unless it is missing)."""
     path = Path(job["out"]) / job["file"]
-    expected: list[dict[str, Any]] = job["terrains"]
-    problem, records = _shards.check_shard(path, expected, job["sha256"])
+    problem, records = _shards.check_shard(path, job["terrains"], job["sha256"])
     if problem is None:
         sha = job["sha256"] or _shards.file_sha256(path)
         return {"file": job["file"], "records": records, "sha256": sha, "built": False}
     if problem != "missing":
         log.warning("rebuilding shard %s: %s", path, problem)
+    return None
+
+
+def _build_shard(job: dict[str, Any]) -> dict[str, Any]:
+    """Check the shard ``job["file"]`` in ``job["out"]`` (unless ``out`` is None: the caller
+    checked it); build it unless it is good. Writes nothing.
+
+    Module-level and fed plain data, so it runs in spawned worker processes and Ray tasks.
+    Returns ``{file, records, sha256, built: False}`` for a good shard, ``{file, records,
+    payload, built: True}`` (the shard's bytes) for a built one.
+    """
+    if job["out"] is not None:
+        good = _check_existing(job)
+        if good is not None:
+            return good
+    expected: list[dict[str, Any]] = job["terrains"]
     pairs = []
     for e in expected:
         kw = kind_generate_kwargs(job["overrides"], job["kind_overrides"], e["kind"])
@@ -308,26 +332,31 @@ def _build_shard(job: dict[str, Any]) -> dict[str, Any]:
         if t.kind != e["kind"]:
             t = dataclasses.replace(t, kind=e["kind"])
         pairs.append((e["index"], t))
-    sha, records = _shards.write_shard(path, pairs)
+    payload, records = _shards.shard_bytes(pairs)
     for r, (_, t) in zip(records, pairs, strict=True):
         r["shape"] = list(t.shape)
-    return {"file": job["file"], "records": records, "sha256": sha, "built": True}
+    return {"file": job["file"], "records": records, "payload": payload, "built": True}
 
 
-def _run_jobs(jobs: list[dict[str, Any]], workers: int) -> Iterator[dict[str, Any]]:
-    """Results of ``_build_shard`` over ``jobs``, in completion order."""
-    if workers == 1 or len(jobs) <= 1:
+def _run_jobs(jobs: list[dict[str, Any]], ex: Executor, out: Path) -> Iterator[dict[str, Any]]:
+    """Results of ``_build_shard`` over ``jobs``, in completion order, each built shard
+    written to ``out`` (atomically, here) before it is yielded. On a Ray cluster the shards
+    already on disk are checked here first, since the workers may not see ``out``."""
+    if ex.name != "local":
+        remote = []
         for job in jobs:
-            yield _build_shard(job)
-        return
-    ctx = multiprocessing.get_context("spawn")  # no fork of a parent's threads or locks
-    ex = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=ctx)
-    try:
-        futures: list[Future[dict[str, Any]]] = [ex.submit(_build_shard, j) for j in jobs]
-        for fut in as_completed(futures):
-            yield fut.result()
-    finally:
-        ex.shutdown(wait=True, cancel_futures=True)
+            good = _check_existing(job) if (out / job["file"]).exists() else None
+            if good is not None:
+                yield good
+            else:
+                remote.append({**job, "out": None})
+        jobs = remote
+    for res in ex.map_unordered(_build_shard, jobs):
+        if res["built"]:
+            payload = res.pop("payload")
+            atomic_write(out / res["file"], payload)
+            res["sha256"] = hashlib.sha256(payload).hexdigest()
+        yield res
 
 
 def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
@@ -348,13 +377,20 @@ def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
     found = identify(cfg.out, ignore=_IGNORED)
     if found.state in ("file", "foreign") or found.format not in (None, MANIFEST_FORMAT):
         prepare_output(cfg.out, MANIFEST_FORMAT, force=False, owned=OWNED)  # raises, one line
-    cfg.out.mkdir(parents=True, exist_ok=True)
-    with writer_lock(cfg.out):
-        return _generate_locked(cfg, kinds, settings, t0)
+    # Opened before the lock and the first write, so that a cluster that cannot be used fails
+    # with --out untouched.
+    with make_executor(cfg.executor, workers=cfg.workers, address=cfg.address) as ex:
+        cfg.out.mkdir(parents=True, exist_ok=True)
+        with writer_lock(cfg.out):
+            return _generate_locked(cfg, kinds, settings, t0, ex)
 
 
 def _generate_locked(
-    cfg: TerrainSetConfig, kinds: tuple[str, ...], settings: dict[str, Any], t0: float
+    cfg: TerrainSetConfig,
+    kinds: tuple[str, ...],
+    settings: dict[str, Any],
+    t0: float,
+    ex: Executor,
 ) -> GenerateReport:
     """``generate_set`` once the writer lock of ``cfg.out`` is held."""
     known = _prepare_out(cfg, settings)
@@ -383,7 +419,7 @@ def _generate_locked(
     results: dict[str, dict[str, Any]] = {}
     bar = progress(cfg.count, desc="terrains", unit="terrain", enabled=cfg.progress)
     try:
-        for res in _run_jobs(jobs, cfg.workers):
+        for res in _run_jobs(jobs, ex, cfg.out):
             results[res["file"]] = res
             bar.update(len(res["records"]))
     finally:

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.outputs import atomic_write, file_sha256, write_npz
+from vamos_sim.outputs import atomic_write, file_sha256, npz_bytes, write_npz
 from vamos_sim.terrain._terrain import Terrain
 
 SHARD_FORMAT_VERSION = 1
@@ -58,6 +58,19 @@ def write_shard(
 
     Returns ``(sha256 of the file, the meta records written)``.
     """
+    members, records = _members(terrains)
+    return write_npz(path, members, level=_COMPRESS_LEVEL), records
+
+
+def shard_bytes(terrains: Sequence[tuple[int, Terrain]]) -> tuple[bytes, list[dict[str, Any]]]:
+    """The bytes ``write_shard`` writes for ``(index, terrain)`` pairs, and its meta records."""
+    members, records = _members(terrains)
+    return npz_bytes(members, level=_COMPRESS_LEVEL), records
+
+
+def _members(
+    terrains: Sequence[tuple[int, Terrain]],
+) -> tuple[dict[str, NDArray[Any]], list[dict[str, Any]]]:
     meta: dict[str, Any] = {
         "format_version": SHARD_FORMAT_VERSION,
         "terrains": [
@@ -75,8 +88,7 @@ def write_shard(
         heights_key(i): np.ascontiguousarray(t.heights, dtype=np.float32) for i, t in terrains
     }
     members["meta"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
-    digest = write_npz(path, members, level=_COMPRESS_LEVEL)
-    return digest, meta["terrains"]
+    return members, meta["terrains"]
 
 
 def read_shard(path: Path) -> tuple[list[dict[str, Any]], dict[int, NDArray[np.float32]]]:
