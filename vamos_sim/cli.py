@@ -31,10 +31,10 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "generate (or finish) a terrain set: --out DIR [--preset NAME --count N --seed S]",
     ),
     "terrains show": (
-        "vamos_sim.terrain._cli",
-        "ShowArgs",
-        "run_show",
-        "PNG preview of one terrain of a set: DIR --index I --out x.png",
+        "vamos_sim.viz._cli",
+        "TerrainShowArgs",
+        "run_terrain_show",
+        "preview one terrain of a set: DIR --index I --out x.png [--rerun] [--rerun-save F.rrd]",
     ),
     "terrains sheet": (
         "vamos_sim.terrain._cli",
@@ -61,9 +61,9 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "every registered robot (built-in or from a plugin) and where it came from [--json]",
     ),
     "collect": (
-        "vamos_sim.data.collect",
-        "CollectConfig",
-        "run",
+        "vamos_sim.viz._cli_collect",
+        "CollectVizConfig",
+        "run_collect",
         "a robot's labelled data set over a terrain set: --robot R --terrains DIR --out DIR",
     ),
     "data stats": (
@@ -97,10 +97,34 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "dense affordance maps of a scene, models side by side: --out map.png [--robot ...]",
     ),
     "bench": (
-        "vamos_sim.nav.bench",
-        "BenchConfig",
-        "run",
+        "vamos_sim.viz._cli_bench",
+        "BenchVizConfig",
+        "run_bench",
         "closed-loop runs with and without modulation: --scenario S --robot R --runs N [--json]",
+    ),
+    "figures dataset": (
+        "vamos_sim.viz._cli",
+        "DatasetFigureArgs",
+        "run_dataset_figure",
+        "a data set's success by kind and heading as a heat map PNG beside it: DIR",
+    ),
+    "figures bench": (
+        "vamos_sim.viz._cli",
+        "BenchFigureArgs",
+        "run_bench_figure",
+        "a bench --all report's success table and path-choice bars as PNGs beside it: DIR",
+    ),
+    "figures training": (
+        "vamos_sim.viz._cli",
+        "TrainingFigureArgs",
+        "run_training_figure",
+        "training curve PNG beside each affordance model or train-policy run: DIR [DIR ...]",
+    ),
+    "figures affordance": (
+        "vamos_sim.viz._cli",
+        "AffordanceFigureArgs",
+        "run_affordance_figure",
+        "robots' affordance maps side by side (missing models say so): --out x.png [--model ...]",
     ),
 }
 

@@ -1,0 +1,67 @@
+"""``vamos-sim bench`` with ``--rerun`` / ``--rerun-save`` (see ``vamos_sim/viz/_cli.py``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from vamos_sim.errors import UserError
+from vamos_sim.nav.bench import BenchConfig
+from vamos_sim.nav.bench import run as run_bench_only
+from vamos_sim.viz._session import check_save_path, open_recording
+
+
+@dataclass(frozen=True, kw_only=True)
+class BenchVizConfig(BenchConfig):
+    """``vamos-sim bench``."""
+
+    rerun: bool = False
+    """Spawn the rerun viewer and stream every run to it: paths by outcome, candidates with
+    their scores, the chosen one, the camera view, the affordance layers."""
+    rerun_save: Path | None = None
+    """Write that recording to this .rrd file instead of (or as well as) spawning a viewer."""
+    rerun_camera_runs: int = 2
+    """Runs per mode whose camera view is ray-cast into the recording (>= 0)."""
+
+
+def run_bench(cfg: BenchVizConfig) -> int:
+    """``vamos-sim bench`` with ``--rerun`` / ``--rerun-save``; ``--all`` also writes figures."""
+    check_save_path(cfg.rerun_save)
+    if cfg.rerun_camera_runs < 0:
+        raise UserError(f"--rerun-camera-runs must be >= 0, got {cfg.rerun_camera_runs}")
+    rec = None
+    if cfg.rerun or cfg.rerun_save is not None:
+        from vamos_sim.nav.scenarios import expand
+        from vamos_sim.viz.bench_rec import blueprint, scene_entity
+
+        # The same checks bench does first, so that a bad option fails before a viewer opens.
+        if cfg.all == (cfg.scenario is not None):
+            raise UserError("give either --scenario NAME or --all --out DIR.")
+        names = [cfg.scenario] if cfg.scenario is not None else []
+        scenes = [scene_entity(s, cfg.robot) for n in names for s in expand(n)]
+        rec = open_recording(
+            f"bench {cfg.scenario or 'all'} {cfg.robot}",
+            spawn=cfg.rerun,
+            save=cfg.rerun_save,
+            blueprint=blueprint(scenes),
+        )
+    if rec is None:
+        code = run_bench_only(cfg)
+    else:
+        from vamos_sim.nav.runner import observe
+        from vamos_sim.viz.bench_rec import BenchRecorder
+
+        recorder = BenchRecorder(
+            rec.stream,
+            affordance={cfg.robot: cfg.affordance} if cfg.affordance else None,
+            camera_runs=cfg.rerun_camera_runs,
+        )
+        with rec, observe(recorder):
+            code = run_bench_only(cfg)
+        if rec.path is not None:
+            print(f"rerun: wrote {rec.path}")
+    if code == 0 and cfg.all and cfg.out is not None:
+        from vamos_sim.viz.figures import path_choice_figure, success_table_figure
+
+        print(f"figures: {success_table_figure(cfg.out)}, {path_choice_figure(cfg.out)}")
+    return code

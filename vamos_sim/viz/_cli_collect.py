@@ -1,0 +1,55 @@
+"""``vamos-sim collect`` with ``--rerun`` / ``--rerun-save`` (see ``vamos_sim/viz/_cli.py``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from vamos_sim.data.collect import CollectConfig
+from vamos_sim.data.collect import run as run_collect_only
+from vamos_sim.errors import UserError
+from vamos_sim.viz._session import check_save_path, open_recording
+
+
+@dataclass(frozen=True, kw_only=True)
+class CollectVizConfig(CollectConfig):
+    """``vamos-sim collect``: a robot's labelled data set over a terrain set."""
+
+    rerun: bool = False
+    """After collecting, spawn the rerun viewer with the rollouts of the first --rerun-terrains
+    terrains (rolled out again from the rows: a data set keeps no paths)."""
+    rerun_save: Path | None = None
+    """Write that recording to this .rrd file instead of (or as well as) spawning a viewer."""
+    rerun_terrains: int = 4
+    """Terrains (the first N of the set) to record with --rerun/--rerun-save (>= 1)."""
+
+
+def run_collect(cfg: CollectVizConfig) -> int:
+    """``vamos-sim collect`` with ``--rerun`` / ``--rerun-save``."""
+    check_save_path(cfg.rerun_save)
+    if cfg.rerun_terrains < 1:
+        raise UserError(f"--rerun-terrains must be >= 1, got {cfg.rerun_terrains}")
+    code = run_collect_only(cfg)
+    if code or not (cfg.rerun or cfg.rerun_save is not None):
+        return code
+    from vamos_sim.viz.collect_rec import blueprint, record_dataset
+
+    rec = open_recording(
+        f"collect {cfg.robot} {cfg.out}",
+        spawn=cfg.rerun,
+        save=cfg.rerun_save,
+        blueprint=blueprint(),
+    )
+    if rec is None:
+        return 0
+    from vamos_sim.data import load_dataset
+
+    n = len({int(i) for i in load_dataset(cfg.out).columns["terrain_index"]})
+    with rec:
+        rep = record_dataset(rec.stream, cfg.out, range(min(cfg.rerun_terrains, n)))
+    print(
+        f"rerun: {rep.rollouts} rollouts on terrains {list(rep.terrains)} recorded"
+        + (f" ({rep.mismatched} ended otherwise than in the data set)" if rep.mismatched else "")
+        + (f"; wrote {rec.path}" if rec.path is not None else "")
+    )
+    return 0

@@ -1,0 +1,403 @@
+"""The paper's figures as PNG files, written beside the data they show (matplotlib, Agg).
+
+Each ``*_figure`` function takes what it shows (a data set, a report's ``results.json``, a model
+or run directory) and writes one PNG with :func:`vamos_sim.outputs.atomic_path`; it returns the
+path. Figures never stand in for missing data: a robot without an affordance model gets a panel
+that says so (and how to make one), a run without a per-iteration log is an error naming it.
+
+=====================================  ========================================================
+``dataset_figure(DIR)``                ``DIR/success_by_kind_heading.png``: a data set's success
+                                       rate per terrain kind and heading bin (labelled rows)
+``success_table_figure(DIR)``          ``DIR/success_table.png``: a ``bench --all`` report's
+                                       table (success, interventions, time-outs per mode)
+``path_choice_figure(DIR)``            ``DIR/path_choice.png``: ``cross-embodiment`` path
+                                       choices per robot and mode (bars)
+``training_figure(DIR)``               ``DIR/training_curve.png``: an affordance model's loss
+                                       per epoch (``metrics.json``) or a policy run's return,
+                                       curriculum level and falls per iteration (``train.log``)
+``affordance_figure(OUT, models)``     the robots' dense affordance maps of one scene side by
+                                       side (the paper's Spot vs Hound figure)
+=====================================  ========================================================
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from vamos_sim.errors import UserError
+from vamos_sim.outputs import atomic_path
+
+log = logging.getLogger(__name__)
+
+DPI = 100
+"""Resolution of every figure (its pixel size is ``figsize * DPI``)."""
+DATASET_PNG = "success_by_kind_heading.png"
+SUCCESS_TABLE_PNG = "success_table.png"
+PATH_CHOICE_PNG = "path_choice.png"
+TRAINING_PNG = "training_curve.png"
+FIGURE_SIZES: dict[str, tuple[float, float]] = {
+    DATASET_PNG: (8.0, 4.5),
+    PATH_CHOICE_PNG: (7.0, 4.0),
+    TRAINING_PNG: (10.0, 4.0),
+}
+"""Figure size in inches of the fixed-size figures (the table and the maps grow with rows)."""
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig: Any, path: Path) -> Path:
+    plt = _plt()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI)
+    plt.close(fig)
+    log.info("wrote %s", path)
+    return path
+
+
+# -- data set ---------------------------------------------------------------------------------
+
+
+def success_by_kind_heading(columns: dict[str, NDArray[Any]]) -> tuple[list[str], NDArray[Any]]:
+    """(kinds, rates (kinds, 8)): success rate over labelled rows (cause timeout, wall or fall)
+    per terrain kind and heading bin; NaN where a cell has no labelled row."""
+    from vamos_sim.data.labels import LABEL_CAUSES
+    from vamos_sim.data.sampling import HEADING_BINS
+
+    kind = np.asarray(columns["kind"]).astype(str)
+    cause = np.asarray(columns["cause"]).astype(str)
+    lab = np.isin(cause, LABEL_CAUSES)
+    ok = np.asarray(columns["success"], dtype=bool) & lab
+    hb = np.asarray(columns["heading_bin"], dtype=np.int64)
+    kinds = list(dict.fromkeys(kind.tolist()))
+    rates = np.full((len(kinds), HEADING_BINS), np.nan)
+    for i, k in enumerate(kinds):
+        for b in range(HEADING_BINS):
+            m = lab & (kind == k) & (hb == b)
+            if m.any():
+                rates[i, b] = ok[m].sum() / m.sum()
+    return kinds, rates
+
+
+def dataset_figure(data: str | Path, *, out: Path | None = None) -> Path:
+    """A data set's success per kind and heading as a heat map (module docstring)."""
+    from vamos_sim.data import load_dataset
+    from vamos_sim.data.sampling import HEADING_BINS
+
+    ds = load_dataset(data)
+    kinds, rates = success_by_kind_heading(dict(ds.columns))
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=FIGURE_SIZES[DATASET_PNG], constrained_layout=True)
+    im = ax.imshow(rates, cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
+    for i in range(len(kinds)):
+        for b in range(HEADING_BINS):
+            v = rates[i, b]
+            ax.text(b, i, "-" if np.isnan(v) else f"{v:.2f}", ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(HEADING_BINS), [f"{b * 360 // HEADING_BINS}" for b in range(HEADING_BINS)])
+    ax.set_yticks(range(len(kinds)), kinds)
+    ax.set_xlabel("heading (deg)")
+    ax.set_title(
+        f"{ds.robot}: success by terrain kind and heading ({int(ds.labelled.sum())} labelled "
+        f"of {len(ds)} rows)"
+    )
+    fig.colorbar(im, ax=ax, label="success rate")
+    return _save(fig, Path(out) if out is not None else Path(data) / DATASET_PNG)
+
+
+# -- benchmark report -------------------------------------------------------------------------
+
+
+def _results(report: str | Path) -> dict[str, Any]:
+    path = Path(report) / "results.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise UserError(
+            f"{str(report)!r} has no results.json; give a `vamos-sim bench --all --out DIR` report"
+        ) from None
+    except ValueError as e:
+        raise UserError(f"{str(path)!r} is not valid JSON ({e}); run the report again") from e
+    if not isinstance(doc, dict):
+        raise UserError(f"{str(path)!r} is not a bench report's results (not an object)")
+    return doc
+
+
+def success_table_figure(report: str | Path, *, out: Path | None = None) -> Path:
+    """A ``bench --all`` report's success table as an image (module docstring)."""
+    res = _results(report)
+    header = ["scenario", "robot", "modulation", "success", "interv.", "time-outs", "path choice"]
+    rows: list[list[str]] = []
+    colours: list[list[Any]] = []
+    plt = _plt()
+    cmap = plt.get_cmap("RdYlGn")
+    for key, summ in res.items():
+        scenario, _, robot = key.partition("/")
+        if "error" in summ:
+            rows.append([scenario, robot, "-", "not run", "", "", str(summ["error"])[:40]])
+            colours.append(["white"] * 3 + ["0.85"] + ["white"] * 3)
+            continue
+        for mode, s in summ.items():
+            if not isinstance(s, dict):
+                continue
+            ch = ", ".join(f"{k} {v}" for k, v in s.get("choices", {}).items())
+            rows.append(
+                [
+                    scenario,
+                    robot,
+                    mode.split("_")[0],
+                    f"{s['success_rate']:.0%}",
+                    str(s["interventions"]),
+                    str(s["timeouts"]),
+                    ch,
+                ]
+            )
+            colours.append(["white"] * 3 + [cmap(0.15 + 0.7 * s["success_rate"])] + ["white"] * 3)
+    if not rows:
+        raise UserError(f"{str(report)!r}: results.json holds no benchmark rows")
+    fig, ax = plt.subplots(figsize=(11.0, 0.6 + 0.28 * (len(rows) + 1)))
+    ax.axis("off")
+    table = ax.table(
+        cellText=rows, colLabels=header, cellColours=colours, loc="center", cellLoc="left"
+    )
+    table.auto_set_font_size(False)
+    table.set_fontsize(8)
+    table.auto_set_column_width(list(range(len(header))))
+    ax.set_title("closed-loop benchmarks: with and without modulation", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, Path(out) if out is not None else Path(report) / SUCCESS_TABLE_PNG)
+
+
+def path_choice_figure(
+    report: str | Path, *, scenario: str = "cross-embodiment", out: Path | None = None
+) -> Path:
+    """Path choices of ``scenario`` per robot and mode as grouped bars (module docstring)."""
+    res = _results(report)
+    groups: list[tuple[str, dict[str, int]]] = []
+    for key, summ in res.items():
+        sc, _, robot = key.partition("/")
+        if sc != scenario:
+            continue
+        if "error" in summ:
+            groups.append((f"{robot}\n(not run)", {}))
+            continue
+        for mode, s in summ.items():
+            if isinstance(s, dict) and "choices" in s:
+                groups.append((f"{robot}\n{mode.split('_')[0]}", dict(s["choices"])))
+    if not groups:
+        raise UserError(f"{str(report)!r}: results.json has no {scenario!r} rows")
+    names = sorted({c for _, ch in groups for c in ch})
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=FIGURE_SIZES[PATH_CHOICE_PNG], constrained_layout=True)
+    width = 0.8 / max(1, len(names))
+    x = np.arange(len(groups))
+    for j, name in enumerate(names):
+        ax.bar(
+            x + (j - (len(names) - 1) / 2) * width,
+            [ch.get(name, 0) for _, ch in groups],
+            width,
+            label=name,
+        )
+    for i, (_, ch) in enumerate(groups):
+        if not ch:
+            ax.text(i, 0.1, "no model", ha="center", va="bottom", fontsize=8, rotation=90)
+    ax.set_xticks(x, [g for g, _ in groups])
+    ax.set_ylabel("runs")
+    ax.set_title(f"{scenario}: path choice per robot and modulation")
+    if names:
+        ax.legend(title="first region entered")
+    return _save(fig, Path(out) if out is not None else Path(report) / PATH_CHOICE_PNG)
+
+
+# -- training curves --------------------------------------------------------------------------
+
+_IT = re.compile(
+    r"\bit (?P<it>\d+)\s+steps (?P<steps>\d+)\s+active (?P<active>[\d.]+) s\s+"
+    r"return (?P<ret>-?[\d.]+)\s+len (?P<len>[\d.]+)\s+level (?P<level>-?[\d.]+)\s+"
+    r"falls (?P<falls>[\d.]+)"
+)
+
+
+def policy_history(log_text: str) -> dict[str, NDArray[np.float64]]:
+    """``train-policy``'s per-iteration log lines (``it N  steps S  active A s  return R  len L
+    level V  falls F ...``) -> columns ``it, steps, active_s, return, length, level, falls``
+    (a resumed run's repeated iterations: the last one wins)."""
+    by_it: dict[int, tuple[float, ...]] = {}
+    for m in _IT.finditer(log_text):
+        by_it[int(m["it"])] = tuple(
+            float(m[k]) for k in ("it", "steps", "active", "ret", "len", "level", "falls")
+        )
+    vals = np.array([by_it[k] for k in sorted(by_it)], dtype=np.float64).reshape(-1, 7)
+    names = ("it", "steps", "active_s", "return", "length", "level", "falls")
+    return {n: vals[:, j] for j, n in enumerate(names)}
+
+
+def training_figure(run: str | Path, *, out: Path | None = None) -> Path:
+    """The training curve of a trained model (module docstring): an affordance model directory
+    (its ``metrics.json`` ``history``) or a ``train-policy`` run directory (its ``train.log``)."""
+    d = Path(run)
+    dest = Path(out) if out is not None else d / TRAINING_PNG
+    plt = _plt()
+    if (d / "metrics.json").is_file():
+        doc = json.loads((d / "metrics.json").read_text(encoding="utf-8"))
+        hist = doc.get("history") or []
+        if not hist:
+            raise UserError(f"{str(d)!r}: metrics.json has no training history")
+        ep = [h["epoch"] for h in hist]
+        fig, axes = plt.subplots(1, 2, figsize=FIGURE_SIZES[TRAINING_PNG], constrained_layout=True)
+        axes[0].plot(ep, [h["train_loss"] for h in hist], label="train (balanced batches)")
+        axes[0].plot(ep, [h["val_loss"] for h in hist], label="validation (class-balanced)")
+        best = int(np.argmin([h["val_loss"] for h in hist]))
+        axes[0].axvline(ep[best], color="0.5", ls="--", lw=1, label=f"kept: epoch {ep[best]}")
+        axes[0].set_xlabel("epoch")
+        axes[0].set_ylabel("loss")
+        axes[0].legend()
+        robot = _manifest_field(d, "robot")
+        axes[0].set_title(f"affordance model ({robot}): loss per epoch")
+        per_kind = doc.get("metrics", {}).get("val", {}).get("per_kind", {})
+        kinds = list(per_kind)
+        auc = [per_kind[k].get("roc_auc") or np.nan for k in kinds]
+        axes[1].barh(kinds, auc, color="tab:green")
+        axes[1].set_xlim(0.5, 1.0)
+        axes[1].set_xlabel("validation ROC-AUC (kept model)")
+        axes[1].set_title("per terrain kind")
+        return _save(fig, dest)
+    if (d / "train.log").is_file():
+        h = policy_history((d / "train.log").read_text(encoding="utf-8", errors="replace"))
+        if not len(h["it"]):
+            raise UserError(f"{str(d / 'train.log')!r} holds no `it N  steps ...` lines")
+        fig, axes = plt.subplots(1, 3, figsize=FIGURE_SIZES[TRAINING_PNG], constrained_layout=True)
+        steps_m = h["steps"] / 1e6
+        for ax, key, label in (
+            (axes[0], "return", "mean episode return"),
+            (axes[1], "level", "mean curriculum level"),
+            (axes[2], "falls", "fall rate per step"),
+        ):
+            ax.plot(steps_m, h[key], lw=0.6, color="0.7")
+            k = max(1, len(steps_m) // 50)
+            ax.plot(steps_m, np.convolve(h[key], np.ones(k) / k, mode="same"), color="tab:blue")
+            ax.set_xlabel("env steps (millions)")
+            ax.set_title(label)
+        fig.suptitle(
+            f"locomotion policy: {int(h['it'][-1])} iterations, {h['active_s'][-1] / 3600:.1f} h"
+        )
+        return _save(fig, dest)
+    hint = ""
+    if (d / "progress.json").is_file():
+        hint = (
+            " (progress.json holds only the last iteration; the curve needs the run's "
+            "train.log: give the train-policy --out directory)"
+        )
+    raise UserError(
+        f"{str(d)!r} has neither an affordance model's metrics.json nor a train-policy run's "
+        f"train.log{hint}"
+    )
+
+
+def _manifest_field(d: Path, key: str) -> str:
+    try:
+        return str(json.loads((d / "manifest.json").read_text(encoding="utf-8")).get(key, "?"))
+    except (OSError, ValueError):
+        return "?"
+
+
+# -- affordance maps side by side -------------------------------------------------------------
+
+
+def affordance_figure(
+    out: Path,
+    models: Sequence[str],
+    *,
+    terrain: str = "stairs_ramp",
+    seed: int = 0,
+    index: int = 0,
+    cell_size: float = 0.1,
+) -> tuple[Path, dict[str, str]]:
+    """The paper's figure: the scene, then for each of ``models`` (a robot's name: the model it
+    ships; or a model directory) the minimum over the 8 headings and heading +x. A model that
+    cannot be loaded gets a panel naming why (and the command that trains one) instead of a map;
+    if none loads this is an error. Returns (the PNG, {model: why it is missing})."""
+    from vamos_sim import affordance as aff
+    from vamos_sim.affordance.maps import resample, resolve_terrain
+
+    if out.suffix.lower() != ".png":
+        raise UserError(f"--out {str(out)!r} must end in .png")
+    if not models:
+        raise UserError("--model needs at least one robot name or model directory")
+    scene = resample(resolve_terrain(terrain, seed=seed, index=index), cell_size)
+    maps: dict[str, NDArray[np.float32] | None] = {}
+    missing: dict[str, str] = {}
+    for m in models:
+        try:
+            model = aff.load(m)
+        except (FileNotFoundError, ValueError) as e:
+            missing[m] = str(e)
+            maps[m] = None
+            log.warning("affordance figure: %s: %s", m, e)
+            continue
+        maps[m] = model.dense(scene.heights, scene.cell_size)
+    if len(missing) == len(models):
+        raise UserError(f"no affordance model could be loaded: {next(iter(missing.values()))}")
+    plt = _plt()
+    n = 1 + len(maps)
+    fig, axes = plt.subplots(2, n, figsize=(3.6 * n, 6.4), squeeze=False, constrained_layout=True)
+    sx, sy = scene.size
+    ext = (0.0, sx, 0.0, sy)
+    im = axes[0, 0].imshow(scene.heights, origin="lower", extent=ext, cmap="terrain")
+    axes[0, 0].set_title(f"scene: {scene.kind} (height, m)")
+    fig.colorbar(im, ax=axes[0, 0], shrink=0.8)
+    gy, gx = np.gradient(scene.heights.astype(np.float64), scene.cell_size)
+    im = axes[1, 0].imshow(np.hypot(gx, gy), origin="lower", extent=ext, cmap="magma", vmax=1.0)
+    axes[1, 0].set_title("slope (rise per metre)")
+    fig.colorbar(im, ax=axes[1, 0], shrink=0.8)
+    for j, (name, dense) in enumerate(maps.items(), start=1):
+        label = Path(name).name
+        if dense is None:
+            for i in range(2):
+                ax = axes[i, j]
+                ax.set_xticks([])
+                ax.set_yticks([])
+                ax.set_facecolor("0.93")
+            axes[0, j].set_title(f"{label}: no model")
+            axes[0, j].text(
+                0.5,
+                0.5,
+                _wrap(missing[name], 34),
+                ha="center",
+                va="center",
+                fontsize=8,
+                transform=axes[0, j].transAxes,
+            )
+            continue
+        for i, (img, title) in enumerate(
+            [
+                (dense.min(axis=0), f"{label}: min over 8 headings"),
+                (dense[0], f"{label}: heading +x"),
+            ]
+        ):
+            im = axes[i, j].imshow(img, origin="lower", extent=ext, cmap="RdYlGn", vmin=0, vmax=1)
+            axes[i, j].set_title(title)
+            fig.colorbar(im, ax=axes[i, j], shrink=0.8)
+            axes[i, j].set_xlabel("x (m)")
+            axes[i, j].set_ylabel("y (m)")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    return _save(fig, out), missing
+
+
+def _wrap(text: str, width: int) -> str:
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width))
