@@ -20,13 +20,13 @@ test: install
 	$(PY) -m pytest -q
 
 lint: install
-	$(VENV)/bin/ruff check vamos_sim tests scripts
-	$(VENV)/bin/ruff format --check vamos_sim tests scripts
+	$(VENV)/bin/ruff check vamos_sim tests scripts examples
+	$(VENV)/bin/ruff format --check vamos_sim tests scripts examples
 	$(VENV)/bin/mypy
 
 format: install
-	$(VENV)/bin/ruff check --fix vamos_sim tests scripts
-	$(VENV)/bin/ruff format vamos_sim tests scripts
+	$(VENV)/bin/ruff check --fix vamos_sim tests scripts examples
+	$(VENV)/bin/ruff format vamos_sim tests scripts examples
 
 bench: install
 	$(PY) scripts/bench_terrain.py

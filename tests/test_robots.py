@@ -45,7 +45,7 @@ def _collision_extent(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
 
 # --- registry --------------------------------------------------------------------------------
 def test_registry_names_and_unknown_robot() -> None:
-    assert robots() == ("spot", "hound")
+    assert robots()[:2] == ("spot", "hound")  # then any installed plugin's
     for name in robots():
         spec = get_robot(name)
         assert spec.name == name

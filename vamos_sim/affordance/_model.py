@@ -205,7 +205,12 @@ def load(name_or_path: str | os.PathLike[str], *, robot: str | None = None) -> A
     if not path.is_dir():
         cmd = f"vamos-sim train-affordance --robot {name_or_path} --data DIR --out DIR"
         hint = f"train one with `{cmd}`"
-        raise FileNotFoundError(f"no affordance model at {str(path)!r}; {hint}.")
+        what = (
+            ""
+            if os.fspath(name_or_path) in robots()
+            else (f" (neither a model directory nor a registered robot: {', '.join(robots())})")
+        )
+        raise FileNotFoundError(f"no affordance model at {str(path)!r}{what}; {hint}.")
     manifest = read_manifest(path)
     if manifest is None:
         raise OutputError(f"{str(path)!r} has no readable manifest.json; it is not a {FORMAT}.")
