@@ -23,8 +23,9 @@ from vamos_sim.outputs import atomic_path, atomic_write, prepare_output, write_j
 
 log = logging.getLogger(__name__)
 
-OWNED = ("report.md", "results.json", "paths_*.png")
-"""The files a report directory holds besides its manifest."""
+OWNED = ("report.md", "results.json", "paths_*.png", "success_table.png", "path_choice.png")
+"""The files a report directory holds besides its manifest (the last two: the figures that
+``vamos-sim bench --all`` and ``vamos-sim figures bench`` draw from results.json)."""
 
 
 def plot_paths(path: Path, scenario: str, seed: int, results: list[RunResult]) -> None:

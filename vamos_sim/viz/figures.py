@@ -288,7 +288,9 @@ def training_figure(run: str | Path, *, out: Path | None = None) -> Path:
         ):
             ax.plot(steps_m, h[key], lw=0.6, color="0.7")
             k = max(1, len(steps_m) // 50)
-            ax.plot(steps_m, np.convolve(h[key], np.ones(k) / k, mode="same"), color="tab:blue")
+            # Trailing mean over k iterations (no edge effects: only whole windows are drawn).
+            smooth = np.convolve(h[key], np.ones(k) / k, mode="valid")
+            ax.plot(steps_m[k - 1 :], smooth, color="tab:blue", label=f"mean of {k}")
             ax.set_xlabel("env steps (millions)")
             ax.set_title(label)
         fig.suptitle(
