@@ -36,7 +36,12 @@
         <geom type="capsule" size="0.025" fromto="0 0 0 0 0 -0.30" mass="0.3"/>
       </default>
       <default class="foot">
+        <!-- solref 0.01 s (2 timesteps; MuJoCo default 0.02): a stiffer foot-ground contact. At the
+             default a foot striking a tread at 2-4 m/s sank v * 0.02 s = 4-8 cm, past its own
+             radius, and the hfield prisms trapped it (side-wall contacts; the trot could not
+             walk down stairs). Spot's rubber foot gives millimetres. -->
         <geom type="sphere" size="0.035" pos="0 0 -0.35" mass="0.1" friction="1.0 0.02 0.01"
+              solref="0.01 1"
               rgba="0.1 0.1 0.1 1"/>
       </default>
       <default class="hip">

@@ -32,9 +32,13 @@
   rate-limited; the attitude loop levels the body to the pitch / roll of that terrain
   (``terrain_attitude_gain``) instead of to zero. Stance feet hold the ground height measured
   at touchdown. (2) Touchdown: the Raibert point moves fore-aft by the smallest shift
-  (<= 0.12 m) that lands on a cell with no riser within ``edge_margin_m``. (3) Swing: from the
-  lift-off ground to the touchdown ground, rising ahead of the fore-aft motion when it steps
-  up (done at 70 % of the swing), with a bump of at least ``step_height_m`` raised (up to
+  (<= 0.12 m) that lands on a cell with no riser within ``edge_margin_m`` and with room
+  for the shank behind the foot (``shank_slope``: walking down, a foot put just past the edge
+  leaves its shank on the edge). (3) Swing: from the lift-off ground to the touchdown ground,
+  rising ahead of the fore-aft motion when it steps up (done at 70 % of the swing); stepping
+  down, the fore-aft motion leads (done at 70 %), the foot rises over the edge in the first
+  30 % and then comes down in one smooth descent (a swing found to step down keeps that
+  profile to touchdown). A bump of at least ``step_height_m`` is raised (up to
   ``max_swing_apex_m``) until the foot clears, by ``swing_clearance_m``, the highest ground
   within a foot radius at 8 points along the rest of its path.
 - **Attitude.** The joint targets place the feet at ``R(roll_c, pitch_c)^T p_H`` in the base
@@ -73,6 +77,12 @@ from vamos_sim.terrain import Terrain
 
 #: Phase offsets of FL, FR, HL, HR (fraction of a period): diagonal pairs in phase.
 TROT_OFFSETS: tuple[float, ...] = (0.0, 0.5, 0.5, 0.0)
+#: A touchdown this much higher / lower than the lift-off ground is a step up / down, metres.
+STEP_DETECT_M = 0.02
+#: On a step, the leading motion (vertical up, fore-aft down) is done at this swing fraction.
+STEP_LEAD = 0.7
+#: On a step down, the foot has risen over the edge at this swing fraction and descends after.
+DOWN_RISE = 0.3
 #: Radius of the foot sphere, metres (``assets/spot_proxy.xml``).
 FOOT_RADIUS = 0.035
 
@@ -143,6 +153,11 @@ class TrotGaitConfig:
     a height change of more than ``edge_drop_m`` moves to the nearest flat spot, metres."""
     edge_drop_m: float = 0.03
     """Perceptive only: height change that marks a riser edge, metres."""
+    shank_slope: float = 1.0
+    """Perceptive only: a touchdown point is refused when the ground behind it rises faster
+    than this slope (``HeightMap.shank_slope``): the shank, sloping up and back to the knee,
+    would rest on the edge of the step the foot walks down from. 0: off (walking down 0.15 m
+    stairs: 0.00 success with 0, 0.38 with 1.0; BENCHMARKS.md)."""
     terrain_attitude_gain: float = 1.0
     """Perceptive only: fraction of the terrain's fore-aft slope under the feet (front-hind
     height difference) the walking body pitches to, dimensionless (0..1)."""
@@ -179,6 +194,7 @@ class TrotGaitConfig:
             "max_swing_apex_m": 0 <= self.max_swing_apex_m <= 0.5,
             "edge_margin_m": 0 <= self.edge_margin_m <= 0.2,
             "edge_drop_m": self.edge_drop_m > 0,
+            "shank_slope": self.shank_slope >= 0,
             "terrain_attitude_gain": 0 <= self.terrain_attitude_gain <= 1,
             "terrain_roll_gain": 0 <= self.terrain_roll_gain <= 1,
             "body_height_rate": self.body_height_rate > 0,
@@ -274,6 +290,7 @@ class TrotGait:
         self._v_int = np.zeros((0, 2))  # (N, 2) integrated velocity error, metres
         self._ground = np.zeros((0, 4))  # (N, 4) terrain height under each stance foot, world
         self._amp = np.zeros((0, 4))  # (N, 4) swing bump of the current swing, metres
+        self._down = np.zeros((0, 4), dtype=bool)  # (N, 4) the current swing steps down
         self._z_des = np.zeros(0)  # (N,) body-height reference, world z, metres
         self._map: HeightMap | None = None
         if self.terrain is not None:
@@ -283,6 +300,7 @@ class TrotGait:
                 foot_radius_m=FOOT_RADIUS,
                 edge_margin_m=self.config.edge_margin_m,
                 edge_drop_m=self.config.edge_drop_m,
+                shank_slope=self.config.shank_slope,
             )
 
     @property
@@ -300,6 +318,7 @@ class TrotGait:
         self._att_int = np.zeros((num_envs, 2))
         self._ground = np.zeros((num_envs, 4))
         self._amp = np.zeros((num_envs, 4))
+        self._down = np.zeros((num_envs, 4), dtype=bool)
         self._z_des = np.zeros(num_envs)
 
     def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -318,6 +337,7 @@ class TrotGait:
             self._v_cmd = np.zeros((n, 2))
             self._v_int = np.zeros((n, 2))
             self._amp = np.zeros((n, 4))
+            self._down = np.zeros((n, 4), dtype=bool)
             if self.terrain is not None:
                 yaw0 = yaw_of_quat(state.base_quat)
                 self._ground = self._hmap.height(state.base_pos, yaw0, self._feet[:, :, :2])
@@ -358,6 +378,7 @@ class TrotGait:
         lifting = ~stance & self._was_stance
         self._liftoff[:, lifting] = feet[:, lifting]
         self._amp[:, lifting] = 0.0
+        self._down[:, lifting] = False
         # Touchdown: stance starts where the foot really is (the swing lags its target; a stance
         # target ahead of the foot would push the body backwards).
         landing = stance & ~self._was_stance
@@ -408,8 +429,11 @@ class TrotGait:
         ground = nominal[None, :, 2]
         swing_z = z0 + horiz[None, :] * (ground - z0) + cfg.step_height_m * height[None, :]
         if perceptive:
-            swing_z[:, swing_legs] = self._terrain_swing(
+            swing_z[:, swing_legs], h_frac = self._terrain_swing(
                 state.base_pos, yaw, v_cmd, s_sw, start, target, swing_legs
+            )
+            swing_xy[:, swing_legs] = start[:, swing_legs] + h_frac[..., None] * (
+                target[:, swing_legs] - start[:, swing_legs]
             )
 
         new = feet.copy()
@@ -481,11 +505,15 @@ class TrotGait:
         start: NDArray[np.float64],
         target: NDArray[np.float64],
         legs: NDArray[np.intp],
-    ) -> NDArray[np.float64]:
-        """(N, L) heights of the swing feet ``legs`` (L,), level frame: from the lift-off
-        ground to the touchdown ground (rising ahead of the fore-aft motion on a step up), with
-        a bump that keeps the foot ``swing_clearance_m`` above the highest ground within a foot
-        radius, sampled along the rest of the path."""
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """((N, L) heights, (N, L) horizontal fractions) of the swing feet ``legs`` (L,), level
+        frame. Heights go from the lift-off ground to the touchdown ground with a bump that
+        keeps the foot ``swing_clearance_m`` above the highest ground within a foot radius,
+        sampled along the rest of the path. On a step up the foot rises ahead of the fore-aft
+        motion (done at ``STEP_LEAD`` of the swing); on a step down the fore-aft motion leads
+        (done at ``STEP_LEAD``) and the foot rises over the edge by ``DOWN_RISE`` of the swing,
+        then comes down in one smooth descent to the lower tread (a short, fast drop at the end
+        of the swing strikes the tread at several m/s)."""
         cfg = self.config
         s_now, start, target = s_now[legs], start[:, legs], target[:, legs]
         swing_s = (1.0 - cfg.duty_factor) * cfg.period_s
@@ -493,32 +521,43 @@ class TrotGait:
         z0 = self._ground[:, legs] + FOOT_RADIUS - z_des
         ahead = ((1.0 - s_now) * swing_s)[None, :, None] * v_cmd[:, None, :]
         z1 = self._hmap.height(base_pos, yaw, target + ahead) + FOOT_RADIUS - z_des
-        up = (z1 - z0) > 0.02
+        # A swing found to step down keeps its descent profile to touchdown (re-aimed targets
+        # move across the edge and back; a late switch drops the foot fast).
+        down = self._down[:, legs] | ((z0 - z1) > STEP_DETECT_M)
+        self._down[:, legs] = down
+        up = ~down & ((z1 - z0) > STEP_DETECT_M)
 
-        def base_line(s: NDArray[np.float64]) -> NDArray[np.float64]:
-            """(N, 4, ...) lift-off -> touchdown line at swing progress s (4, ...)."""
-            plain, _ = swing_profile(s)
-            lead, _ = swing_profile(np.clip(s / 0.7, 0.0, 1.0))
-            shape = z0.shape + (1,) * (np.ndim(s) - 1)
-            frac = np.where(up.reshape(shape), lead, plain)
-            return z0.reshape(shape) + frac * (z1 - z0).reshape(shape)
+        def shape(s: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+            """Swing progress s (N, L, K) -> (horizontal fraction, line fraction, bump
+            fraction), each (N, L, K): height = z0 + line (z1 - z0) + amp bump."""
+            plain_h, plain_b = swing_profile(s)
+            lead, _ = swing_profile(np.clip(s / STEP_LEAD, 0.0, 1.0))
+            u = np.clip(s / DOWN_RISE, 0.0, 1.0)
+            rise = 0.5 * (1.0 - np.cos(np.pi * u))
+            fall, _ = swing_profile(np.clip((s - DOWN_RISE) / (1.0 - DOWN_RISE), 0.0, 1.0))
+            dn = down[..., None]
+            horiz = np.where(dn, lead, plain_h)
+            line = np.where(up[..., None], lead, np.where(dn, fall, plain_h))
+            bump = np.where(dn, np.where(s < DOWN_RISE, rise, 1.0 - fall), plain_b)
+            return horiz, line, bump
 
         s_k = np.linspace(0.15, 0.85, 8)
-        horiz_k, height_k = swing_profile(s_k)
+        s_kb = np.broadcast_to(s_k, (*z0.shape, 8))
+        horiz_k, line_k, bump_k = shape(s_kb)
         drift = np.clip(s_k[None, :] - s_now[:, None], 0.0, None) * swing_s  # (L, 8) seconds
-        path = start[:, :, None, :] + horiz_k[None, None, :, None] * (target - start)[:, :, None]
+        path = start[:, :, None, :] + horiz_k[..., None] * (target - start)[:, :, None]
         path = path + drift[None, :, :, None] * v_cmd[:, None, None, :]
         g_k = self._hmap.height(base_pos, yaw, path, dilated=True)  # (N, L, 8)
         # Terrain poking above the lift-off -> touchdown line needs the bump to clear it.
-        line_k = base_line(np.broadcast_to(s_k, (len(legs), 8)))
-        excess = g_k + FOOT_RADIUS - z_des[..., None] - line_k
+        base_k = z0[..., None] + line_k * (z1 - z0)[..., None]
+        excess = g_k + FOOT_RADIUS - z_des[..., None] - base_k
         need = np.where(excess > 0.01, excess + cfg.swing_clearance_m, 0.0)
-        amp = (need / height_k).max(axis=-1)
+        amp = (need / np.maximum(bump_k, 0.05)).max(axis=-1)
         amp = np.clip(np.maximum(amp, cfg.step_height_m), 0.0, cfg.max_swing_apex_m)
         amp = np.maximum(self._amp[:, legs], amp)
         self._amp[:, legs] = amp
-        _, height = swing_profile(s_now)
-        return base_line(s_now) + amp * height[None, :]
+        horiz, line, bump = (a[..., 0] for a in shape(np.broadcast_to(s_now, z0.shape)[..., None]))
+        return z0 + line * (z1 - z0) + amp * bump, horiz
 
 
 def _clip_command(

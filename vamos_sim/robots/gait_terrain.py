@@ -19,6 +19,10 @@ from scipy.ndimage import maximum_filter, minimum_filter
 
 from vamos_sim.terrain import Terrain, heights_from_model
 
+#: How far behind a touchdown point the shank test looks, metres, and in how many samples.
+SHANK_REACH_M = 0.2
+SHANK_SAMPLES = 4
+
 
 def terrain_from_model(
     model: mujoco.MjModel, *, name: str = "terrain"
@@ -58,6 +62,11 @@ class HeightMap:
     (a square window, rounded to whole cells, at least one), metres."""
     edge_drop_m: float = 0.03
     """Height change that marks a riser edge, metres."""
+    shank_slope: float = 0.0
+    """A touchdown point is refused when ground behind it (along -x of the level frame, within
+    ``SHANK_REACH_M``) rises above it by more than ``shank_slope`` times the distance: the
+    shank, sloping up and back from the foot to the knee, would rest on a riser's edge (a
+    foot put down just past the edge of a step it walks down). 0 turns the test off."""
     dilated: Terrain = field(init=False)
     """Highest ground within ``foot_radius_m`` (whole cells, at least one) of each cell."""
     flat: NDArray[np.bool_] = field(init=False)
@@ -105,8 +114,8 @@ class HeightMap:
         self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], target: NDArray[np.float64]
     ) -> NDArray[np.float64]:
         """(N, L, 2) level-frame touchdown points, moved along x (the heading) by the smallest
-        shift in -0.12..0.12 m (0.02 m steps) that lands on a ``flat`` cell; a point with no
-        flat cell in reach stays where it is."""
+        shift in -0.12..0.12 m (0.02 m steps) that lands on a ``flat`` cell with room for the
+        shank (``shank_slope``); a point with no such cell in reach stays where it is."""
         shifts = np.linspace(-0.12, 0.12, 13)
         shifts = shifts[np.argsort(np.abs(shifts), kind="stable")]
         pts = np.repeat(target[:, :, None, :], len(shifts), axis=2)
@@ -117,6 +126,13 @@ class HeightMap:
         ci = np.clip(np.floor(w[..., 0] / cell).astype(np.intp), 0, cols - 1)
         ri = np.clip(np.floor(w[..., 1] / cell).astype(np.intp), 0, rows - 1)
         ok = self.flat[ri, ci]  # (N, L, 13)
+        if self.shank_slope > 0:
+            back = np.arange(1, SHANK_SAMPLES + 1) * (SHANK_REACH_M / SHANK_SAMPLES)
+            behind = np.repeat(pts[..., None, :], len(back), axis=-2)
+            behind[..., 0] -= back
+            rise = self.dilated.height_at(self.world(base_pos, yaw, behind))
+            rise -= self.terrain.height_at(w)[..., None]
+            ok &= np.all(rise <= self.shank_slope * back, axis=-1)
         first = np.argmax(ok, axis=-1)  # the smallest shift that is flat (0 if none)
         out = target.copy()
         out[..., 0] += np.where(ok.any(axis=-1), shifts[first], 0.0)
