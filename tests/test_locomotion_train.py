@@ -103,6 +103,11 @@ def test_train_cli_checkpoint_resume_and_refusals(tmp_path: Path) -> None:
     assert run_train(replace(cfg, resume=True)) == 0
     prog = json.loads((out / "progress.json").read_text())
     assert prog["iterations"] == 2 and prog["runs"] == 2
+    assert json.loads((tmp_path / "state" / "progress.json").read_text())["iterations"] == 2
+    # Another, fresh run leaves the state it does not continue alone (here: the 2-iteration one).
+    held = (tmp_path / "state" / "checkpoint.pt").read_bytes()
+    assert run_train(replace(cfg, out=tmp_path / "other")) == 0
+    assert (tmp_path / "state" / "checkpoint.pt").read_bytes() == held
     # A checkpoint of another observation layout is refused, naming the layouts.
     state = torch.load(out / "checkpoint.pt", weights_only=False)
     state["obs_layout_hash"], state["obs_dim"] = "0123456789abcdef", OBS_DIM - 1

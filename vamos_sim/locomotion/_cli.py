@@ -51,7 +51,8 @@ class TrainPolicyConfig:
     """Write the checkpoint (and copy it to STATE_DIR) this often, wall-clock minutes."""
     state_dir: Path | None = DEFAULT_STATE_DIR
     """Where a copy of the latest checkpoint and progress.json go (committed to the repository so
-    that the next session resumes); None: nowhere."""
+    that the next session resumes); None: nowhere. A run that does not continue the checkpoint
+    already there (a fresh run, or one resumed below its iteration count) leaves it alone."""
     max_active_hours: float | None = None
     """Stop once the run's total active training time (all resumed runs) reaches this."""
     env: EnvConfig = field(default_factory=EnvConfig)
@@ -105,6 +106,7 @@ def run_train(cfg: TrainPolicyConfig) -> int:
         offset = trainer.load(source)  # a mismatched checkpoint is a ValueError naming it
         log.info("resumed from %s at iteration %d", source, trainer.progress.iterations)
     trainer.progress.runs += 1
+    mirror = _mirrors_state(cfg.state_dir, trainer.progress.iterations if source else None)
     command = " ".join(["vamos-sim", *sys.argv[1:]]) if sys.argv else "vamos-sim train-policy"
     clock = ActiveClock(offset_s=offset)
     stop = {"now": False}
@@ -149,12 +151,12 @@ def run_train(cfg: TrainPolicyConfig) -> int:
                 cfg.max_active_hours is not None and clock.active_s >= 3600 * cfg.max_active_hours
             )
             if due or over or stop["now"]:
-                _save(trainer, clock, out, cfg, command, info)
+                _save(trainer, clock, out, mirror, command, info)
                 last_save = time.monotonic()
             if over or stop["now"]:
                 break
         else:
-            _save(trainer, clock, out, cfg, command, {})
+            _save(trainer, clock, out, mirror, command, {})
     finally:
         bar.close()
         clock.close()
@@ -162,11 +164,32 @@ def run_train(cfg: TrainPolicyConfig) -> int:
     return 0
 
 
+def _mirrors_state(state_dir: Path | None, resumed_at: int | None) -> Path | None:
+    """Where this run's checkpoints are copied: ``state_dir`` when the run continues what is
+    there (it is empty, or the run resumed at or beyond its iteration count), else nowhere, with
+    one warning. A fresh or short run never overwrites another run's committed state."""
+    if state_dir is None or not (state_dir / "checkpoint.pt").exists():
+        return state_dir
+    try:
+        held = int(json.loads((state_dir / "progress.json").read_text())["iterations"])
+    except (OSError, ValueError, KeyError, TypeError):
+        held = None
+    if resumed_at is not None and held is not None and resumed_at >= held:
+        return state_dir
+    log.warning(
+        "%s holds another run's checkpoint (iteration %s): this run does not copy its "
+        "checkpoints there; resume that run with --resume, or pass --state-dir.",
+        state_dir,
+        held,
+    )
+    return None
+
+
 def _save(
     trainer: object,
     clock: ActiveClock,
     out: Path,
-    cfg: TrainPolicyConfig,
+    state_dir: Path | None,
     command: str,
     info: dict[str, float],
 ) -> None:
@@ -184,11 +207,11 @@ def _save(
         "mean_level": float(trainer.env.curriculum.levels.mean()),
     }
     write_json(out / "progress.json", record)
-    if cfg.state_dir is not None:
-        cfg.state_dir.mkdir(parents=True, exist_ok=True)
+    if state_dir is not None:
+        state_dir.mkdir(parents=True, exist_ok=True)
         for name in ("checkpoint.pt", "progress.json"):
-            shutil.copyfile(out / name, cfg.state_dir / f"{name}.tmp")
-            os.replace(cfg.state_dir / f"{name}.tmp", cfg.state_dir / name)
+            shutil.copyfile(out / name, state_dir / f"{name}.tmp")
+            os.replace(state_dir / f"{name}.tmp", state_dir / name)
     log.info(
         "checkpoint: iteration %d, %d env steps, %.0f active s",
         progress["iterations"],
