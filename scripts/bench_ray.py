@@ -13,7 +13,8 @@ In one run, on one terrain set (the paper preset's kinds in turn, ``--terrains``
   latency (a worker process starting and importing vamos_sim);
 
 then the scaling model (see ``BENCHMARKS.md``): from the measured CPU-seconds per terrain of
-each robot (local wall x slots / terrains: an upper bound, since the slots are never all busy)
+each robot (the faster executor's wall x slots / terrains: an upper bound, since the slots are
+never all busy)
 and the bytes each shard moves, the wall time and vCPU-hours of a ``--model-terrains``
 both-robot data set on N nodes of C CPUs. The load average is printed before and after.
 """
@@ -157,7 +158,8 @@ def main() -> None:
                     f"| {robot} | {ex} | {best[ex]:.1f} | {rows / best[ex]:.1f} | "
                     f"{best['ray'] / best['local']:.2f} | {same} | {data_bytes[robot]:,.0f} |"
                 )
-            cost[robot] = best["local"] * args.workers / args.terrains
+            # Both executors do the same work: the faster one is the nearer bound on its cost.
+            cost[robot] = min(best["local"], best["ray"]) * args.workers / args.terrains
         print()
         _model(args, cost, data_bytes, terrain_bytes, init_s, first_s)
         with make_executor("ray") as ex:  # the executor joins the running cluster
