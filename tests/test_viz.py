@@ -185,7 +185,7 @@ def test_rerun_without_a_display_says_so_and_the_job_still_runs(
 # -- figures ----------------------------------------------------------------------------------
 
 
-def test_dataset_heat_map(collected: tuple[Path, Path, str]) -> None:
+def test_dataset_heat_map(collected: tuple[Path, Path, str], tmp_path: Path) -> None:
     data, _, _ = collected
     assert cli.main(["figures", "dataset", str(data)]) == 0
     png = data / figures.DATASET_PNG
@@ -195,6 +195,18 @@ def test_dataset_heat_map(collected: tuple[Path, Path, str]) -> None:
     kinds, rates = figures.success_by_kind_heading(dict(load_dataset(data).columns))
     assert kinds == ["ramp", "stairs"] and rates.shape == (2, 8)
     assert np.all(np.isnan(rates) | ((rates >= 0) & (rates <= 1)))
+    # The data set owns its figure: a resumed collect keeps it, --force (new settings) removes
+    # it with the rows (on a copy: the module's data set stays as it is).
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(data, copy)
+    man = json.loads((data / "manifest.json").read_text())
+    argv = ["collect", "--robot", "hound", "--terrains", man["terrain_set"]["path"], "--out"]
+    argv += [str(copy), "--workers", "1", "--no-progress", "--quiet"]
+    assert cli.main([*argv, "--per-terrain", "8"]) == 0 and (copy / figures.DATASET_PNG).is_file()
+    assert cli.main([*argv, "--per-terrain", "2", "--force"]) == 0
+    assert not (copy / figures.DATASET_PNG).exists()
 
 
 def test_bench_table_and_path_choice_bars(bench_report: tuple[Path, Path]) -> None:

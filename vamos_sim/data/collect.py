@@ -45,6 +45,7 @@ import numpy as np
 
 from vamos_sim.data.dataset import (
     COLUMNS,
+    FIGURE_PNG,
     FORMAT,
     FORMAT_VERSION,
     shard_name,
@@ -246,7 +247,7 @@ def _collect(
     """``collect`` once its executor is open."""
     settings = _settings(cfg, spec, dict(tset.manifest))
     n_terrains = len(tset)
-    owned = ["shard_*.npz", "manifest.json"]
+    owned = ["shard_*.npz", "manifest.json", FIGURE_PNG]
     prep = prepare_output(
         cfg.out,
         FORMAT,

@@ -57,6 +57,9 @@ FORMAT = "vamos-sim data set"
 """The ``format`` of a data set's manifest."""
 FORMAT_VERSION = 1
 """Version of the layout described above."""
+FIGURE_PNG = "success_by_kind_heading.png"
+"""The data set's figure (``vamos-sim figures dataset``), written beside its shards: a data set
+owns it, so ``collect --force`` removes it with the shards."""
 
 #: Stored columns and their dtypes (``cause`` is stored as ``cause_code``, int8).
 COLUMNS: dict[str, str] = {

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.data.dataset import FIGURE_PNG
 from vamos_sim.errors import UserError
 from vamos_sim.outputs import atomic_path
 
@@ -39,7 +40,7 @@ log = logging.getLogger(__name__)
 
 DPI = 100
 """Resolution of every figure (its pixel size is ``figsize * DPI``)."""
-DATASET_PNG = "success_by_kind_heading.png"
+DATASET_PNG = FIGURE_PNG
 SUCCESS_TABLE_PNG = "success_table.png"
 PATH_CHOICE_PNG = "path_choice.png"
 TRAINING_PNG = "training_curve.png"
