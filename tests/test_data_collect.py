@@ -60,7 +60,7 @@ def _cli(*args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
 
 
 def test_collect_end_to_end_rows_columns_stats_and_reproducibility(
-    terrains: Path, tmp_path: Path
+    terrains: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """Exactly K x terrains rows, every column, kinds from the terrain set, labels that agree
     with their causes; the same seed gives byte-identical shards; stats add up."""
@@ -68,6 +68,9 @@ def test_collect_end_to_end_rows_columns_stats_and_reproducibility(
     assert (rep.rows, rep.shards_built, rep.shards_reused) == (20, 3, 0)
     ds = load_dataset(tmp_path / "a")
     assert len(ds) == 20 and ds.robot == "hound"
+    # terrains= given relative is taken from the working directory (datasets/README.md's use).
+    monkeypatch.chdir(terrains.parent)
+    assert len(load_dataset(tmp_path / "a", terrains=terrains.name)) == 20
     assert set(ds.columns) == {*COLUMNS, "kind"}
     c = ds.columns
     np.testing.assert_array_equal(c["terrain_index"], np.repeat(np.arange(5), 4))

@@ -177,8 +177,9 @@ def load_dataset(
     """Read the data set in ``path``: every shard (checked against the manifest's sha256 when
     ``verify``) and its terrain set (its content hash checked against the manifest's).
 
-    terrains: where the terrain set is, if it moved (default: the path the manifest records,
-    relative paths taken from the data set's directory). Raises a one-line ``OutputError``
+    terrains: where the terrain set is, if it moved (relative to the working directory;
+    default: the path the manifest records, a relative one taken from the data set's
+    directory). Raises a one-line ``OutputError``
     naming the file for an incomplete set, a missing, truncated or corrupted shard, or a terrain
     set other than the one the rows were collected on.
     """
@@ -213,9 +214,12 @@ def load_dataset(
             )
         parts.append(cols)
     columns = {k: np.concatenate([p[k] for p in parts]) for k in COLUMNS}
-    where = Path(terrains) if terrains is not None else Path(m["terrain_set"]["path"])
-    if not where.is_absolute():
-        where = root / where
+    if terrains is not None:
+        where = Path(terrains)  # the caller's path: relative to the working directory
+    else:
+        where = Path(m["terrain_set"]["path"])
+        if not where.is_absolute():
+            where = root / where
     tset = load_set(where)
     got = terrain_set_hash(tset.manifest)
     if got != m["terrain_set"]["hash"]:
