@@ -22,6 +22,12 @@ Files are written with :func:`atomic_write` / :func:`atomic_path` (temporary sib
 ``os.replace``): a reader never sees half a file, and every output file gets the same mode,
 :func:`file_mode` (what a plain ``open`` gives under the process umask: 0644 under umask 022).
 
+**URLs.** Every function here that takes a path also takes an fsspec URL string
+(``s3://bucket/runs/x``; :func:`location` normalises a command's ``--out``): the same manifest,
+``--force`` and resume rules, atomic writes as ``vamos_sim/_urls.py`` describes (a temporary
+name and a move where the file system renames atomically, else the whole bytes in one put), and
+no writer lock. Local paths take exactly the code they took before URLs were supported.
+
 Example, a command writing ``OUT/model.pt`` and ``OUT/metrics.json``::
 
     FORMAT, VERSION = "vamos-sim affordance model", 1
@@ -45,12 +51,15 @@ import tempfile
 import zipfile
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from fnmatch import fnmatchcase
 from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim import _urls
+from vamos_sim._urls import is_url, location
 from vamos_sim.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -62,6 +71,9 @@ _TMP_SUFFIX = ".tmp"
 
 State = Literal["missing", "empty", "file", "kind", "foreign"]
 
+Location = Path | str
+"""A local directory or file (``Path``), or an fsspec URL (``str``, see :func:`location`)."""
+
 
 class OutputError(UserError):
     """An output path that a command must not write: what is there, and what to do instead."""
@@ -71,8 +83,8 @@ class OutputError(UserError):
 class Contents:
     """What a path holds, as :func:`identify` sees it."""
 
-    path: Path
-    """The path looked at."""
+    path: Location
+    """The path (or URL) looked at."""
     state: State
     """``missing``; ``empty`` (a directory with nothing but ignored names); ``file`` (not a
     directory); ``kind`` (a directory whose manifest names a format); ``foreign`` (a non-empty
@@ -102,21 +114,27 @@ class Contents:
 class Prepared:
     """What :func:`prepare_output` found and did."""
 
-    path: Path
-    """The output directory (it exists now)."""
+    path: Location
+    """The output directory or URL (it exists now; a prefix on an object store)."""
     state: Literal["new", "resume", "replaced"]
     """``new``: it was missing or empty; ``resume``: it holds this job's own unfinished or
     finished output; ``replaced``: it held another job of this kind, whose files were removed."""
     manifest: dict[str, Any] | None
     """The manifest found there (``resume`` / ``replaced``), else None."""
-    removed: tuple[Path, ...] = ()
+    removed: tuple[Location, ...] = ()
     """Files removed (``replaced``)."""
 
 
 def read_manifest(path: str | os.PathLike[str]) -> dict[str, Any] | None:
     """The manifest of output directory ``path`` if it has a readable one naming a format."""
     try:
-        m = json.loads((Path(path) / MANIFEST).read_text(encoding="utf-8"))
+        if is_url(path):
+            data = _urls.read(_urls.join(str(path), MANIFEST))
+            if data is None:
+                return None
+            m = json.loads(data.decode("utf-8"))
+        else:
+            m = json.loads((Path(path) / MANIFEST).read_text(encoding="utf-8"))
     except (OSError, ValueError):
         return None
     if not isinstance(m, dict) or not isinstance(m.get("format"), str):
@@ -127,6 +145,8 @@ def read_manifest(path: str | os.PathLike[str]) -> dict[str, Any] | None:
 def identify(path: str | os.PathLike[str], *, ignore: Sequence[str] = ()) -> Contents:
     """What ``path`` holds. ``ignore``: globs of names that do not make a directory non-empty
     (a lock file, stale temporary files)."""
+    if is_url(path):
+        return _identify_url(str(path), ignore)
     p = Path(path)
     if not p.exists():
         return Contents(p, "missing")
@@ -141,6 +161,23 @@ def identify(path: str | os.PathLike[str], *, ignore: Sequence[str] = ()) -> Con
     if MANIFEST in names:  # named first: it says most about what the directory is
         names = [MANIFEST, *(n for n in names if n != MANIFEST)]
     return Contents(p, "foreign", sample=tuple(names[:3]) + (("...",) if len(names) > 3 else ()))
+
+
+def _identify_url(url: str, ignore: Sequence[str]) -> Contents:
+    """:func:`identify` of a URL (a directory is a prefix with objects under it)."""
+    if not _urls.exists(url):
+        return Contents(url, "missing")
+    if _urls.is_file(url):
+        return Contents(url, "file")
+    m = read_manifest(url)
+    if m is not None:
+        return Contents(url, "kind", m["format"], m.get("format_version"), m)
+    names = [n for n in _urls.names(url) if not any(fnmatchcase(n, g) for g in ignore)]
+    if not names:
+        return Contents(url, "empty")
+    if MANIFEST in names:
+        names = [MANIFEST, *(n for n in names if n != MANIFEST)]
+    return Contents(url, "foreign", sample=tuple(names[:3]) + (("...",) if len(names) > 3 else ()))
 
 
 def prepare_output(
@@ -168,13 +205,16 @@ def prepare_output(
     Raises :class:`OutputError` (one line) for a file, a directory of another kind or unknown
     content (whatever ``force`` says), or the same kind made by another job without ``force``.
     """
-    p = Path(path)
+    p = location(path, option=option)
     found = identify(p, ignore=ignore)
     where = f"{option} {str(p)!r}"
     if found.state == "file":
         raise OutputError(f"{where} is a file, not a directory; give a directory")
     if found.state in ("missing", "empty"):
-        p.mkdir(parents=True, exist_ok=True)
+        if isinstance(p, str):
+            _urls.makedirs(p)
+        else:
+            p.mkdir(parents=True, exist_ok=True)
         return Prepared(p, "new", None)
     if found.state == "foreign" or found.format != kind:
         raise OutputError(
@@ -197,10 +237,16 @@ def prepare_output(
     return Prepared(p, "replaced", found.manifest, removed)
 
 
-def remove_owned(path: Path, owned: Sequence[str]) -> tuple[Path, ...]:
+def remove_owned(path: Location, owned: Sequence[str]) -> tuple[Location, ...]:
     """Remove the files under ``path`` matching the globs ``owned`` (and the stale temporary
     files of each, see :func:`remove_stale_temps`); directories are never removed."""
-    removed = []
+    if is_url(path):
+        urls = list(dict.fromkeys(u for g in owned for u in _urls.glob_files(str(path), g)))
+        for u in urls:
+            _urls.remove(u)
+        return tuple(urls) + remove_stale_temps(path, owned)
+    path = Path(path)
+    removed: list[Location] = []
     for pattern in owned:
         for f in sorted(path.glob(pattern)):
             if f.is_file() or f.is_symlink():
@@ -209,10 +255,20 @@ def remove_owned(path: Path, owned: Sequence[str]) -> tuple[Path, ...]:
     return tuple(removed) + remove_stale_temps(path, owned)
 
 
-def remove_stale_temps(path: Path, owned: Sequence[str]) -> tuple[Path, ...]:
+def remove_stale_temps(path: Location, owned: Sequence[str]) -> tuple[Location, ...]:
     """Remove the temporary files :func:`atomic_path` left for files matching ``owned`` (a run
     killed mid-write leaves ``.NAME.XXXX.tmp``; never renamed, so never part of an output)."""
-    removed = []
+    if is_url(path):
+        stale = []
+        for pattern in owned:
+            parent, _, name = pattern.rpartition("/")
+            glob = f"{parent}/.{name}.*{_TMP_SUFFIX}" if parent else f".{name}.*{_TMP_SUFFIX}"
+            stale += _urls.glob_files(str(path), glob)
+        for u in stale:
+            _urls.remove(u)
+        return tuple(stale)
+    path = Path(path)
+    removed: list[Location] = []
     for pattern in owned:
         parent, _, name = pattern.rpartition("/")
         for f in sorted((path / parent).glob(f".{name}.*{_TMP_SUFFIX}")):
@@ -228,7 +284,7 @@ def write_manifest(
     """Write ``path/manifest.json`` atomically: ``{"format": kind, "format_version": version,
     **fields}`` (fields JSON-ready). Returns what was written."""
     doc = {"format": kind, "format_version": version, **fields}
-    write_json(Path(path) / MANIFEST, doc)
+    write_json(join(path, MANIFEST), doc)
     return doc
 
 
@@ -238,7 +294,11 @@ def write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | None = 1
 
 
 def atomic_write(path: str | os.PathLike[str], data: bytes | str) -> None:
-    """Write ``data`` (``str`` as UTF-8) to ``path`` atomically, mode :func:`file_mode`."""
+    """Write ``data`` (``str`` as UTF-8) to ``path`` atomically, mode :func:`file_mode` (a URL:
+    ``vamos_sim._urls.put``)."""
+    if is_url(path):
+        _urls.put(str(path), data.encode("utf-8") if isinstance(data, str) else data)
+        return
     with atomic_path(path) as tmp:
         tmp.write_bytes(data.encode("utf-8") if isinstance(data, str) else data)
 
@@ -251,7 +311,18 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     (``os.replace``: readers see the old file or the new one, never half of one). On an
     exception it is deleted. For writers that need a path (``np.savez``, ``zipfile``,
     ``savefig``, ``torch.save``); give them a file format explicitly, the name ends ``.tmp``.
+    A URL ``path``: the temporary file is local, and its bytes are put at the URL atomically.
     """
+    if is_url(path):
+        fd, name = tempfile.mkstemp(suffix=_TMP_SUFFIX)
+        os.close(fd)
+        local = Path(name)
+        try:
+            yield local
+            _urls.put(str(path), local.read_bytes())
+        finally:
+            local.unlink(missing_ok=True)
+        return
     dest = Path(path)
     fd, name = tempfile.mkstemp(dir=dest.parent, prefix=f".{dest.name}.", suffix=_TMP_SUFFIX)
     os.close(fd)
@@ -313,6 +384,10 @@ def write_npz(
     atomically and reproducibly (fixed member timestamps: the same arrays give the same bytes);
     ``np.load(path, allow_pickle=False)`` reads it. level: zlib level. Returns the file's
     sha256."""
+    if is_url(path):
+        data = npz_bytes(members, level=level)
+        atomic_write(path, data)
+        return hashlib.sha256(data).hexdigest()
     with atomic_path(path) as tmp:
         _write_zip(tmp, members, level)
         digest = file_sha256(tmp)
@@ -340,9 +415,47 @@ def _write_zip(
 
 
 def file_sha256(path: str | os.PathLike[str]) -> str:
-    """Hex sha256 of a file's bytes."""
+    """Hex sha256 of a file's bytes (a local file or a URL)."""
+    if is_url(path):
+        return _urls.sha256(str(path))
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def join(root: str | os.PathLike[str], name: str) -> Location:
+    """``root / name``: a URL for a URL ``root``, else a ``Path``."""
+    return _urls.join(str(root), name) if is_url(root) else Path(root) / name
+
+
+def exists(path: str | os.PathLike[str]) -> bool:
+    """Whether a file or directory (a prefix, on an object store) is at ``path`` or URL."""
+    return _urls.exists(str(path)) if is_url(path) else Path(path).exists()
+
+
+def is_file(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` (or URL) is a file."""
+    return _urls.is_file(str(path)) if is_url(path) else Path(path).is_file()
+
+
+def is_dir(path: str | os.PathLike[str]) -> bool:
+    """Whether ``path`` (or URL) is a directory (a prefix with objects, on an object store)."""
+    return _urls.is_dir(str(path)) if is_url(path) else Path(path).is_dir()
+
+
+def read_bytes(path: str | os.PathLike[str]) -> bytes:
+    """The bytes of the file at ``path`` or URL (``FileNotFoundError`` if there is none)."""
+    if not is_url(path):
+        return Path(path).read_bytes()
+    data = _urls.read(str(path))
+    if data is None:
+        raise FileNotFoundError(f"no file at {str(path)!r}")
+    return data
+
+
+def npz_source(path: str | os.PathLike[str]) -> Path | io.BytesIO:
+    """What ``np.load`` reads the ``.npz`` at ``path`` from: the local path itself, or the
+    bytes of a URL (read whole: shards are small)."""
+    return io.BytesIO(read_bytes(path)) if is_url(path) else Path(path)

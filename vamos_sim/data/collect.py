@@ -27,6 +27,11 @@ the shard, atomically, once; so a Ray task that is retried after its worker died
 twice, the workers need no file system in common with this process, and both executors give the
 same bytes. Each job also reports the hash of the code that made its rows: a worker running
 other vamos-sim code is refused.
+
+**Where.** ``--out`` (and ``--terrains``) is a local directory or an fsspec URL
+(``s3://bucket/data/hound``; ``vamos_sim.outputs``): the same manifest, ``--force`` and resume
+rules, each shard put whole (``vamos_sim/_urls.py``), the manifest rewritten after it; a URL has
+no writer lock (a warning says so).
 """
 
 from __future__ import annotations
@@ -43,6 +48,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from vamos_sim._cli_types import PathOrURL
 from vamos_sim.data.dataset import (
     COLUMNS,
     FIGURE_PNG,
@@ -57,7 +63,16 @@ from vamos_sim.data.rows import controller_identity, rows_code_hash, terrain_row
 from vamos_sim.errors import UserError
 from vamos_sim.executors import EXECUTORS, Executor, make_executor
 from vamos_sim.logs import progress
-from vamos_sim.outputs import file_sha256, prepare_output, write_manifest
+from vamos_sim.outputs import (
+    Location,
+    file_sha256,
+    is_file,
+    is_url,
+    join,
+    location,
+    prepare_output,
+    write_manifest,
+)
 from vamos_sim.robots import RobotSpec, get_robot, robots
 from vamos_sim.sim.engine import BACKENDS, available_cpus
 from vamos_sim.terrain import TerrainSet, load_set
@@ -72,10 +87,11 @@ class CollectConfig:
 
     robot: str
     """Registered robot name (``vamos-sim robots``: spot, hound)."""
-    terrains: Path
-    """Terrain set directory (``vamos-sim terrains generate``)."""
-    out: Path
-    """Data set directory; created if missing, resumed if it holds this job."""
+    terrains: PathOrURL
+    """Terrain set directory (``vamos-sim terrains generate``), or its fsspec URL."""
+    out: PathOrURL
+    """Data set directory, or an fsspec URL (``s3://bucket/data/x``; its package installed,
+    e.g. s3fs); created if missing, resumed if it holds this job."""
     per_terrain: int = 32
     """Rollouts per terrain (>= 1): starts over the 8 heading bins, positions clear of the
     map's edge."""
@@ -105,8 +121,8 @@ class CollectConfig:
 class CollectReport:
     """What ``collect`` did."""
 
-    out: Path
-    """The data set directory."""
+    out: Location
+    """The data set directory (or URL)."""
     rows: int
     """Rows in the data set."""
     shards_built: int
@@ -211,7 +227,9 @@ def _shard_job(job: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def _write(out: Path, res: dict[str, Any], job: dict[str, Any], rows_code: str) -> dict[str, Any]:
+def _write(
+    out: Location, res: dict[str, Any], job: dict[str, Any], rows_code: str
+) -> dict[str, Any]:
     """Write the shard of job result ``res`` atomically; return its manifest record."""
     if res["rows_code"] != rows_code:
         raise UserError(
@@ -220,7 +238,7 @@ def _write(out: Path, res: dict[str, Any], job: dict[str, Any], rows_code: str) 
             "on every worker"
         )
     rows = res["columns"]
-    sha = write_shard(out / res["file"], rows)
+    sha = write_shard(join(out, res["file"]), rows)
     return {
         "file": res["file"],
         "start": job["start"],
@@ -235,33 +253,34 @@ def collect(cfg: CollectConfig) -> CollectReport:
     """Collect (or finish) the data set of ``cfg``; see the module docstring."""
     t0 = time.perf_counter()
     spec = _validate(cfg)
-    tset = load_set(cfg.terrains)
+    out = location(cfg.out)
+    tset = load_set(location(cfg.terrains, option="--terrains"))
     # Opened first, so that a cluster that cannot be used fails before --out is touched.
     with make_executor(cfg.executor, workers=cfg.workers, address=cfg.address) as ex:
-        return _collect(cfg, spec, tset, ex, t0)
+        return _collect(cfg, out, spec, tset, ex, t0)
 
 
 def _collect(
-    cfg: CollectConfig, spec: RobotSpec, tset: TerrainSet, ex: Executor, t0: float
+    cfg: CollectConfig, out: Location, spec: RobotSpec, tset: TerrainSet, ex: Executor, t0: float
 ) -> CollectReport:
-    """``collect`` once its executor is open."""
+    """``collect`` into ``out`` (``cfg.out`` normalised) once its executor is open."""
     settings = _settings(cfg, spec, dict(tset.manifest))
     n_terrains = len(tset)
     owned = ["shard_*.npz", "manifest.json", FIGURE_PNG]
     prep = prepare_output(
-        cfg.out,
+        out,
         FORMAT,
         force=cfg.force,
         owned=owned,
         changes=_changes(settings),
         ignore=[LOCK_NAME, ".*.tmp"],
     )
-    with writer_lock(cfg.out):
+    with writer_lock(out, command="vamos-sim collect"):
         done: dict[str, dict[str, Any]] = {}
         if prep.state == "resume" and prep.manifest is not None:
             for rec in prep.manifest.get("shards", []):
-                f = cfg.out / rec["file"]
-                if f.is_file() and file_sha256(f) == rec["sha256"]:
+                f = join(out, rec["file"])
+                if is_file(f) and file_sha256(f) == rec["sha256"]:
                     done[rec["file"]] = rec
                 else:
                     log.warning("shard %s is missing or damaged: rolling it out again", f)
@@ -293,14 +312,14 @@ def _collect(
             shards = sorted(done.values(), key=lambda r: r["file"])
             counts = {c: sum(r["counts"][c] for r in shards) for c in CAUSES}
             write_manifest(
-                cfg.out,
+                out,
                 FORMAT,
                 FORMAT_VERSION,
                 complete=complete,
                 robot=spec.name,
                 controller=settings["controller"],
                 terrain_set={
-                    "path": str(Path(cfg.terrains).resolve()),
+                    "path": str(tset.root) if is_url(tset.root) else str(Path(tset.root).resolve()),
                     "hash": settings["terrain_set_hash"],
                     "count": n_terrains,
                 },
@@ -325,7 +344,7 @@ def _collect(
         )
         try:
             for res in ex.map_unordered(_shard_job, _with_terrains(jobs, tset)):
-                rec = _write(cfg.out, res, by_file[res["file"]], settings["rows_code"])
+                rec = _write(out, res, by_file[res["file"]], settings["rows_code"])
                 done[rec["file"]] = rec
                 stats["env_steps"] += res["env_steps"]
                 stats["seconds"] = time.perf_counter() - t0
@@ -343,7 +362,7 @@ def _collect(
             bar.close()
     seconds = time.perf_counter() - t0
     return CollectReport(
-        out=cfg.out,
+        out=out,
         rows=planned,
         shards_built=len(jobs),
         shards_reused=reused,

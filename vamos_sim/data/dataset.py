@@ -31,11 +31,15 @@ concatenated in terrain order):
 ========================  ========  ======================================================
 
 ``load_dataset`` adds ``kind`` (str, the terrain's kind) from the terrain set's manifest.
+
+``DIR`` (and the terrain set) may be an fsspec URL (``s3://bucket/data/x``): ``load_dataset``
+reads it the same way, every shard checked against the manifest's sha256.
 """
 
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import logging
 from collections.abc import Mapping
@@ -48,7 +52,21 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vamos_sim.data.labels import CAUSES, LABEL_CAUSES
-from vamos_sim.outputs import MANIFEST, OutputError, check_manifest, file_sha256, write_npz
+from vamos_sim.outputs import (
+    MANIFEST,
+    Location,
+    OutputError,
+    check_manifest,
+    file_sha256,
+    is_dir,
+    is_file,
+    is_url,
+    join,
+    location,
+    npz_source,
+    read_bytes,
+    write_npz,
+)
 from vamos_sim.terrain import Terrain, TerrainSet, load_set
 
 log = logging.getLogger(__name__)
@@ -91,7 +109,7 @@ def terrain_set_hash(manifest: Mapping[str, Any]) -> str:
     return h.hexdigest()
 
 
-def write_shard(path: Path, rows: Mapping[str, NDArray[Any]]) -> str:
+def write_shard(path: Location, rows: Mapping[str, NDArray[Any]]) -> str:
     """Write one shard's ``rows`` (every column of ``COLUMNS``) atomically; returns its sha256."""
     members: dict[str, NDArray[Any]] = {}
     for name, dtype in COLUMNS.items():
@@ -105,9 +123,10 @@ def write_shard(path: Path, rows: Mapping[str, NDArray[Any]]) -> str:
     return write_npz(path, members)
 
 
-def read_shard(path: Path) -> dict[str, NDArray[Any]]:
-    """The columns of one shard file (``cause`` decoded to str)."""
-    with np.load(path, allow_pickle=False) as npz:
+def read_shard(path: Location | io.BytesIO) -> dict[str, NDArray[Any]]:
+    """The columns of one shard file, URL or its bytes (``cause`` decoded to str)."""
+    src = path if isinstance(path, io.BytesIO) else npz_source(path)
+    with np.load(src, allow_pickle=False) as npz:
         meta = json.loads(npz["meta"].tobytes().decode())
         causes = tuple(meta["causes"])
         out = {name: np.asarray(npz[name]) for name in COLUMNS if name != "cause"}
@@ -119,8 +138,8 @@ def read_shard(path: Path) -> dict[str, NDArray[Any]]:
 class Dataset:
     """A data set read back: its rows as columns, its manifest, and its terrains."""
 
-    root: Path
-    """The data set's directory."""
+    root: Location
+    """The data set's directory (or URL)."""
     manifest: Mapping[str, Any]
     """Its manifest (robot, controller, terrain set, settings, shards, counts)."""
     columns: dict[str, NDArray[Any]]
@@ -147,23 +166,24 @@ class Dataset:
 
 
 def read_manifest(path: str | PathLike[str]) -> dict[str, Any]:
-    """The manifest of the data set in directory ``path``; a one-line error if there is none."""
-    p = Path(path)
+    """The manifest of the data set in directory (or URL) ``path``; a one-line error if there is
+    none."""
+    p = location(path, option="data set")
     where = f"{str(p)!r}"
-    if not p.is_dir():
-        what = "a file" if p.exists() else "missing"
+    if not is_dir(p):
+        what = "a file" if is_file(p) else "missing"
         raise OutputError(
             f"no data set at {where} ({what}); make one with `vamos-sim collect --robot ROBOT "
             "--terrains DIR --out DIR`"
         )
     try:
-        m = json.loads((p / MANIFEST).read_text(encoding="utf-8"))
+        m = json.loads(read_bytes(join(p, MANIFEST)).decode("utf-8"))
     except (OSError, ValueError):
         raise OutputError(
             f"{where} holds no readable data-set {MANIFEST}; make one with `vamos-sim collect`"
         ) from None
     if not isinstance(m, dict):
-        raise OutputError(f"{str(p / MANIFEST)!r} is not a data-set manifest")
+        raise OutputError(f"{str(join(p, MANIFEST))!r} is not a data-set manifest")
     check_manifest(m, FORMAT, FORMAT_VERSION, where=where)
     return m
 
@@ -174,16 +194,17 @@ def load_dataset(
     terrains: str | PathLike[str] | None = None,
     verify: bool = True,
 ) -> Dataset:
-    """Read the data set in ``path``: every shard (checked against the manifest's sha256 when
-    ``verify``) and its terrain set (its content hash checked against the manifest's).
+    """Read the data set in ``path`` (a directory or an fsspec URL): every shard (checked
+    against the manifest's sha256 when ``verify``) and its terrain set (its content hash
+    checked against the manifest's).
 
-    terrains: where the terrain set is, if it moved (relative to the working directory;
-    default: the path the manifest records, a relative one taken from the data set's
-    directory). Raises a one-line ``OutputError``
+    terrains: where the terrain set is (a directory or a URL), if it moved (relative to the
+    working directory; default: the path the manifest records, a relative one taken from the
+    data set's directory). Raises a one-line ``OutputError``
     naming the file for an incomplete set, a missing, truncated or corrupted shard, or a terrain
     set other than the one the rows were collected on.
     """
-    root = Path(path)
+    root = location(path, option="data set")
     m = read_manifest(root)
     if not m.get("complete"):
         raise OutputError(
@@ -192,17 +213,20 @@ def load_dataset(
         )
     parts: list[dict[str, NDArray[Any]]] = []
     for shard in m["shards"]:
-        f = root / shard["file"]
-        if not f.is_file():
+        f = join(root, shard["file"])
+        if not is_file(f):
             raise OutputError(f"data set {str(root)!r}: shard {str(f)!r} is missing")
-        if verify and file_sha256(f) != shard["sha256"]:
+        # A URL's shard is read once: its bytes are hashed and decoded (a local one is read
+        # twice, as before).
+        src: Location | io.BytesIO = io.BytesIO(read_bytes(f)) if is_url(f) else f
+        if verify and _sha256(src) != shard["sha256"]:
             raise OutputError(
                 f"data set {str(root)!r}: shard {str(f)!r} is corrupted or truncated (its "
                 "sha256 differs from the manifest's); re-run the same `vamos-sim collect` to "
                 "rebuild it"
             )
         try:
-            cols = read_shard(f)
+            cols = read_shard(src)
         except Exception as e:  # a file whose hash matched but will not decode: say which
             raise OutputError(
                 f"data set {str(root)!r}: shard {str(f)!r} is unreadable ({type(e).__name__})"
@@ -214,12 +238,16 @@ def load_dataset(
             )
         parts.append(cols)
     columns = {k: np.concatenate([p[k] for p in parts]) for k in COLUMNS}
+    where: Location
     if terrains is not None:
-        where = Path(terrains)  # the caller's path: relative to the working directory
+        # the caller's path: relative to the working directory
+        where = location(terrains, option="terrains=")
+    elif is_url(m["terrain_set"]["path"]):
+        where = m["terrain_set"]["path"]
     else:
         where = Path(m["terrain_set"]["path"])
         if not where.is_absolute():
-            where = root / where
+            where = join(root, str(where))
     tset = load_set(where)
     got = terrain_set_hash(tset.manifest)
     if got != m["terrain_set"]["hash"]:
@@ -231,3 +259,9 @@ def load_dataset(
     kinds = np.asarray([t["kind"] for t in tset.manifest["terrains"]])
     columns["kind"] = kinds[columns["terrain_index"]]
     return Dataset(root=root, manifest=m, columns=columns, terrains=tset)
+
+
+def _sha256(src: Location | io.BytesIO) -> str:
+    if isinstance(src, io.BytesIO):
+        return hashlib.sha256(src.getbuffer()).hexdigest()
+    return file_sha256(src)

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Annotated, Any
 
 import numpy as np
 import tyro
 
+from vamos_sim._cli_types import PathOrURL
 from vamos_sim.data.dataset import Dataset, load_dataset
 from vamos_sim.data.labels import CAUSES
 from vamos_sim.data.sampling import HEADING_BINS
@@ -124,8 +124,8 @@ def format_stats(s: dict[str, Any]) -> str:
 class StatsConfig:
     """``vamos-sim data stats``: what a data set holds."""
 
-    path: Annotated[Path, tyro.conf.Positional]
-    """The data set directory (``vamos-sim collect --out``)."""
+    path: Annotated[PathOrURL, tyro.conf.Positional]
+    """The data set directory or URL (``vamos-sim collect --out``)."""
     json: bool = False
     """Print one JSON object instead of tables."""
 

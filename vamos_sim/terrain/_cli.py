@@ -16,6 +16,8 @@ from typing import Annotated, Any, Literal, TypeVar
 
 import tyro
 
+from vamos_sim._cli_types import PathOrURL
+from vamos_sim.outputs import is_url
 from vamos_sim.terrain._lock import TerrainSetBusy
 from vamos_sim.terrain._mesh import export_mesh
 from vamos_sim.terrain._preview import save_contact_sheet, save_preview
@@ -50,8 +52,9 @@ def _index(terrains: TerrainSet, index: int, option: str = "--index") -> int:
 class GenerateArgs:
     """Generate a terrain set (or finish an interrupted one) into --out."""
 
-    out: Path
-    """Directory of the set; created if missing."""
+    out: PathOrURL
+    """Directory of the set, or an fsspec URL (s3://bucket/sets/x, with its package: s3fs);
+    created if missing."""
     preset: str = "paper_1000"
     """Preset: a name (looked up in ./terrains, then in the shipped terrains/ presets:
     paper_1000, demo) or a path to a .json file; the options below override it."""
@@ -110,7 +113,7 @@ def run_generate(args: GenerateArgs) -> int:
     try:
         return int(_guard("terrains generate", go))
     except KeyboardInterrupt:
-        done = len(list(Path(args.out).glob("shard_*.npz")))
+        done = "some" if is_url(args.out) else len(list(Path(args.out).glob("shard_*.npz")))
         print(
             f"vamos-sim terrains generate: interrupted with {done} shard(s) in {args.out}; "
             "re-run the same command to finish only what is missing",

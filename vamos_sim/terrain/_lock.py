@@ -7,6 +7,11 @@ that was killed (``SIGKILL``, power loss) is *stale*: its pid no longer runs on 
 but is another process, by its start time in ``/proc``), and the next writer removes it with a
 warning. A lock held by a live writer, or one written on another host (whose pid cannot be
 checked from here), is refused with :class:`TerrainSetBusy`.
+
+An fsspec URL output (``s3://...``) has no lock: object stores offer no atomic create that fsspec
+exposes, and a lock object left by a writer killed on another machine could never be told stale.
+``writer_lock`` of a URL takes nothing and logs a warning that a second writer is not detected
+(see ``vamos_sim/_urls.py``); the manifest check when each command starts is all there is.
 """
 
 from __future__ import annotations
@@ -20,6 +25,8 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
+
+from vamos_sim import _urls
 
 log = logging.getLogger(__name__)
 
@@ -74,13 +81,20 @@ def _read(path: Path) -> dict[str, Any] | None:
 
 
 @contextlib.contextmanager
-def writer_lock(out: Path) -> Iterator[Path]:
+def writer_lock(
+    out: Path | str, *, command: str = "vamos-sim terrains generate"
+) -> Iterator[Path | None]:
     """Hold the writer lock of directory ``out`` (which must exist) for the ``with`` block.
 
     Raises :class:`TerrainSetBusy` naming the holder when a live process holds it; removes a
-    stale lock (its writer is gone) with a warning and takes it.
+    stale lock (its writer is gone) with a warning and takes it. A URL ``out``: no lock (the
+    module docstring), a warning naming ``command``; yields None.
     """
-    path = out / LOCK_NAME
+    if _urls.is_url(out):
+        _urls.no_lock_warning(str(out), command)
+        yield None
+        return
+    path = Path(out) / LOCK_NAME
     me = {
         "pid": os.getpid(),
         "host": socket.gethostname(),

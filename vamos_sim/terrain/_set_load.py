@@ -12,6 +12,7 @@ from typing import Any, overload
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.outputs import Location, is_dir, is_file, is_url, join, location, read_bytes
 from vamos_sim.terrain import _shards
 from vamos_sim.terrain._registry import generate
 from vamos_sim.terrain._sets import MANIFEST, MANIFEST_FORMAT, MANIFEST_VERSION
@@ -19,19 +20,20 @@ from vamos_sim.terrain._terrain import Terrain
 
 
 def read_manifest(path: str | PathLike[str]) -> dict[str, Any]:
-    """The manifest of a set: ``path`` is the set directory or its ``manifest.json``."""
-    p = Path(path)
-    if p.is_dir():
-        p = p / MANIFEST
-    if not p.is_file():
+    """The manifest of a set: ``path`` is the set directory or its ``manifest.json`` (either
+    may be an fsspec URL)."""
+    loc = location(path, option="terrain set")
+    p: Location = join(loc, MANIFEST) if is_dir(loc) else loc
+    name = str(p).rpartition("/")[2] if is_url(p) else Path(p).name
+    if not is_file(p):
         raise FileNotFoundError(
             f"no terrain set at {str(path)!r}: {str(p)!r} does not exist; make one with "
             "`vamos-sim terrains generate --out DIR`"
         )
     try:
-        m = json.loads(p.read_text(encoding="utf-8"))
+        m = json.loads(read_bytes(p).decode("utf-8"))
     except (UnicodeDecodeError, ValueError) as e:
-        if p.name != MANIFEST:  # a file given where the set's directory belongs
+        if name != MANIFEST:  # a file given where the set's directory belongs
             raise ValueError(
                 f"{str(path)!r} is a file, not a terrain set; give the directory "
                 "`vamos-sim terrains generate --out DIR` made"
@@ -62,13 +64,13 @@ class TerrainSet(Sequence[Terrain]):
     shard once. ``shard_reads`` counts the shard files read so far.
     """
 
-    def __init__(self, root: Path, manifest: Mapping[str, Any], *, cache: int = 2) -> None:
+    def __init__(self, root: Location, manifest: Mapping[str, Any], *, cache: int = 2) -> None:
         if not manifest.get("complete"):
             raise ValueError(
                 f"the terrain set in {str(root)!r} is incomplete (its generation was interrupted); "
                 "re-run `vamos-sim terrains generate` with the same settings to finish it"
             )
-        self.root = Path(root)
+        self.root: Location = root if is_url(root) else Path(root)
         self.manifest: Mapping[str, Any] = manifest
         self._records: list[dict[str, Any]] = list(manifest["terrains"])
         self._cache: OrderedDict[str, dict[int, NDArray[np.float32]]] = OrderedDict()
@@ -98,7 +100,7 @@ class TerrainSet(Sequence[Terrain]):
         if name in self._cache:
             self._cache.move_to_end(name)
             return self._cache[name]
-        _, arrays = _shards.read_shard(self.root / name)
+        _, arrays = _shards.read_shard(join(self.root, name))
         self.shard_reads += 1
         self._cache[name] = arrays
         while len(self._cache) > self._cache_size:
@@ -127,12 +129,12 @@ class TerrainSet(Sequence[Terrain]):
 
 
 def load_set(path: str | PathLike[str], *, cache: int = 2) -> TerrainSet:
-    """The terrain set in directory ``path`` as a lazy sequence of ``Terrain``.
+    """The terrain set in directory (or fsspec URL) ``path`` as a lazy sequence of ``Terrain``.
 
     Only the manifest is read now; each shard is read when one of its terrains is first asked
     for. cache: how many shards to keep in memory.
     """
-    return TerrainSet(Path(path), read_manifest(path), cache=cache)
+    return TerrainSet(location(path, option="terrain set"), read_manifest(path), cache=cache)
 
 
 def regenerate(manifest: Mapping[str, Any] | str | PathLike[str], index: int) -> Terrain:

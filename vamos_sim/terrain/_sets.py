@@ -8,7 +8,10 @@ with the same settings checks the shards already there and builds only the missi
 Each shard is one job of an executor (``vamos_sim.executors``: worker processes here, or one Ray
 task per shard with ``executor="ray"``); a job returns the shard's bytes and this process writes
 them, so either executor gives the same bytes and a retried Ray task writes nothing twice.
-Reading back is ``load_set`` (``_set_load.py``).
+Reading back is ``load_set`` (``_set_load.py``). ``out`` may be an fsspec URL
+(``s3://bucket/sets/paper``): the same manifest, ``--force`` and resume rules, the shards already
+there checked by this process (the workers may not see the URL), each shard put whole
+(``vamos_sim/_urls.py``), the manifest written first and last; no writer lock (a warning says so).
 
 Manifest fields: ``format``, ``format_version``, ``package_version``, ``complete``, ``settings``
 (what defines the set: count, seed, kinds, cell_size, difficulty, shard_size, package_version
@@ -36,7 +39,17 @@ import numpy as np
 from vamos_sim._resources import resource
 from vamos_sim.executors import EXECUTORS, Executor, make_executor
 from vamos_sim.logs import progress
-from vamos_sim.outputs import atomic_write, identify, prepare_output, remove_stale_temps
+from vamos_sim.outputs import (
+    Location,
+    atomic_write,
+    exists,
+    identify,
+    is_url,
+    join,
+    location,
+    prepare_output,
+    remove_stale_temps,
+)
 from vamos_sim.terrain import _shards
 from vamos_sim.terrain._checks import check_difficulty
 from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
@@ -56,8 +69,9 @@ PRESET_KEYS = ("count", "seed", "kinds", "cell_size", "difficulty", "kind_overri
 class TerrainSetConfig:
     """What terrain set to make, where, and how."""
 
-    out: Path
-    """Directory of the set; created if missing."""
+    out: Path | str
+    """Directory of the set, or an fsspec URL (``s3://bucket/sets/x``, its package installed:
+    s3fs); created if missing."""
     count: int = 1000
     """Number of terrains (>= 1). Paper: 1000."""
     seed: int = 42
@@ -95,8 +109,8 @@ class TerrainSetConfig:
 class GenerateReport:
     """What ``generate_set`` did."""
 
-    out: Path
-    """The set directory."""
+    out: Location
+    """The set directory (or URL)."""
     count: int
     """Terrains in the set."""
     shards_built: int
@@ -262,15 +276,17 @@ OWNED = ("shard_*.npz", MANIFEST)
 _IGNORED = (LOCK_NAME, ".shard_*.npz.*", f".{MANIFEST}.*")
 
 
-def _prepare_out(cfg: TerrainSetConfig, settings: dict[str, Any]) -> list[dict[str, Any]]:
+def _prepare_out(
+    cfg: TerrainSetConfig, out: Location, settings: dict[str, Any]
+) -> list[dict[str, Any]]:
     """Refuse an ``out`` that holds anything but this set (another set too, unless ``force``);
     clear this kind's files for a new set (``vamos_sim.outputs.prepare_output``).
 
     Returns the shard entries (with sha256) an earlier run of the same set recorded.
     """
-    out = cfg.out
-    for stale in [*out.glob(".shard_*.npz.tmp-*"), *out.glob(f".{MANIFEST}.tmp-*")]:
-        stale.unlink()  # temporary names of vamos-sim <= 0.1.0 writers
+    if isinstance(out, Path):
+        for stale in [*out.glob(".shard_*.npz.tmp-*"), *out.glob(f".{MANIFEST}.tmp-*")]:
+            stale.unlink()  # temporary names of vamos-sim <= 0.1.0 writers
     remove_stale_temps(out, OWNED)  # left by an interrupted run; never renamed into the set
 
     def changes(old: dict[str, Any]) -> str | None:
@@ -302,7 +318,7 @@ def _prepare_out(cfg: TerrainSetConfig, settings: dict[str, Any]) -> list[dict[s
 def _check_existing(job: dict[str, Any]) -> dict[str, Any] | None:
     """``{file, records, sha256, built: False}`` if the shard ``job["file"]`` in ``job["out"]``
     is good, else None (logging why, unless it is missing)."""
-    path = Path(job["out"]) / job["file"]
+    path = join(location(job["out"]), job["file"])
     problem, records = _shards.check_shard(path, job["terrains"], job["sha256"])
     if problem is None:
         sha = job["sha256"] or _shards.file_sha256(path)
@@ -338,14 +354,15 @@ def _build_shard(job: dict[str, Any]) -> dict[str, Any]:
     return {"file": job["file"], "records": records, "payload": payload, "built": True}
 
 
-def _run_jobs(jobs: list[dict[str, Any]], ex: Executor, out: Path) -> Iterator[dict[str, Any]]:
+def _run_jobs(jobs: list[dict[str, Any]], ex: Executor, out: Location) -> Iterator[dict[str, Any]]:
     """Results of ``_build_shard`` over ``jobs``, in completion order, each built shard
-    written to ``out`` (atomically, here) before it is yielded. On a Ray cluster the shards
-    already on disk are checked here first, since the workers may not see ``out``."""
-    if ex.name != "local":
+    written to ``out`` (atomically, here) before it is yielded. On a Ray cluster, or for a URL
+    ``out``, the shards already there are checked here first, since the workers may not see
+    ``out`` (a ``memory://`` URL is this process's own)."""
+    if ex.name != "local" or is_url(out):
         remote = []
         for job in jobs:
-            good = _check_existing(job) if (out / job["file"]).exists() else None
+            good = _check_existing(job) if exists(join(out, job["file"])) else None
             if good is not None:
                 yield good
             else:
@@ -354,7 +371,7 @@ def _run_jobs(jobs: list[dict[str, Any]], ex: Executor, out: Path) -> Iterator[d
     for res in ex.map_unordered(_build_shard, jobs):
         if res["built"]:
             payload = res.pop("payload")
-            atomic_write(out / res["file"], payload)
+            atomic_write(join(out, res["file"]), payload)
             res["sha256"] = hashlib.sha256(payload).hexdigest()
         yield res
 
@@ -372,30 +389,33 @@ def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
     """
     t0 = time.perf_counter()
     kinds = validate_config(cfg)
+    out = location(cfg.out)
     settings = _settings(cfg, kinds)
     # Refuse anything that is not a terrain set before the lock file is made in it.
-    found = identify(cfg.out, ignore=_IGNORED)
+    found = identify(out, ignore=_IGNORED)
     if found.state in ("file", "foreign") or found.format not in (None, MANIFEST_FORMAT):
-        prepare_output(cfg.out, MANIFEST_FORMAT, force=False, owned=OWNED)  # raises, one line
+        prepare_output(out, MANIFEST_FORMAT, force=False, owned=OWNED)  # raises, one line
     # Opened before the lock and the first write, so that a cluster that cannot be used fails
     # with --out untouched.
     with make_executor(cfg.executor, workers=cfg.workers, address=cfg.address) as ex:
-        cfg.out.mkdir(parents=True, exist_ok=True)
-        with writer_lock(cfg.out):
-            return _generate_locked(cfg, kinds, settings, t0, ex)
+        if isinstance(out, Path):
+            out.mkdir(parents=True, exist_ok=True)
+        with writer_lock(out):
+            return _generate_locked(cfg, out, kinds, settings, t0, ex)
 
 
 def _generate_locked(
     cfg: TerrainSetConfig,
+    out: Location,
     kinds: tuple[str, ...],
     settings: dict[str, Any],
     t0: float,
     ex: Executor,
 ) -> GenerateReport:
-    """``generate_set`` once the writer lock of ``cfg.out`` is held."""
-    known = _prepare_out(cfg, settings)
+    """``generate_set`` into ``out`` (``cfg.out`` normalised) once its writer lock is held."""
+    known = _prepare_out(cfg, out, settings)
     plan = _plan(cfg, kinds)
-    manifest_path = cfg.out / MANIFEST
+    manifest_path = join(out, MANIFEST)
     # Keep the digests an earlier run recorded, so a second interruption still checks against them.
     _shards.write_json(manifest_path, _manifest(cfg, kinds, settings, plan, known, complete=False))
     known_sha = {s["file"]: s["sha256"] for s in known}
@@ -406,7 +426,7 @@ def _generate_locked(
         by_file[p["shard"]].append({k: p[k] for k in ("index", "kind", "seed")})
     jobs = [
         {
-            "out": str(cfg.out),
+            "out": str(out),
             "file": f,
             "sha256": known_sha.get(f),
             "terrains": by_file[f],
@@ -419,7 +439,7 @@ def _generate_locked(
     results: dict[str, dict[str, Any]] = {}
     bar = progress(cfg.count, desc="terrains", unit="terrain", enabled=cfg.progress)
     try:
-        for res in _run_jobs(jobs, ex, cfg.out):
+        for res in _run_jobs(jobs, ex, out):
             results[res["file"]] = res
             bar.update(len(res["records"]))
     finally:
@@ -450,14 +470,14 @@ def _generate_locked(
     seconds = time.perf_counter() - t0
     log.info(
         "terrain set %s: %d terrains, %d shards built, %d reused, %.1f s",
-        cfg.out,
+        out,
         cfg.count,
         built,
         len(files) - built,
         seconds,
     )
     return GenerateReport(
-        out=cfg.out,
+        out=out,
         count=cfg.count,
         shards_built=built,
         shards_reused=len(files) - built,
@@ -519,6 +539,7 @@ def load_preset(name: str) -> dict[str, Any]:
     return data
 
 
-def preset_config(name: str, *, out: Path, **overrides: Any) -> TerrainSetConfig:
-    """A ``TerrainSetConfig`` from preset ``name``; keyword ``overrides`` (config fields) win."""
-    return TerrainSetConfig(out=Path(out), **{**load_preset(name), **overrides})
+def preset_config(name: str, *, out: Path | str, **overrides: Any) -> TerrainSetConfig:
+    """A ``TerrainSetConfig`` from preset ``name``; keyword ``overrides`` (config fields) win.
+    out: a directory, or an fsspec URL (a ``str``)."""
+    return TerrainSetConfig(out=location(out), **{**load_preset(name), **overrides})

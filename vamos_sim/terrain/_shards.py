@@ -9,6 +9,8 @@ so the same terrains always give byte-identical shards (and the same sha256).
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -17,7 +19,17 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.outputs import atomic_write, file_sha256, npz_bytes, write_npz
+from vamos_sim.outputs import (
+    Location,
+    atomic_write,
+    exists,
+    file_sha256,
+    is_url,
+    npz_bytes,
+    npz_source,
+    read_bytes,
+    write_npz,
+)
 from vamos_sim.terrain._terrain import Terrain
 
 SHARD_FORMAT_VERSION = 1
@@ -45,14 +57,14 @@ def json_safe(value: Any) -> Any:
     return json.loads(json.dumps(value, default=default))
 
 
-def write_json(path: Path, obj: Any) -> None:
+def write_json(path: Location, obj: Any) -> None:
     """Write ``obj`` as indented JSON to ``path`` atomically (``vamos_sim.outputs.atomic_write``:
     temporary file, fsync, rename, the one output file mode)."""
     atomic_write(path, json.dumps(obj, indent=1) + "\n")
 
 
 def write_shard(
-    path: Path, terrains: Sequence[tuple[int, Terrain]]
+    path: Location, terrains: Sequence[tuple[int, Terrain]]
 ) -> tuple[str, list[dict[str, Any]]]:
     """Write ``(index, terrain)`` pairs to the shard ``path`` atomically.
 
@@ -91,9 +103,13 @@ def _members(
     return members, meta["terrains"]
 
 
-def read_shard(path: Path) -> tuple[list[dict[str, Any]], dict[int, NDArray[np.float32]]]:
-    """All of a shard: ``(meta records, {index: heights})``. Corruption raises (zip CRC, format)."""
-    with np.load(path, allow_pickle=False) as npz:
+def read_shard(
+    path: Location | io.BytesIO,
+) -> tuple[list[dict[str, Any]], dict[int, NDArray[np.float32]]]:
+    """All of a shard (a file, a URL or its bytes): ``(meta records, {index: heights})``.
+    Corruption raises (zip CRC, format)."""
+    src = path if isinstance(path, io.BytesIO) else npz_source(path)
+    with np.load(src, allow_pickle=False) as npz:
         meta = json.loads(npz["meta"].tobytes().decode("utf-8"))
         if meta.get("format_version") != SHARD_FORMAT_VERSION:
             raise ValueError(
@@ -106,7 +122,7 @@ def read_shard(path: Path) -> tuple[list[dict[str, Any]], dict[int, NDArray[np.f
 
 
 def check_shard(
-    path: Path, expected: Sequence[Mapping[str, Any]], sha256: str | None = None
+    path: Location, expected: Sequence[Mapping[str, Any]], sha256: str | None = None
 ) -> tuple[str | None, list[dict[str, Any]]]:
     """Whether the shard at ``path`` is good: ``(None, its records)``, or ``(why not, [])``.
 
@@ -115,12 +131,15 @@ def check_shard(
     shard is decompressed (which checks every member's CRC) and every height grid must be 2-D,
     float32 and finite. The records returned carry each grid's ``shape``.
     """
-    if not path.exists():
+    if not exists(path):
         return "missing", []
-    if sha256 is not None and file_sha256(path) != sha256:
+    # A URL's shard is fetched once, then hashed and decoded from memory.
+    src: Location | io.BytesIO = io.BytesIO(read_bytes(path)) if is_url(path) else path
+    digest = hashlib.sha256(src.getbuffer()).hexdigest() if isinstance(src, io.BytesIO) else None
+    if sha256 is not None and (digest or file_sha256(path)) != sha256:
         return "its sha256 differs from the one the manifest recorded", []
     try:
-        records, arrays = read_shard(path)
+        records, arrays = read_shard(src)
     except Exception as e:  # any decode failure means "rebuild it"; the reason is logged
         return f"unreadable ({type(e).__name__}: {e})", []
     got = [(r["index"], r["kind"], r["seed"]) for r in records]
