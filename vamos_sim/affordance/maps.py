@@ -15,7 +15,7 @@ and a ramp side by side up to one elevated floor, and simpler ones), a generator
 from __future__ import annotations
 
 import logging
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -126,10 +126,16 @@ def reduce_headings(maps: NDArray[np.float32], how: Literal["min", "mean"]) -> N
 def save_figure(
     path: Path,
     terrain: Terrain,
-    maps: dict[str, NDArray[np.float32]],
+    maps: Mapping[str, NDArray[np.float32] | None],
     how: Literal["min", "mean"],
+    *,
+    missing: Mapping[str, str] | None = None,
+    dpi: int = 110,
 ) -> None:
-    """The side-by-side figure: scene geometry | one column per model (module doc)."""
+    """The side-by-side figure: scene geometry | one column per model (module doc). A model
+    whose map is None gets a grey panel with ``missing[name]`` (why it is absent) instead."""
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -146,23 +152,37 @@ def save_figure(
     im = axes[1, 0].imshow(np.hypot(gx, gy), origin="lower", extent=ext, cmap="magma", vmax=1.0)
     axes[1, 0].set_title("slope (rise per metre)")
     fig.colorbar(im, ax=axes[1, 0], shrink=0.8)
+    for ax in axes[:, 0]:
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
     for j, (name, m) in enumerate(maps.items(), start=1):
+        label = Path(name).name
+        if m is None:
+            for ax in axes[:, j]:
+                ax.set_xticks([])
+                ax.set_yticks([])
+                ax.set_facecolor("0.93")
+            axes[0, j].set_title(f"{label}: no model")
+            why = "\n".join(textwrap.wrap((missing or {}).get(name, "not loaded"), 34))
+            axes[0, j].text(
+                0.5, 0.5, why, ha="center", va="center", fontsize=8, transform=axes[0, j].transAxes
+            )
+            continue
         for i, (img, title) in enumerate(
             [
-                (reduce_headings(m, how), f"{name}: {how} over 8 headings"),
-                (m[0], f"{name}: heading +x"),
+                (reduce_headings(m, how), f"{label}: {how} over 8 headings"),
+                (m[0], f"{label}: heading +x"),
             ]
         ):
             im = axes[i, j].imshow(
                 img, origin="lower", extent=ext, cmap="RdYlGn", vmin=0.0, vmax=1.0
             )
             axes[i, j].set_title(title)
+            axes[i, j].set_xlabel("x (m)")
+            axes[i, j].set_ylabel("y (m)")
             fig.colorbar(im, ax=axes[i, j], shrink=0.8)
-    for ax in axes.ravel():
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+        fig.savefig(tmp, dpi=dpi, format="png")
     plt.close(fig)
 
 

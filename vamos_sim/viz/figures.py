@@ -334,7 +334,7 @@ def affordance_figure(
     cannot be loaded gets a panel naming why (and the command that trains one) instead of a map;
     if none loads this is an error. Returns (the PNG, {model: why it is missing})."""
     from vamos_sim import affordance as aff
-    from vamos_sim.affordance.maps import resample, resolve_terrain
+    from vamos_sim.affordance.maps import resample, resolve_terrain, save_figure
 
     if out.suffix.lower() != ".png":
         raise UserError(f"--out {str(out)!r} must end in .png")
@@ -354,53 +354,7 @@ def affordance_figure(
         maps[m] = model.dense(scene.heights, scene.cell_size)
     if len(missing) == len(models):
         raise UserError(f"no affordance model could be loaded: {next(iter(missing.values()))}")
-    plt = _plt()
-    n = 1 + len(maps)
-    fig, axes = plt.subplots(2, n, figsize=(3.6 * n, 6.4), squeeze=False, constrained_layout=True)
-    sx, sy = scene.size
-    ext = (0.0, sx, 0.0, sy)
-    im = axes[0, 0].imshow(scene.heights, origin="lower", extent=ext, cmap="terrain")
-    axes[0, 0].set_title(f"scene: {scene.kind} (height, m)")
-    fig.colorbar(im, ax=axes[0, 0], shrink=0.8)
-    gy, gx = np.gradient(scene.heights.astype(np.float64), scene.cell_size)
-    im = axes[1, 0].imshow(np.hypot(gx, gy), origin="lower", extent=ext, cmap="magma", vmax=1.0)
-    axes[1, 0].set_title("slope (rise per metre)")
-    fig.colorbar(im, ax=axes[1, 0], shrink=0.8)
-    for j, (name, dense) in enumerate(maps.items(), start=1):
-        label = Path(name).name
-        if dense is None:
-            for i in range(2):
-                ax = axes[i, j]
-                ax.set_xticks([])
-                ax.set_yticks([])
-                ax.set_facecolor("0.93")
-            axes[0, j].set_title(f"{label}: no model")
-            axes[0, j].text(
-                0.5,
-                0.5,
-                _wrap(missing[name], 34),
-                ha="center",
-                va="center",
-                fontsize=8,
-                transform=axes[0, j].transAxes,
-            )
-            continue
-        for i, (img, title) in enumerate(
-            [
-                (dense.min(axis=0), f"{label}: min over 8 headings"),
-                (dense[0], f"{label}: heading +x"),
-            ]
-        ):
-            im = axes[i, j].imshow(img, origin="lower", extent=ext, cmap="RdYlGn", vmin=0, vmax=1)
-            axes[i, j].set_title(title)
-            fig.colorbar(im, ax=axes[i, j], shrink=0.8)
-            axes[i, j].set_xlabel("x (m)")
-            axes[i, j].set_ylabel("y (m)")
     out.parent.mkdir(parents=True, exist_ok=True)
-    return _save(fig, out), missing
-
-
-def _wrap(text: str, width: int) -> str:
-    import textwrap
-
-    return "\n".join(textwrap.wrap(text, width))
+    save_figure(out, scene, maps, "min", missing=missing, dpi=DPI)
+    log.info("wrote %s", out)
+    return out, missing
