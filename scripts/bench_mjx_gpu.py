@@ -45,14 +45,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from vamos_sim.data import LabelConfig, RolloutLabels, label_rollouts
-from vamos_sim.data.sampling import heading_of_bin, sample_starts, travel_distance
-from vamos_sim.robots import get_robot
-from vamos_sim.sim import build_scene, initial_qpos, standable
+from vamos_sim.data.rows import terrain_starts
+from vamos_sim.data.sampling import heading_of_bin
 from vamos_sim.sim.engine import available_cpus
-from vamos_sim.terrain import Terrain, load_set
+from vamos_sim.terrain import load_set
 from vamos_sim.terrain._sets import generate_set, preset_config
 
 #: The tolerances of the module docstring.
@@ -77,30 +75,6 @@ def card() -> str:
         )
         smi = "; nvidia-smi: " + "; ".join(q.stdout.strip().splitlines())
     return f"jax {jax.__version__} devices [{devs}]{smi}"
-
-
-def starts_for(
-    robot: str, index: int, terrain: Terrain, count: int
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``count`` starts and headings of terrain ``index``, drawn as ``data.rows`` draws them."""
-    spec = get_robot(robot)
-    label = LabelConfig()
-    rng = np.random.default_rng(np.random.SeedSequence([0, index]))
-    model = build_scene(terrain, spec)
-
-    def accept(xy: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.bool_]:
-        q = initial_qpos(model, terrain, spec, xy[:, 0], xy[:, 1], yaw)
-        return standable(model, terrain, q.reshape(len(xy), model.nq), robot=spec)
-
-    starts, bins = sample_starts(
-        terrain.size,
-        count,
-        rng,
-        margin_m=label.off_map_margin_m,
-        travel_m=travel_distance(spec.command_speed, label.horizon_s),
-        accept=accept,
-    )
-    return starts, heading_of_bin(bins)
 
 
 def agreement(nat: list[RolloutLabels], mjx: list[RolloutLabels]) -> dict[str, Any]:
@@ -174,7 +148,8 @@ def main() -> int:
             nat, mj, t_nat, t_mjx, steps_nat, steps_mjx = [], [], 0.0, [], 0, 0
             for i in range(len(tset)):
                 t = tset[i]
-                s, h = starts_for(robot, i, t, args.batch)
+                s, bins = terrain_starts(robot, i, t, args.batch, seed=0)
+                h = heading_of_bin(bins)
                 kw: dict[str, Any] = dict(seed=0, horizon_s=args.horizon_s)
                 t0 = time.perf_counter()
                 nat.append(label_rollouts(robot, t, s, h, backend="native", **kw))

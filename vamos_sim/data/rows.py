@@ -68,6 +68,30 @@ def rows_code_hash() -> str:
     return h.hexdigest()
 
 
+def terrain_starts(
+    robot: str, terrain_index: int, terrain: Any, count: int, *, seed: int
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """The seeded starts of one terrain's rows: ((count, 2) points, metres, (count,) heading
+    bins), standable for ``robot``, drawn from ``SeedSequence([seed, terrain_index])``."""
+    spec = get_robot(robot)
+    label = LabelConfig()
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(terrain_index)]))
+    model = build_scene(terrain, spec)
+
+    def accept(xy: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.bool_]:
+        q = initial_qpos(model, terrain, spec, xy[:, 0], xy[:, 1], yaw)
+        return standable(model, terrain, q.reshape(len(xy), model.nq), robot=spec)
+
+    return sample_starts(
+        terrain.size,
+        count,
+        rng,
+        margin_m=label.off_map_margin_m,
+        travel_m=travel_distance(spec.command_speed, label.horizon_s),
+        accept=accept,
+    )
+
+
 def terrain_rows(
     robot: str,
     terrain_index: int,
@@ -81,23 +105,7 @@ def terrain_rows(
     """The rows of one terrain: ``per_terrain`` rollouts from its own seeded starts.
 
     Returns (columns of ``COLUMNS``, physics steps simulated)."""
-    spec = get_robot(robot)
-    label = LabelConfig()
-    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(terrain_index)]))
-    model = build_scene(terrain, spec)
-
-    def accept(xy: NDArray[np.float64], yaw: NDArray[np.float64]) -> NDArray[np.bool_]:
-        q = initial_qpos(model, terrain, spec, xy[:, 0], xy[:, 1], yaw)
-        return standable(model, terrain, q.reshape(len(xy), model.nq), robot=spec)
-
-    starts, bins = sample_starts(
-        terrain.size,
-        per_terrain,
-        rng,
-        margin_m=label.off_map_margin_m,
-        travel_m=travel_distance(spec.command_speed, label.horizon_s),
-        accept=accept,
-    )
+    starts, bins = terrain_starts(robot, terrain_index, terrain, per_terrain, seed=seed)
     headings = heading_of_bin(bins)
     lab = label_rollouts(
         robot, terrain, starts, headings, seed=0, backend=backend, num_threads=num_threads
