@@ -303,6 +303,20 @@ def test_perceptive_trot_climbs_stairs_of_0_15_m_rise() -> None:
     assert not blind.success.any(), blind.cause
 
 
+def test_perceptive_trot_walks_down_stairs_of_0_15_m_rise() -> None:
+    """The same staircase walked down: 16 starts on the top flat at x = 9 m heading -x, 1 m/s,
+    3 s. Fixing the touchdown point in the world late in a swing that steps down, and dropping
+    the servo lead, took this from 0 of 16 (all falls) to 16 of 16 when it was written; at
+    least 13 of 16 must time out at least 3 steps down (ground <= top - 0.45 m)."""
+    ter = generate("stairs", seed=0, step_rise=(0.15, 0.15), direction="+x")
+    starts = np.column_stack([np.full(16, 9.0), np.linspace(2.0, 8.0, 16)])
+    lab = label_rollouts("spot", ter, starts, np.full(16, np.pi), seed=0)
+    assert lab.success.sum() >= 13, lab.cause
+    end = lab.path[np.arange(16), lab.path_len - 1]
+    top = ter.height_at(starts[:1])[0]
+    assert np.all(ter.height_at(end[lab.success]) <= top - 0.45 + 1e-6)
+
+
 def test_climbs_a_ramp_of_slope_0_2_mostly() -> None:
     """The roll / pitch integral levels the body on a slope. scripts/gait_check.py measured 32 of
     32 successes on a 0.2 ramp (18 of 32 without the integral); here 8 starts, of which at least
@@ -336,6 +350,11 @@ def test_height_map_samples_and_moves_touchdowns_off_riser_edges() -> None:
     # Facing -x the same -0.06 m shift along the heading (ties go short, toward the body) is
     # +0.06 m in the world: to 2.56, on the step.
     np.testing.assert_allclose(moved[1], [[0.44, 0.0], [1.5, 0.0]], atol=1e-12)
+    # level() inverts world() at any pose.
+    rng = np.random.default_rng(1)
+    poses, yaws = rng.uniform(0, 6, (5, 3)), rng.uniform(-np.pi, np.pi, 5)
+    lv = rng.uniform(-1, 1, (5, 4, 2))
+    np.testing.assert_allclose(hm.level(poses, yaws, hm.world(poses, yaws, lv)), lv, atol=1e-12)
     # Heights: bilinear between the cell centres; the dilated map is the step a cell early.
     h = hm.height(base[:1], yaw[:1], np.array([[[0.49, 0.0], [0.0, 0.0]]]))
     np.testing.assert_allclose(h, [[0.15 * 0.3, 0.0]], atol=1e-6)

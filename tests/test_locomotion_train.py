@@ -58,8 +58,11 @@ def test_short_ppo_on_flat_ground_raises_the_mean_reward() -> None:
     residual penalty that makes it costly) PPO pulls the mean reward up."""
     torch.set_num_threads(1)
     # Episodes as long as a rollout, so that every iteration sees the same phase of them.
+    # 64 environments: with 16 the batch (256 steps) was too small for the trend to stand out
+    # of the noise (measured on the trot that walks down stairs: -3.62 -> -3.63).
     env = replace(
         FLAT_ENV,
+        num_envs=64,
         episode_s=0.32,
         commands=CommandConfig(settle_s=0.0, zero_fraction=0.0),
         rewards=RewardConfig(residual=-10.0),
@@ -77,7 +80,7 @@ def test_short_ppo_on_flat_ground_raises_the_mean_reward() -> None:
     # The first iteration acts on unset observation statistics: compare from the second on.
     first, last = np.mean(means[1:4]), np.mean(means[-3:])
     slope = np.polyfit(np.arange(len(means) - 1), means[1:], 1)[0]
-    assert last > first and slope > 0, means  # measured: -3.67 -> -3.55 (seed 1)
+    assert last > first and slope > 0, means  # measured: -3.51 -> -3.29 (seed 1)
 
 
 def test_train_cli_checkpoint_resume_and_refusals(tmp_path: Path) -> None:

@@ -107,6 +107,7 @@ class TrotDriver:
         g._v_int[rows] = 0.0
         g._amp[rows] = 0.0
         g._down[rows] = False
+        g._frozen[rows] = False
         yaw = yaw_of_quat(state.base_quat[rows])
         g._ground[rows] = g._hmap.height(state.base_pos[rows], yaw, feet[:, :, :2])
         g._z_des[rows] = state.base_pos[rows, 2]

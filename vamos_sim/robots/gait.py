@@ -27,17 +27,20 @@
 - **Perception** (``TrotGait(terrain=...)``, what ``make_trot_controller`` builds from the
   scene's hfield "terrain": the simulated equivalent of the height samples a perceptive
   controller gets). Positions are predicted in the world from the base pose plus the planned
-  body motion until touchdown. (1) Body: the height reference is the mean terrain height
-  under the 4 nominal feet (each averaged over +-0.1 m fore-aft) plus ``body_height_m``,
-  rate-limited; the attitude loop levels the body to the pitch / roll of that terrain
-  (``terrain_attitude_gain``) instead of to zero. Stance feet hold the ground height measured
-  at touchdown. (2) Touchdown: the Raibert point moves fore-aft by the smallest shift
-  (<= 0.12 m) that lands on a cell with no riser within ``edge_margin_m`` and with room
-  for the shank behind the foot (``shank_slope``: walking down, a foot put just past the edge
-  leaves its shank on the edge). (3) Swing: from the lift-off ground to the touchdown ground,
-  rising ahead of the fore-aft motion when it steps up (done at 70 % of the swing); stepping
-  down, the fore-aft motion leads (done at 70 %), the foot rises over the edge in the first
-  30 % and then comes down in one smooth descent (a swing found to step down keeps that
+  body motion until touchdown. (1) Body: the height reference is the mean terrain height under
+  the 4 nominal feet (each averaged over +-0.1 m fore-aft) plus ``body_height_m``, rate-limited;
+  the attitude loop levels the body to the pitch / roll of that terrain
+  (``terrain_attitude_gain``) instead of to zero. Stance feet hold the ground height measured at
+  touchdown. (2) Touchdown: the Raibert point moves fore-aft by the smallest shift (<= 0.12 m)
+  that lands on a cell with no riser within ``edge_margin_m`` and with room for the shank behind
+  the foot (``shank_slope``: walking down, a foot put just past the edge leaves its shank on the
+  edge). From ``AIM_FREEZE`` of a swing on, a swing that steps down, or one whose re-aim would
+  move the touchdown across a riser, keeps its touchdown point fixed in the world (re-aimed
+  across an edge, the landing height changes by a whole step within one control step and the
+  foot strikes the tread at several m/s). (3) Swing: from the lift-off ground to the touchdown
+  ground, rising ahead of the fore-aft motion when it steps up (done at 70 % of the swing);
+  stepping down, the fore-aft motion leads (done at 70 %), the foot rises over the edge in the
+  first 30 % and then comes down in one smooth descent (a swing found to step down keeps that
   profile to touchdown). A bump of at least ``step_height_m`` is raised (up to
   ``max_swing_apex_m``) until the foot clears, by ``swing_clearance_m``, the highest ground
   within a foot radius at 8 points along the rest of its path.
@@ -46,8 +49,10 @@
   attitude_rate_gain * roll_rate`` (pitch alike): the stance legs push the body back toward
   level (the integral levels it on a slope), and the swing feet follow a path level in the
   world.
-- **Servo lead.** The foot targets lead the planned foot motion by ``target_lead_s`` to make up
-  for the damping term of MuJoCo's position actuators (the asset's kp / kv are unchanged).
+- **Servo lead.** The foot targets can lead the planned foot motion by ``target_lead_s`` to
+  make up for the damping term of MuJoCo's position actuators (the asset's kp / kv are
+  unchanged); off by default: walking down stairs, a lead carried swing feet past their
+  touchdown points onto the riser edges.
 - **Standing.** An environment whose planar command is below ``stand_speed`` stands still.
   Perceptive: every foot stays where it is on the ground, the body height follows the terrain
   and the body leans ``stand_attitude_gain`` of its slope (default 0: level; feet fitted to
@@ -83,6 +88,8 @@ STEP_DETECT_M = 0.02
 STEP_LEAD = 0.7
 #: On a step down, the foot has risen over the edge at this swing fraction and descends after.
 DOWN_RISE = 0.3
+#: From this swing fraction on, the touchdown point is fixed in the world (no more re-aiming).
+AIM_FREEZE = 0.4
 #: Radius of the foot sphere, metres (``assets/spot_proxy.xml``).
 FOOT_RADIUS = 0.035
 
@@ -132,15 +139,19 @@ class TrotGaitConfig:
     """Yaw-rate command clip, rad/s."""
     max_step_m: float = 0.25
     """Largest horizontal distance of a touchdown point from its nominal foot point, metres."""
-    target_lead_s: float = 0.01
+    target_lead_s: float = 0.0
     """Foot targets lead the planned foot motion by this many seconds,
     ``p_target = p_plan + lead * dp_plan/dt``: with MuJoCo's position actuators
     (``kp (q_target - q) - kv dq``) a lead of ``kv / kp`` (10 / 400 = 0.025 s) would cancel
     the damping lag; above about 0.01 s the swing feet strike the ground hard on 0.05 m-cell
-    heightfields and the trot stumbles."""
-    max_accel: float = 3.0
+    heightfields and the trot stumbles, and 0.01 s still carries a swing foot past its
+    touchdown point onto a riser's edge (walking down 0.15 m stairs: 0.62 success with 0.01,
+    0.75 with 0; BENCHMARKS.md)."""
+    max_accel: float = 5.0
     """Rate limit on the planar command the gait follows, m/s^2 (a step command from rest
-    would otherwise kick the body over)."""
+    would otherwise kick the body over; at 3 a walk started on a 0.3 slope facing up had not
+    reached the label's 0.3 m/s wall threshold at 0.5 s: 0.52 success at any heading there,
+    0.88 at 5; BENCHMARKS.md)."""
     stand_speed: float = 0.05
     """Planar commands slower than this stand still (see **Standing** above), m/s."""
     swing_clearance_m: float = 0.06
@@ -164,8 +175,10 @@ class TrotGaitConfig:
     terrain_roll_gain: float = 1.0
     """Perceptive only: fraction of the terrain's side slope under the feet (left-right height
     difference) the walking body rolls to, dimensionless (0..1)."""
-    body_height_rate: float = 0.6
-    """Perceptive only: rate limit of the body-height reference, m/s."""
+    body_height_rate: float = 0.4
+    """Perceptive only: rate limit of the body-height reference, m/s (walking down 0.15 m
+    stairs of 0.4 m treads at 1 m/s needs 0.375 on average; 0.6 let the base drop faster than
+    the 1 m/s fall test when a walk began on a staircase)."""
     stand_attitude_gain: float = 0.0
     """Perceptive only: fraction of the terrain's slope the body pitches / rolls to while
     standing (planar command below ``stand_speed``), dimensionless (0..1). Standing holds the
@@ -291,6 +304,8 @@ class TrotGait:
         self._ground = np.zeros((0, 4))  # (N, 4) terrain height under each stance foot, world
         self._amp = np.zeros((0, 4))  # (N, 4) swing bump of the current swing, metres
         self._down = np.zeros((0, 4), dtype=bool)  # (N, 4) the current swing steps down
+        self._aim = np.zeros((0, 4, 2))  # (N, 4, 2) touchdown point, terrain frame
+        self._frozen = np.zeros((0, 4), dtype=bool)  # (N, 4) the touchdown point is frozen
         self._z_des = np.zeros(0)  # (N,) body-height reference, world z, metres
         self._map: HeightMap | None = None
         if self.terrain is not None:
@@ -319,6 +334,8 @@ class TrotGait:
         self._ground = np.zeros((num_envs, 4))
         self._amp = np.zeros((num_envs, 4))
         self._down = np.zeros((num_envs, 4), dtype=bool)
+        self._aim = np.zeros((num_envs, 4, 2))
+        self._frozen = np.zeros((num_envs, 4), dtype=bool)
         self._z_des = np.zeros(num_envs)
 
     def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -338,6 +355,8 @@ class TrotGait:
             self._v_int = np.zeros((n, 2))
             self._amp = np.zeros((n, 4))
             self._down = np.zeros((n, 4), dtype=bool)
+            self._aim = np.zeros((n, 4, 2))
+            self._frozen = np.zeros((n, 4), dtype=bool)
             if self.terrain is not None:
                 yaw0 = yaw_of_quat(state.base_quat)
                 self._ground = self._hmap.height(state.base_pos, yaw0, self._feet[:, :, :2])
@@ -379,6 +398,7 @@ class TrotGait:
         self._liftoff[:, lifting] = feet[:, lifting]
         self._amp[:, lifting] = 0.0
         self._down[:, lifting] = False
+        self._frozen[:, lifting] = False
         # Touchdown: stance starts where the foot really is (the swing lags its target; a stance
         # target ahead of the foot would push the body backwards).
         landing = stance & ~self._was_stance
@@ -415,9 +435,24 @@ class TrotGait:
             # The body moves on until touchdown: look where the foot will land in the world.
             ahead = ((1.0 - s_sw) * swing_s)[None, :, None] * v_cmd[:, None, :]
             swing_legs = np.flatnonzero(~stance)
-            sl = target[:, swing_legs] + ahead[:, swing_legs]
+            sl = self._hmap.avoid_edges(
+                state.base_pos, yaw, target[:, swing_legs] + ahead[:, swing_legs]
+            )
+            # Late in a swing that steps down, or one whose re-aim would cross a riser, the
+            # touchdown point stays where it is in the world: re-aimed across an edge it would
+            # move the landing height by a whole step in one control step, and the foot would
+            # strike the tread at several m/s.
+            cand = self._hmap.world(state.base_pos, yaw, sl)
+            prev = self._aim[:, swing_legs]
+            height_at = self._hmap.terrain.height_at
+            jump = np.abs(height_at(cand) - height_at(prev)) > STEP_DETECT_M
+            late = (s_sw[swing_legs] >= AIM_FREEZE)[None, :] & (self._down[:, swing_legs] | jump)
+            keep = self._frozen[:, swing_legs] | late
+            self._aim[:, swing_legs] = np.where(keep[..., None], prev, cand)
+            self._frozen[:, swing_legs] = keep
             target[:, swing_legs] = (
-                self._hmap.avoid_edges(state.base_pos, yaw, sl) - ahead[:, swing_legs]
+                self._hmap.level(state.base_pos, yaw, self._aim[:, swing_legs])
+                - ahead[:, swing_legs]
             )
         # Targets are held for the next dt: aim at where the swing should be at its end.
         horiz, height = swing_profile(s_sw)

@@ -97,6 +97,18 @@ class HeightMap:
         wy = by + s * xy[..., 0] + c * xy[..., 1]
         return np.stack([wx, wy], axis=-1)
 
+    def level(
+        self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], w: NDArray[np.float64]
+    ) -> NDArray[np.float64]:
+        """The inverse of ``world``: terrain-frame points ``w`` (N, ..., 2) -> (N, ..., 2)
+        level-frame points of robots at ``base_pos`` (N, 3) with ``yaw`` (N,), metres."""
+        c, s = np.cos(yaw), np.sin(yaw)
+        shape = (-1,) + (1,) * (w.ndim - 2)
+        c, s = c.reshape(shape), s.reshape(shape)
+        dx = w[..., 0] - (base_pos[:, 0].reshape(shape) - self.origin[0])
+        dy = w[..., 1] - (base_pos[:, 1].reshape(shape) - self.origin[1])
+        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
     def height(
         self,
         base_pos: NDArray[np.float64],
