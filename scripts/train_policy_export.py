@@ -48,7 +48,7 @@ def main(args: ExportArgs) -> None:
         return
     scenes = tuple(args.scenes) or None
     results = [
-        evaluate(c, episodes=args.eval_episodes, seed=args.seed, scenes=scenes)
+        evaluate(c, episodes=args.eval_episodes, seed=args.seed, scenes=scenes, policy=args.out)
         for c in ("policy", "trot")
     ]
     for r in results:

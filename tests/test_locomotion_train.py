@@ -198,3 +198,14 @@ def test_eval_policy_cli_runs_and_refuses_unknown_scenes(
     (result,) = json.loads(capsys.readouterr().out)
     (row,) = result["scenes"]
     assert row["scene"] == "flat" and row["episodes"] == 2 and row["success"] == 1.0
+
+
+def test_evaluate_runs_the_policy_folder_it_is_given(tmp_path: Path) -> None:
+    """``evaluate(policy=DIR)`` rolls out the policy in DIR, not the shipped one (the export
+    script evaluates the folder it exported to): a folder without a policy falls back to the
+    trot with the warning that names that folder."""
+    from vamos_sim.locomotion.evaluate import evaluate
+
+    with pytest.warns(UserWarning, match=f"no learned policy at {tmp_path}"):
+        result = evaluate("policy", episodes=1, scenes=("flat",), policy=tmp_path)
+    assert result["scenes"][0]["success"] == 1.0

@@ -18,6 +18,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -109,12 +110,13 @@ def _starts(
     return xy, scene.heading + rng.uniform(-0.5, 0.5, n)
 
 
-def controller_factory(name: str) -> Callable[[Any], Any]:
-    """ "policy" (the shipped learned policy) or "trot" (the perceptive trot)."""
+def controller_factory(name: str, policy: Path | None = None) -> Callable[[Any], Any]:
+    """ "policy" (the learned policy in the folder ``policy``, default the shipped one) or
+    "trot" (the perceptive trot)."""
     if name == "policy":
         from vamos_sim.locomotion.policy import make_policy_controller
 
-        return make_policy_controller
+        return lambda model: make_policy_controller(model, policy)
     if name == "trot":
         from vamos_sim.robots import make_trot_controller
 
@@ -123,9 +125,16 @@ def controller_factory(name: str) -> Callable[[Any], Any]:
 
 
 def evaluate_scene(
-    scene: Scene, controller: str, *, episodes: int, seed: int, terrains: int = 4
+    scene: Scene,
+    controller: str,
+    *,
+    episodes: int,
+    seed: int,
+    terrains: int = 4,
+    policy: Path | None = None,
 ) -> dict[str, Any]:
-    """Figures of one scene: ``episodes`` rollouts over ``terrains`` seeds of its terrain."""
+    """Figures of one scene: ``episodes`` rollouts over ``terrains`` seeds of its terrain
+    (``policy``: the learned policy's folder, default the shipped one)."""
     from vamos_sim.data import label_rollouts
     from vamos_sim.robots._registry import use_controller
 
@@ -134,7 +143,7 @@ def evaluate_scene(
     causes: dict[str, int] = {}
     ok, ok_eval, err = 0, 0, []
     t0, physics = time.perf_counter(), 0
-    with use_controller("spot", controller_factory(controller)):
+    with use_controller("spot", controller_factory(controller, policy)):
         for t, k in enumerate(per):
             if k == 0:
                 continue
@@ -170,11 +179,17 @@ def evaluate_scene(
 
 
 def evaluate(
-    controller: str, *, episodes: int, seed: int = 0, scenes: tuple[str, ...] | None = None
+    controller: str,
+    *,
+    episodes: int,
+    seed: int = 0,
+    scenes: tuple[str, ...] | None = None,
+    policy: Path | None = None,
 ) -> dict[str, Any]:
-    """Figures of every scene (or those named) for one controller."""
+    """Figures of every scene (or those named) for one controller (``policy``: the learned
+    policy's folder, default the shipped one)."""
     rows = [
-        evaluate_scene(s, controller, episodes=episodes, seed=seed)
+        evaluate_scene(s, controller, episodes=episodes, seed=seed, policy=policy)
         for s in SCENES
         if scenes is None or s.name in scenes
     ]
