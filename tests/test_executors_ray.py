@@ -11,7 +11,6 @@ import json
 import subprocess
 import sys
 import textwrap
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -106,24 +105,26 @@ def _ray_workers_running(task: str) -> list[int]:
     return pids
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
-def test_a_task_killed_mid_run_is_retried_nothing_duplicated_or_lost(
-    cluster: None, terrains: Path, tmp_path: Path
-) -> None:
-    """SIGKILL the worker running a shard while it runs: Ray runs the task again, and the data
-    set has every shard once, with the bytes of an uninterrupted local run."""
-    killed: list[int] = []
-    stop = threading.Event()
+#: The kill test's body, run in its own Python process (the Ray driver there): see the test.
+_KILL_SCRIPT = textwrap.dedent(
+    """
+    import json, os, signal, sys, threading, time
+    from pathlib import Path
+    import ray
+    sys.path.insert(0, sys.argv[3])
+    from test_executors_ray import _cfg, _files, _ray_workers_running
+    from vamos_sim.data.collect import collect
 
-    def killer() -> None:
+    terrains, out = Path(sys.argv[1]), Path(sys.argv[2])
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    killed, stop = [], threading.Event()
+
+    def killer():
         while not stop.is_set() and not killed:
             pids = _ray_workers_running("_shard_job")
             if pids:
                 time.sleep(0.05)  # well inside the task (each runs ~0.3 s or more)
                 try:
-                    import os
-                    import signal
-
                     os.kill(pids[0], signal.SIGKILL)
                     killed.append(pids[0])
                 except ProcessLookupError:
@@ -133,18 +134,55 @@ def test_a_task_killed_mid_run_is_retried_nothing_duplicated_or_lost(
     t = threading.Thread(target=killer, daemon=True)
     t.start()
     try:
-        rep = collect(_cfg(terrains, tmp_path / "ray", executor="ray", per_terrain=8))
+        rep = collect(_cfg(terrains, out / "ray", executor="ray", per_terrain=8))
     finally:
         stop.set()
         t.join(timeout=10)
-    assert killed, "no running shard task was seen to kill"
-    m = json.loads((tmp_path / "ray" / "manifest.json").read_text())
+    ray.shutdown()
+    print(json.dumps({"killed": len(killed), "shards_built": rep.shards_built}))
+    """
+)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_a_task_killed_mid_run_is_retried_nothing_duplicated_or_lost(
+    terrains: Path, tmp_path: Path
+) -> None:
+    """SIGKILL the worker running a shard while it runs: Ray runs the task again, and the data
+    set has every shard once, with the bytes of an uninterrupted local run.
+
+    The Ray driver runs in a child process: killing a worker mid-task sometimes trips a check
+    inside Ray 2.61's task manager ("Tried to complete task that was not pending", the race of
+    ray-project/ray#54798), which aborts the driver process. In pytest's own process that
+    killed the whole suite without a word; here a driver killed by a signal is run once more,
+    and anything else fails the test."""
+    for attempt in range(2):
+        out = tmp_path / f"attempt{attempt}"
+        run = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                _KILL_SCRIPT,
+                str(terrains),
+                str(out),
+                str(Path(__file__).parent),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+        if run.returncode >= 0:
+            break
+    assert run.returncode == 0, run.stdout + run.stderr
+    report = json.loads(run.stdout.strip().splitlines()[-1])
+    assert report["killed"] >= 1, "no running shard task was seen to kill"
+    m = json.loads((out / "ray" / "manifest.json").read_text())
     files = [s["file"] for s in m["shards"]]
     assert m["complete"] and files == [f"shard_{i:05d}.npz" for i in range(5)]
-    assert m["rows_done"] == m["rows_planned"] == 40 and rep.shards_built == 5
-    assert sorted(p.name for p in (tmp_path / "ray").iterdir()) == ["manifest.json", *files]
+    assert m["rows_done"] == m["rows_planned"] == 40 and report["shards_built"] == 5
+    assert sorted(p.name for p in (out / "ray").iterdir()) == ["manifest.json", *files]
     collect(_cfg(terrains, tmp_path / "local", per_terrain=8))
-    assert _files(tmp_path / "ray") == _files(tmp_path / "local")
+    assert _files(out / "ray") == _files(tmp_path / "local")
 
 
 def test_workers_without_the_package_are_named(cluster: None, tmp_path: Path) -> None:
