@@ -112,7 +112,7 @@ _KILL_SCRIPT = textwrap.dedent(
     from pathlib import Path
     import ray
     sys.path.insert(0, sys.argv[3])
-    from test_executors_ray import _cfg, _files, _ray_workers_running
+    from test_executors_ray import _cfg, _ray_workers_running
     from vamos_sim.data.collect import collect
 
     terrains, out = Path(sys.argv[1]), Path(sys.argv[2])
