@@ -304,15 +304,18 @@ def test_perceptive_trot_climbs_stairs_of_0_15_m_rise() -> None:
 
 
 def test_perceptive_trot_walks_down_stairs_of_0_15_m_rise() -> None:
-    """The same staircase walked down: 16 starts on the top flat at x = 9 m heading -x, 1 m/s,
-    3 s. Fixing the touchdown point in the world late in a swing that steps down, and dropping
-    the servo lead, took this from 0 of 16 (all falls) to 16 of 16 when it was written; at
-    least 13 of 16 must time out at least 3 steps down (ground <= top - 0.45 m)."""
+    """The same staircase walked down: 32 starts on the top flat (x in 8.8-9.2 m, heading -x
+    +-0.3 rad), 1 m/s, 3 s: at least half time out at least 3 steps down (ground <= top -
+    0.45 m). The trot before touchdown points were fixed late in a swing walked down 0.28 of
+    the acceptance scene's 100 rollouts (BENCHMARKS.md), 0.78 now; these 32 gave 18 when this
+    was written. (This test used to start all its rollouts at x = 9 m facing exactly -x: on a
+    staircase uniform along y they were one trajectory 16 times, which passed or failed whole.)"""
     ter = generate("stairs", seed=0, step_rise=(0.15, 0.15), direction="+x")
-    starts = np.column_stack([np.full(16, 9.0), np.linspace(2.0, 8.0, 16)])
-    lab = label_rollouts("spot", ter, starts, np.full(16, np.pi), seed=0)
-    assert lab.success.sum() >= 13, lab.cause
-    end = lab.path[np.arange(16), lab.path_len - 1]
+    rng = np.random.default_rng(0)
+    starts = np.column_stack([rng.uniform(8.8, 9.2, 32), np.linspace(2.0, 8.0, 32)])
+    lab = label_rollouts("spot", ter, starts, np.pi + rng.uniform(-0.3, 0.3, 32), seed=0)
+    assert lab.success.sum() >= 16, lab.cause
+    end = lab.path[np.arange(32), lab.path_len - 1]
     top = ter.height_at(starts[:1])[0]
     assert np.all(ter.height_at(end[lab.success]) <= top - 0.45 + 1e-6)
 

@@ -53,6 +53,10 @@
   make up for the damping term of MuJoCo's position actuators (the asset's kp / kv are
   unchanged); off by default: walking down stairs, a lead carried swing feet past their
   touchdown points onto the riser edges.
+- **Starting.** When the gait (re)starts, the body-height reference sits the servos' static
+  deflection (``stance_preload_m``) above the base, so that the stance legs keep carrying the
+  body, and a walk begun from a stand turns the body's attitude reference from level to the
+  terrain's slope over ``attitude_blend_s``.
 - **Standing.** An environment whose planar command is below ``stand_speed`` stands still.
   Perceptive: every foot stays where it is on the ground, the body height follows the terrain
   and the body leans ``stand_attitude_gain`` of its slope (default 0: level; feet fitted to
@@ -187,6 +191,19 @@ class TrotGaitConfig:
     over; level, it stays over the middle of its feet (``scripts/stand_check.py`` measures
     both)."""
 
+    attitude_blend_s: float = 0.3
+    """Perceptive only: when a walk starts from a stand, the body's attitude reference moves
+    from the standing one (level) to the walking one (the terrain's slope) over this many
+    seconds, linearly (0: at once). At once, a walk started facing down a 0.15 m staircase
+    turned the reference by 20 deg in one control step: the front legs folded, no foot carried
+    the body for 0.1 s and it dropped faster than the 1 m/s fall test."""
+    stance_preload_m: float = 0.014
+    """Perceptive only: when the gait (re)starts, the body-height reference is this far above
+    the base, metres: the position servos' static deflection under the robot's weight (0.0136 m
+    measured standing on flat ground at kp 400). Started at the base's height, the stance
+    targets equalled where the loaded feet already were, the legs let go of the body and it
+    fell freely by that much at the start of every settle phase and every walk."""
+
     def __post_init__(self) -> None:
         checks = {
             "control_dt": 0 < self.control_dt <= 0.1,
@@ -212,6 +229,8 @@ class TrotGaitConfig:
             "terrain_roll_gain": 0 <= self.terrain_roll_gain <= 1,
             "body_height_rate": self.body_height_rate > 0,
             "stand_attitude_gain": 0 <= self.stand_attitude_gain <= 1,
+            "attitude_blend_s": self.attitude_blend_s >= 0,
+            "stance_preload_m": 0 <= self.stance_preload_m <= 0.05,
         }
         for name, ok in checks.items():
             value = getattr(self, name)
@@ -307,6 +326,7 @@ class TrotGait:
         self._aim = np.zeros((0, 4, 2))  # (N, 4, 2) touchdown point, terrain frame
         self._frozen = np.zeros((0, 4), dtype=bool)  # (N, 4) the touchdown point is frozen
         self._z_des = np.zeros(0)  # (N,) body-height reference, world z, metres
+        self._walk_s = np.zeros(0)  # (N,) seconds walked since the last stand
         self._map: HeightMap | None = None
         if self.terrain is not None:
             self._map = HeightMap(
@@ -337,6 +357,7 @@ class TrotGait:
         self._aim = np.zeros((num_envs, 4, 2))
         self._frozen = np.zeros((num_envs, 4), dtype=bool)
         self._z_des = np.zeros(num_envs)
+        self._walk_s = np.zeros(num_envs)
 
     def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
         """command: (N, 3) body-frame (vx m/s, vy m/s, yaw rate rad/s) -> (N, 12) targets, rad."""
@@ -357,17 +378,25 @@ class TrotGait:
             self._down = np.zeros((n, 4), dtype=bool)
             self._aim = np.zeros((n, 4, 2))
             self._frozen = np.zeros((n, 4), dtype=bool)
+            self._walk_s = np.zeros(n)
             if self.terrain is not None:
                 yaw0 = yaw_of_quat(state.base_quat)
                 self._ground = self._hmap.height(state.base_pos, yaw0, self._feet[:, :, :2])
-                self._z_des = state.base_pos[:, 2].astype(np.float64).copy()
+                self._z_des = state.base_pos[:, 2].astype(np.float64) + cfg.stance_preload_m
         perceptive = self.terrain is not None
         standing = np.linalg.norm(cmd[:, :2], axis=1) < cfg.stand_speed
         att_des = np.zeros((n, 2))
         if perceptive:
             yaw = yaw_of_quat(state.base_quat)
-            pitch_gain = np.where(standing, cfg.stand_attitude_gain, cfg.terrain_attitude_gain)
-            roll_gain = np.where(standing, cfg.stand_attitude_gain, cfg.terrain_roll_gain)
+            self._walk_s = np.where(standing, 0.0, self._walk_s + cfg.control_dt)
+            blend = (
+                np.clip(self._walk_s / cfg.attitude_blend_s, 0.0, 1.0)
+                if cfg.attitude_blend_s > 0
+                else (~standing).astype(np.float64)
+            )
+            st = cfg.stand_attitude_gain
+            pitch_gain = st + blend * (cfg.terrain_attitude_gain - st)
+            roll_gain = st + blend * (cfg.terrain_roll_gain - st)
             z_before = self._z_des.copy()
             att_des = np.column_stack([roll_gain, pitch_gain]) * self._body_reference(
                 state.base_pos, yaw
