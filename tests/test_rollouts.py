@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 from _testbot import UNSTABLE_XML, PuckController, flat, puck_qpos, puck_scene, ramp, step_up
 
-from vamos_sim.data import CAUSES, LabelConfig, RolloutLabels, label_rollouts, label_states
+from vamos_sim.data import (
+    CAUSES,
+    LabelConfig,
+    RolloutLabels,
+    label_rollouts,
+    label_rollouts_batch,
+    label_states,
+)
 from vamos_sim.robots import RobotSpec, get_robot
 
 PUCK = RobotSpec(
@@ -162,6 +169,38 @@ def test_hound_threads_and_seeds_are_reproducible() -> None:
     s1 = label_rollouts("hound", ter, HOUND_STARTS, [0.0, 0.0], seed=6, **j)
     np.testing.assert_array_equal(s0.path, s0b.path)
     assert not np.array_equal(s0.path, s1.path, equal_nan=True)
+
+
+def test_a_batch_over_several_terrains_gives_each_terrains_labels() -> None:
+    """label_rollouts_batch (all terrains in one scene, side by side) against one label_rollouts
+    per terrain: the same causes, paths in each terrain's own frame, and the map's edge is each
+    terrain's own (a Hound started 1 m inside its terrain's +x edge and driving out is
+    off_map, not carried onto the next terrain)."""
+    terrains = [step_up(0.15, at_x=2.0, size=5.0), ramp(0.15, at_x=1.5, size=5.0), flat(5.0)]
+    starts = [HOUND_STARTS, HOUND_STARTS, [[4.0, 2.5], [1.0, 2.5]]]
+    headings = [[0.0, 0.0], [0.0, 0.0], [0.0, np.pi]]
+    one = [
+        label_rollouts("hound", t, s, h, seed=0, horizon_s=3.0)
+        for t, s, h in zip(terrains, starts, headings, strict=True)
+    ]
+    batch = label_rollouts_batch("hound", terrains, starts, headings, seed=0, horizon_s=3.0)
+    assert list(batch.cause) == ["wall", "wall", "timeout", "timeout", "off_map", "off_map"]
+    np.testing.assert_array_equal(batch.cause, np.concatenate([r.cause for r in one]))
+    np.testing.assert_array_equal(batch.path_len, np.concatenate([r.path_len for r in one]))
+    np.testing.assert_allclose(
+        batch.path, np.concatenate([r.path for r in one]), atol=1e-3, equal_nan=True
+    )
+    np.testing.assert_array_equal(batch.starts, np.concatenate(starts))
+    # Terrains of different cell sizes are labelled one by one: exactly label_rollouts.
+    mixed = label_rollouts_batch(
+        "hound", [terrains[0], flat(5.0, cell=0.1)], starts[:2], headings[:2], seed=0
+    )
+    alone = label_rollouts("hound", flat(5.0, cell=0.1), starts[1], headings[1], seed=0)
+    np.testing.assert_array_equal(mixed.path[2:], alone.path)
+    with pytest.raises(ValueError, match="one starts and one headings array per terrain"):
+        label_rollouts_batch("hound", terrains, starts[:2], headings, seed=0)
+    with pytest.raises(ValueError, match="outside the terrain"):
+        label_rollouts_batch("hound", terrains[:1], [[[6.0, 1.0]]], [[0.0]], seed=0)
 
 
 # --- Spot (default-pose PD only) --------------------------------------------------------------

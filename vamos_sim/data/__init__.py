@@ -3,6 +3,7 @@
 Public API::
 
     label_rollouts(robot, terrain, starts, headings, *, seed, ...) -> RolloutLabels
+    label_rollouts_batch(robot, terrains, starts, headings, ...)    several terrains, one batch
     label_states(model, spec, qpos, commands, *, config, ...)       the robot-agnostic core
     load_dataset(DIR) -> Dataset                                    a collected data set
     CollectConfig, collect                                          ``vamos-sim collect``
@@ -21,7 +22,12 @@ from vamos_sim.data.labels import (
     roll_pitch,
     termination_flags,
 )
-from vamos_sim.data.rollouts import RolloutLabels, label_rollouts, label_states
+from vamos_sim.data.rollouts import (
+    RolloutLabels,
+    label_rollouts,
+    label_rollouts_batch,
+    label_states,
+)
 
 __all__ = [
     "CAUSES",
@@ -33,6 +39,7 @@ __all__ = [
     "RolloutLabels",
     "compute_labels",
     "label_rollouts",
+    "label_rollouts_batch",
     "label_states",
     "load_dataset",
     "make_stop_fn",

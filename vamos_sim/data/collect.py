@@ -1,7 +1,9 @@
 """Collect a robot's labelled data set over a terrain set: ``vamos-sim collect``.
 
 For each terrain of the set, ``per_terrain`` rollouts of the robot's own controller through
-``label_rollouts`` (settle phase, then the paper's horizon and terminations): starts and
+``label_rollouts`` (settle phase, then the paper's horizon and terminations; on the native
+backend a shard's terrains go through ``label_rollouts_batch`` together, one controller call
+per control step for all their robots): starts and
 headings from ``vamos_sim.data.sampling.sample_starts`` (8 heading bins of 45 deg, positions
 clear of the map's edge, where the robot can be placed: ``vamos_sim.sim.standable``, no body
 part inside the terrain, every foot or wheel on the ground; a start that is not is drawn
@@ -59,7 +61,7 @@ from vamos_sim.data.dataset import (
     write_shard,
 )
 from vamos_sim.data.labels import CAUSES, LabelConfig
-from vamos_sim.data.rows import controller_identity, rows_code_hash, terrain_rows
+from vamos_sim.data.rows import controller_identity, rows_code_hash, shard_rows
 from vamos_sim.errors import UserError
 from vamos_sim.executors import EXECUTORS, Executor, make_executor
 from vamos_sim.logs import progress
@@ -205,22 +207,18 @@ def _shard_job(job: dict[str, Any]) -> dict[str, Any]:
     index ``start .. stop - 1``) and return its rows. Runs in a worker process or a Ray task;
     writes nothing (the caller writes the shard)."""
     t0 = time.perf_counter()
-    parts, steps = [], 0
-    for i, terrain in zip(range(job["start"], job["stop"]), job["terrains"], strict=True):
-        cols, n = terrain_rows(
-            job["robot"],
-            i,
-            terrain,
-            per_terrain=job["per_terrain"],
-            seed=job["seed"],
-            backend=job["backend"],
-            num_threads=job["num_threads"],
-        )
-        parts.append(cols)
-        steps += n
+    columns, steps = shard_rows(
+        job["robot"],
+        list(range(job["start"], job["stop"])),
+        job["terrains"],
+        per_terrain=job["per_terrain"],
+        seed=job["seed"],
+        backend=job["backend"],
+        num_threads=job["num_threads"],
+    )
     return {
         "file": job["file"],
-        "columns": {k: np.concatenate([p[k] for p in parts]) for k in COLUMNS},
+        "columns": {k: columns[k] for k in COLUMNS},
         "rows_code": rows_code_hash(),
         "env_steps": steps,
         "seconds": time.perf_counter() - t0,

@@ -123,9 +123,10 @@ class LabelConfig:
         return max(1, round(self.horizon_s / control_dt))
 
 
-Bounds = tuple[float, float, float, float]
+Bounds = tuple[float, float, float, float] | NDArray[np.float64]
 """``(x_min, y_min, x_max, y_max)`` metres, world frame: where the base may be without being
-``off_map``."""
+``off_map``; or an (N, 4) array of such rows, one per rollout (robots on several terrains in
+one scene, ``label_rollouts_batch``)."""
 
 
 def map_bounds(size: tuple[float, float], cfg: LabelConfig) -> Bounds:
@@ -135,11 +136,17 @@ def map_bounds(size: tuple[float, float], cfg: LabelConfig) -> Bounds:
     return (m, m, float(size[0]) - m, float(size[1]) - m)
 
 
-def _outside(xy: NDArray[np.float64], bounds: Bounds | None) -> NDArray[np.bool_]:
-    """(..., 2) -> (...) True where outside ``bounds`` (never for None or NaN)."""
+def _outside(
+    xy: NDArray[np.float64], bounds: Bounds | None, rows: NDArray[np.int64] | None = None
+) -> NDArray[np.bool_]:
+    """(n, ..., 2) -> (n, ...) True where outside ``bounds`` (never for None or NaN); per-rollout
+    bounds are taken at ``rows`` (default all), aligned with the first axis of ``xy``."""
     if bounds is None:
         return np.zeros(xy.shape[:-1], dtype=bool)
-    x0, y0, x1, y1 = bounds
+    b = np.asarray(bounds, dtype=np.float64)
+    if b.ndim == 2:
+        b = (b if rows is None else b[rows]).reshape(-1, *([1] * (xy.ndim - 2)), 4)
+    x0, y0, x1, y1 = (b[..., j] for j in range(4))
     x, y = xy[..., 0], xy[..., 1]
     return np.asarray((x < x0) | (x > x1) | (y < y0) | (y > y1))
 
@@ -270,7 +277,7 @@ def make_stop_fn(
             commands=commands[rows],
             cfg=cfg,
         )
-        return np.asarray(wall | fall | _outside(traj.base_pos[rows, k, :2], bounds))
+        return np.asarray(wall | fall | _outside(traj.base_pos[rows, k, :2], bounds, rows))
 
     return stop
 

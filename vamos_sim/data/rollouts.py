@@ -26,7 +26,9 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -211,6 +213,137 @@ def label_rollouts(
     )
 
 
+def label_rollouts_batch(
+    robot: str,
+    terrains: Sequence[Terrain],
+    starts: Sequence[ArrayLike],
+    headings: Sequence[ArrayLike],
+    *,
+    seed: int,
+    horizon_s: float | None = None,
+    num_threads: int | None = None,
+    config: LabelConfig | None = None,
+    yaw_jitter_rad: float = 0.0,
+    settle_s: float | None = None,
+    off_map: bool = True,
+) -> RolloutLabels:
+    """``label_rollouts`` on several terrains in one batch (native backend): the rows of
+    ``terrains[k]`` from ``starts[k]`` (n_k, 2) along ``headings[k]`` (n_k,), concatenated in
+    that order, each in its own terrain's frame; arguments as ``label_rollouts``.
+
+    The terrains are laid side by side along x in one scene (one heightfield, each terrain a
+    tile at its own x offset, every robot off the map ``LabelConfig.off_map_margin_m`` inside
+    its own tile), so that the controller is evaluated once per control step for all rows:
+    the perceptive trot's numpy costs about 45 us per robot and step at 32 robots, 15 us at
+    256. Labels equal ``label_rollouts`` on each terrain up to floating-point rounding (world
+    coordinates carry the tile's offset; the heightfield is normalised over all tiles), which a
+    chaotic rollout can amplify: on the collection's starts of the first 10 terrains of the
+    default set (320 rows each), 97.8% of the Spot causes and 99.4% of the Hound causes agreed.
+    Terrains of different cell sizes are labelled one by one."""
+    if not (len(terrains) == len(starts) == len(headings)) or not len(terrains):
+        raise ValueError(
+            f"give one starts and one headings array per terrain: got {len(terrains)} terrains, "
+            f"{len(starts)} starts, {len(headings)} headings."
+        )
+    cfg = config or LabelConfig()
+    if horizon_s is not None:
+        cfg = replace(cfg, horizon_s=float(horizon_s))
+    if len({t.cell_size for t in terrains}) > 1:
+        parts = [
+            label_rollouts(
+                robot,
+                t,
+                s,
+                h,
+                seed=seed,
+                num_threads=num_threads,
+                config=cfg,
+                yaw_jitter_rad=yaw_jitter_rad,
+                settle_s=settle_s,
+                off_map=off_map,
+            )
+            for t, s, h in zip(terrains, starts, headings, strict=True)
+        ]
+        return concat_labels(parts)
+    checked = [
+        _validate(robot, t, s, h, "native", num_threads)
+        for t, s, h in zip(terrains, starts, headings, strict=True)
+    ]
+    spec = checked[0][0]
+    if not (math.isfinite(yaw_jitter_rad) and yaw_jitter_rad >= 0):
+        raise ValueError(f"yaw_jitter_rad must be a finite angle >= 0, got {yaw_jitter_rad}.")
+    settle = spec.settle_s if settle_s is None else float(settle_s)
+    if not (math.isfinite(settle) and settle >= 0):
+        raise ValueError(f"settle_s must be a finite number of seconds >= 0, got {settle_s!r}.")
+    scene, x0 = _side_by_side(terrains)
+    s = np.concatenate([c[1] for c in checked])
+    h = np.concatenate([c[2] for c in checked])
+    offset = np.repeat(x0, [len(c[1]) for c in checked])
+    # The same yaw jitter as one label_rollouts call per terrain (each draws from seed).
+    yaw = np.concatenate(
+        [
+            c[2] + np.random.default_rng(seed).uniform(-yaw_jitter_rad, yaw_jitter_rad, len(c[2]))
+            for c in checked
+        ]
+    )
+    model = build_scene(scene, spec)
+    qpos = np.asarray(initial_qpos(model, scene, spec, s[:, 0] + offset, s[:, 1], yaw))
+    qpos = qpos.reshape(len(s), model.nq)
+    bounds = None
+    if off_map:
+        own = np.array([map_bounds(t.size, cfg) for t in terrains])  # (K, 4) in own frames
+        bounds = np.repeat(own, [len(c[1]) for c in checked], axis=0)
+        bounds[:, [0, 2]] += offset[:, None]
+    lab = label_states(
+        model,
+        spec,
+        qpos,
+        spec.command_speed * np.column_stack([np.cos(h), np.sin(h)]),
+        config=cfg,
+        num_threads=num_threads,
+        starts=s,
+        headings=h,
+        settle_s=settle,
+        bounds=bounds,
+    )
+    path = lab.path.copy()
+    path[..., 0] -= offset[:, None]
+    return replace(lab, path=path)
+
+
+def _side_by_side(terrains: Sequence[Terrain]) -> tuple[Terrain, NDArray[np.float64]]:
+    """One terrain holding ``terrains`` (one cell size) side by side along x, rows padded with
+    each terrain's own edge; returns it and each terrain's x offset, metres."""
+    rows = max(t.shape[0] for t in terrains)
+    tiles = [np.pad(t.heights, ((0, rows - t.shape[0]), (0, 0)), mode="edge") for t in terrains]
+    cols = np.cumsum([0] + [t.shape[1] for t in terrains[:-1]])
+    cell = terrains[0].cell_size
+    return Terrain(np.concatenate(tiles, axis=1), cell), cols * cell
+
+
+def concat_labels(parts: Sequence[RolloutLabels]) -> RolloutLabels:
+    """The rows of several ``RolloutLabels`` of one robot and horizon, in order."""
+    first = parts[0]
+    cat: dict[str, Any] = {
+        f: np.concatenate([getattr(p, f) for p in parts])
+        for f in (
+            "success",
+            "valid",
+            "cause",
+            "returns",
+            "duration_s",
+            "terminate_time_s",
+            "path",
+            "path_len",
+            "starts",
+            "headings",
+            "commands",
+            "settle_drift_m",
+        )
+    }
+    return replace(first, env_steps=sum(p.env_steps for p in parts), **cat)
+
+
 def label_states(
     model: mujoco.MjModel,
     spec: RobotSpec,
@@ -269,6 +402,8 @@ def label_states(
             states = settled.final_state.copy()
             states[:, state_layout(model).TIME] = 0.0  # the label's clock starts here
         rows = np.flatnonzero(stood)
+        if bounds is not None and np.ndim(bounds) == 2:
+            bounds = np.asarray(bounds)[rows]  # per-rollout bounds of the rows rolled out
         traj = None
         if len(rows):
             traj = simulate(

@@ -2,7 +2,8 @@
 
 ``terrain_rows(robot, i, terrain, per_terrain=K, seed=S)`` draws terrain ``i``'s starts from
 ``SeedSequence([S, i])`` (``sampling.sample_starts``, only where ``sim.standable`` holds) and rolls
-them out through ``label_rollouts``. ``controller_identity`` and ``rows_code_hash`` name the code
+them out through ``label_rollouts``; ``shard_rows`` does the same for a shard's terrains in one
+batch (``label_rollouts_batch``). ``controller_identity`` and ``rows_code_hash`` name the code
 that decides those rows, so that a data set made by other code is never resumed as if it were
 the same (``vamos_sim.data.collect``).
 """
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import inspect
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,7 +20,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vamos_sim.data.labels import LabelConfig
-from vamos_sim.data.rollouts import label_rollouts
+from vamos_sim.data.rollouts import concat_labels, label_rollouts, label_rollouts_batch
 from vamos_sim.data.sampling import heading_of_bin, sample_starts, travel_distance
 from vamos_sim.robots import RobotSpec, get_robot
 from vamos_sim.sim import build_scene, initial_qpos, standable
@@ -105,17 +107,55 @@ def terrain_rows(
     """The rows of one terrain: ``per_terrain`` rollouts from its own seeded starts.
 
     Returns (columns of ``COLUMNS``, physics steps simulated)."""
-    starts, bins = terrain_starts(robot, terrain_index, terrain, per_terrain, seed=seed)
-    headings = heading_of_bin(bins)
-    lab = label_rollouts(
-        robot, terrain, starts, headings, seed=0, backend=backend, num_threads=num_threads
+    return shard_rows(
+        robot,
+        [terrain_index],
+        [terrain],
+        per_terrain=per_terrain,
+        seed=seed,
+        backend=backend,
+        num_threads=num_threads,
     )
+
+
+def shard_rows(
+    robot: str,
+    terrain_indices: Sequence[int],
+    terrains: Sequence[Any],
+    *,
+    per_terrain: int,
+    seed: int,
+    backend: str = "native",
+    num_threads: int | None = 1,
+) -> tuple[dict[str, NDArray[Any]], int]:
+    """The rows of several terrains, in order, each from its own seeded starts; on the native
+    backend all in one batch (``label_rollouts_batch``: the controller evaluated once per step
+    for all of them), on MJX one ``label_rollouts`` per terrain.
+
+    Returns (columns of ``COLUMNS``, physics steps simulated)."""
+    drawn = [
+        terrain_starts(robot, i, t, per_terrain, seed=seed)
+        for i, t in zip(terrain_indices, terrains, strict=True)
+    ]
+    starts = [d[0] for d in drawn]
+    headings = [heading_of_bin(d[1]) for d in drawn]
+    if backend == "native":
+        lab = label_rollouts_batch(
+            robot, terrains, starts, headings, seed=0, num_threads=num_threads
+        )
+    else:
+        lab = concat_labels(
+            [
+                label_rollouts(robot, t, s, h, seed=0, backend=backend, num_threads=num_threads)
+                for t, s, h in zip(terrains, starts, headings, strict=True)
+            ]
+        )
     cols = {
-        "terrain_index": np.full(per_terrain, terrain_index, dtype=np.int64),
-        "x": starts[:, 0],
-        "y": starts[:, 1],
-        "heading_bin": bins,
-        "heading": headings,
+        "terrain_index": np.repeat(np.asarray(terrain_indices, dtype=np.int64), per_terrain),
+        "x": lab.starts[:, 0],
+        "y": lab.starts[:, 1],
+        "heading_bin": np.concatenate([d[1] for d in drawn]),
+        "heading": lab.headings,
         "success": lab.success,
         "valid": lab.valid,
         "cause": lab.cause,

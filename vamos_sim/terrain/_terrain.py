@@ -88,12 +88,14 @@ class Terrain:
         # Cell centres sit at (i + 0.5) * h, so continuous index = coord / h - 0.5.
         u = np.clip(p[..., 0] / self.cell_size - 0.5, 0.0, cols - 1.0)
         v = np.clip(p[..., 1] / self.cell_size - 0.5, 0.0, rows - 1.0)
-        c0 = np.minimum(np.floor(u).astype(np.intp), cols - 2)
-        r0 = np.minimum(np.floor(v).astype(np.intp), rows - 2)
+        # u, v >= 0: truncation is the floor. Flat gathers (take) are faster than 2-D indexing
+        # (the perceptive trot calls this several times per control step).
+        c0 = np.minimum(u.astype(np.intp), cols - 2)
+        r0 = np.minimum(v.astype(np.intp), rows - 2)
         fu, fv = u - c0, v - r0
-        h = self.heights
-        h00, h01 = h[r0, c0], h[r0, c0 + 1]
-        h10, h11 = h[r0 + 1, c0], h[r0 + 1, c0 + 1]
+        h, i = self.heights.ravel(), r0 * cols + c0
+        h00, h01 = h.take(i), h.take(i + 1)
+        h10, h11 = h.take(i + cols), h.take(i + cols + 1)
         return (h00 * (1 - fu) + h01 * fu) * (1 - fv) + (h10 * (1 - fu) + h11 * fu) * fv
 
     def cell_centres(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
