@@ -90,11 +90,18 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--robots", nargs="+", default=["hound", "spot"])
+    ap.add_argument(
+        "--shard-terrains",
+        type=int,
+        default=10,
+        help="terrains per shard: labelled in one batch; a few shards per worker balance them",
+    )
     args = ap.parse_args()
     print(f"# bench_collect: {machine()}")
     print(
         f"# {args.terrains} terrains (paper preset, kinds in turn) x {args.per_terrain} "
-        f"rollouts, {args.workers} workers / threads, best of {args.repeats}"
+        f"rollouts, {args.workers} workers / threads, {args.shard_terrains} terrains per shard, "
+        f"best of {args.repeats}"
     )
     tmp = Path(tempfile.mkdtemp(prefix="bench_collect_"))
     try:
@@ -119,7 +126,7 @@ def main() -> None:
                         per_terrain=args.per_terrain,
                         workers=args.workers,
                         progress=False,
-                        shard_terrains=1,
+                        shard_terrains=args.shard_terrains,
                     )
                 )
                 el = time.perf_counter() - t0
