@@ -110,4 +110,5 @@ class TrotDriver:
         g._frozen[rows] = False
         yaw = yaw_of_quat(state.base_quat[rows])
         g._ground[rows] = g._hmap.height(state.base_pos[rows], yaw, feet[:, :, :2])
-        g._z_des[rows] = state.base_pos[rows, 2]
+        g._z_des[rows] = state.base_pos[rows, 2] + g.config.stance_preload_m
+        g._walk_s[rows] = 0.0
