@@ -40,10 +40,11 @@
   foot strikes the tread at several m/s). (3) Swing: from the lift-off ground to the touchdown
   ground, rising ahead of the fore-aft motion when it steps up (done at 70 % of the swing);
   stepping down, the fore-aft motion leads (done at 70 %), the foot rises over the edge in the
-  first 30 % and then comes down in one smooth descent (a swing found to step down keeps that
-  profile to touchdown). A bump of at least ``step_height_m`` is raised (up to
-  ``max_swing_apex_m``) until the foot clears, by ``swing_clearance_m``, the highest ground
-  within a foot radius at 8 points along the rest of its path.
+  first 30 % and then comes down in one smooth descent to ``DOWN_LAND_ABOVE_M`` above the
+  lower tread (a swing found to step down keeps that profile to touchdown). A bump of at
+  least ``step_height_m`` is raised (up to ``max_swing_apex_m``) until the foot clears, by
+  ``swing_clearance_m``, the highest ground within a foot radius at 8 points along the rest of
+  its path.
 - **Attitude.** The joint targets place the feet at ``R(roll_c, pitch_c)^T p_H`` in the base
   frame with ``roll_c = (1 - attitude_gain) * roll - attitude_integral_gain * int(roll) dt -
   attitude_rate_gain * roll_rate`` (pitch alike): the stance legs push the body back toward
@@ -94,6 +95,11 @@ STEP_LEAD = 0.7
 DOWN_RISE = 0.3
 #: From this swing fraction on, the touchdown point is fixed in the world (no more re-aiming).
 AIM_FREEZE = 0.4
+#: A swing that steps down aims this far above the lower ground, metres: the foot arrives slower
+#: and the stance that follows presses it onto the tread (walking down 0.15 m stairs, 200
+#: rollouts over two seeds: 0.76 aimed at the ground, 0.855 at 0.02 above; 0.01 and 0.03: 0.79,
+#: 0.77; aimed 0.02 below: 0.52).
+DOWN_LAND_ABOVE_M = 0.02
 #: Radius of the foot sphere, metres (``assets/spot_proxy.xml``).
 FOOT_RADIUS = 0.035
 
@@ -590,6 +596,7 @@ class TrotGait:
         down = self._down[:, legs] | ((z0 - z1) > STEP_DETECT_M)
         self._down[:, legs] = down
         up = ~down & ((z1 - z0) > STEP_DETECT_M)
+        z1 = z1 + DOWN_LAND_ABOVE_M * down
 
         def shape(s: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
             """Swing progress s (N, L, K) -> (horizontal fraction, line fraction, bump
