@@ -501,12 +501,17 @@ def test_demo_refuses_a_folder_another_demo_is_writing(
 
 def test_shipped_presets_draw_stairs_and_ramp_directions(tmp_path: Path) -> None:
     """The paper and demo presets turn every staircase and ramp to a direction drawn per
-    terrain (all four appear over 40 of each); ``regenerate`` rebuilds them the same."""
-    for name in ("paper_1000", "demo"):
-        assert load_preset(name)["kind_overrides"] == {
-            "stairs": {"direction": "random"},
-            "ramp": {"direction": "random"},
-        }
+    terrain (all four appear over 40 of each); ``regenerate`` rebuilds them the same. The demo's
+    stairs rise 0.12-0.15 m (steps a car does not climb: the demo's first table contrasts the
+    robots there)."""
+    assert load_preset("paper_1000")["kind_overrides"] == {
+        "stairs": {"direction": "random"},
+        "ramp": {"direction": "random"},
+    }
+    assert load_preset("demo")["kind_overrides"] == {
+        "stairs": {"direction": "random", "step_rise": [0.12, 0.15]},
+        "ramp": {"direction": "random"},
+    }
     cfg = preset_config("paper_1000", out=tmp_path / "s", count=80, cell_size=0.1, workers=1)
     cfg = dataclasses.replace(cfg, progress=False)
     generate_set(cfg)
