@@ -7,9 +7,11 @@ run per mode with a short time-out, 3 PPO iterations on 4 environments.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import struct
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
@@ -88,8 +90,8 @@ def collected(tiny_set: Path, tmp_path_factory: pytest.TempPathFactory) -> tuple
 
 @pytest.fixture(scope="module")
 def bench_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    """A cross-embodiment report (Hound: 1 run per mode, 6 s; Spot: no model, not run) and
-    the rerun recording of its runs."""
+    """A cross-embodiment report (Hound: 1 run per mode, 6 s; Spot with its shipped model taken
+    away: not run) and the rerun recording of its runs."""
     from vamos_sim.nav.report import write_report
     from vamos_sim.nav.runner import observe
     from vamos_sim.viz import BenchRecorder, open_recording
@@ -98,7 +100,7 @@ def bench_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     rrd = d / "bench.rrd"
     rec = open_recording("test bench", spawn=False, save=rrd)
     assert rec is not None
-    with rec, observe(BenchRecorder(rec.stream, camera_runs=1)):
+    with rec, observe(BenchRecorder(rec.stream, camera_runs=1)), _without_model("spot", d):
         write_report(
             d / "report",
             runs=1,
@@ -108,6 +110,20 @@ def bench_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
             which=(("cross-embodiment", "hound"), ("cross-embodiment", "spot")),
         )
     return d / "report", rrd
+
+
+@contextlib.contextmanager
+def _without_model(robot: str, tmp: Path) -> Iterator[None]:
+    """Within the block, ``robot``'s shipped affordance model is missing (a robot before its
+    model ships)."""
+    from vamos_sim.robots import _registry
+
+    old = _registry.get_robot(robot)
+    _registry._ROBOTS[robot] = replace(old, affordance_model=tmp / "no_model")
+    try:
+        yield
+    finally:
+        _registry._ROBOTS[robot] = old
 
 
 # -- rerun ------------------------------------------------------------------------------------
@@ -222,13 +238,17 @@ def test_bench_table_and_path_choice_bars(bench_report: tuple[Path, Path]) -> No
 
 def test_affordance_maps_side_by_side_say_which_model_is_missing(tmp_path: Path) -> None:
     out = tmp_path / "maps.png"
-    path, missing = figures.affordance_figure(out, ["spot", "hound"], terrain="stairs_ramp")
-    assert path == out and list(missing) == ["spot"] and "train-affordance" in missing["spot"]
-    assert _png_size(out) == (3 * 360, 640)
-    from vamos_sim.errors import UserError
+    with _without_model("spot", tmp_path):
+        path, missing = figures.affordance_figure(out, ["spot", "hound"], terrain="stairs_ramp")
+        assert path == out and list(missing) == ["spot"] and "train-affordance" in missing["spot"]
+        assert _png_size(out) == (3 * 360, 640)
+        from vamos_sim.errors import UserError
 
-    with pytest.raises(UserError, match="no affordance model could be loaded"):
-        figures.affordance_figure(tmp_path / "none.png", ["spot"])
+        with pytest.raises(UserError, match="no affordance model could be loaded"):
+            figures.affordance_figure(tmp_path / "none.png", ["spot"])
+    # Both shipped: the paper's figure, scene | Spot | Hound.
+    path, missing = figures.affordance_figure(out, ["spot", "hound"], terrain="stairs_ramp")
+    assert not missing and _png_size(out) == (3 * 360, 640)
 
 
 def test_training_curves_of_an_affordance_model_and_a_policy_run(
