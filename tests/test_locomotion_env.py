@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import textwrap
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -165,6 +166,22 @@ def test_curriculum_promotes_demotes_by_distance() -> None:
     np.testing.assert_array_equal(kind, cur.kinds)
 
 
+def test_curriculum_off_draws_every_level_whatever_was_walked() -> None:
+    cfg = replace(SMALL_GRID, adaptive=False)
+    grid = build_grid(cfg)
+    cur = Curriculum(grid, cfg, 400, np.random.default_rng(0))
+    top = grid.num_levels
+    assert set(np.unique(cur.levels)) == set(range(top))  # not capped by max_init_level
+    rows = np.arange(400)
+    for walked, fell in (
+        (np.zeros(400), np.ones(400, bool)),
+        (np.full(400, 9.0), np.zeros(400, bool)),
+    ):
+        cur.update(rows, walked, np.full(400, 4.0), fell)
+        counts = np.bincount(cur.levels, minlength=top)
+        assert counts.min() > 400 / top * 0.6  # falls do not demote, distance does not promote
+
+
 def test_reward_terms_by_hand() -> None:
     n = 2
     z = np.zeros((n, 3))
@@ -186,8 +203,10 @@ def test_reward_terms_by_hand() -> None:
     np.testing.assert_allclose(t["lin_vel_z"], [0.0, 0.01])
     np.testing.assert_allclose(t["residual"], [12.0, 12.0])
     np.testing.assert_allclose(t["action_rate"], 0.0)
-    total, scaled = total_reward(t, RewardConfig(), 0.02)
+    np.testing.assert_allclose(t["alive"], [1.0, 0.0])  # paid only while standing
+    total, scaled = total_reward(t, RewardConfig(alive=2.0), 0.02)
     np.testing.assert_allclose(scaled["termination"], [0.0, -10.0 * 0.02])
+    np.testing.assert_allclose(scaled["alive"], [2.0 * 0.02, 0.0])
     np.testing.assert_allclose(total, np.sum(list(scaled.values()), axis=0))
 
 

@@ -52,6 +52,34 @@ def _flat_terrain() -> Terrain:
     return Terrain(np.zeros((160, 160), np.float32), 0.05)
 
 
+def test_critic_warmup_keeps_the_actor_then_lets_it_learn() -> None:
+    """During the warm-up only the critic moves: the policy stays the trot (zero residual)."""
+    torch.set_num_threads(1)
+    env = replace(FLAT_ENV, num_envs=8, episode_s=0.4)
+    trainer = Trainer(env, PPOConfig(num_steps_per_env=4, critic_warmup_iterations=2))
+
+    def snapshot(module: torch.nn.Module) -> list[torch.Tensor]:
+        return [p.detach().clone() for p in module.parameters()]
+
+    def moved(before: list[torch.Tensor], module: torch.nn.Module) -> bool:
+        return any(not torch.equal(a, b) for a, b in zip(before, module.parameters(), strict=True))
+
+    try:
+        for _ in range(2):
+            actor, critic = snapshot(trainer.alg.actor), snapshot(trainer.alg.critic)
+            trainer.rollout()
+            assert trainer.update()["critic_warmup"] == 1.0
+            trainer.progress.iterations += 1
+            assert not moved(actor, trainer.alg.actor) and moved(critic, trainer.alg.critic)
+        assert all(p.requires_grad for p in trainer.alg.actor.parameters())
+        actor = snapshot(trainer.alg.actor)
+        trainer.rollout()
+        assert trainer.update()["critic_warmup"] == 0.0
+        assert moved(actor, trainer.alg.actor)
+    finally:
+        trainer.env.close()
+
+
 @pytest.mark.slow
 def test_short_ppo_on_flat_ground_raises_the_mean_reward() -> None:
     """From a poor start (a random residual on every joint target, which trips the trot, and a

@@ -54,6 +54,11 @@ class CurriculumConfig:
     """Promote when the episode walked farther than this fraction of the tile edge."""
     demote_fraction: float = 0.5
     """Demote when the episode walked less than this fraction of the commanded distance."""
+    adaptive: bool = True
+    """Promote and demote by distance walked (legged_gym's ``curriculum=True``); False: every
+    episode starts on a uniformly random level (legged_gym's ``curriculum=False``). A residual
+    that starts as the trot already walks most of the grid, and the adaptive rule kept it on the
+    stairs tiles' levels 1-2 (rise <= 0.10 m) where it never met the 0.15 m steps it fails on."""
     seed: int = 0
     """Seed of the grid's terrains."""
 
@@ -178,6 +183,10 @@ class RewardConfig:
     """|a_t - a_{t-1}|^2 (legged_gym -0.01)."""
     residual: float = -0.02
     """|a|^2: keep the residual small unless it pays (not in legged_gym)."""
+    alive: float = 0.0
+    """Paid every step the robot has not fallen (not in legged_gym's rough task; walk-these-ways
+    pays survival). The labels score survival, not tracking: three runs that paid tracking every
+    step and charged a fall once (even at -100) bought tracking with falls."""
     termination: float = -10.0
     """Once, on a fall (legged_gym 0; here falls end the labels' rollouts)."""
 
@@ -286,6 +295,10 @@ class PPOConfig:
     """Gradient clip (legged_gym 1.0)."""
     obs_normalization: bool = True
     """Empirical observation normalisation in actor and critic."""
+    critic_warmup_iterations: int = 0
+    """Iterations of a fresh run in which only the critic learns (the actor stays the trot): a
+    random critic's advantages otherwise move a warm-started actor at random before they mean
+    anything."""
 
     def __post_init__(self) -> None:
         _check(
@@ -305,6 +318,7 @@ class PPOConfig:
                 "entropy_coef": self.entropy_coef >= 0,
                 "desired_kl": self.desired_kl > 0,
                 "max_grad_norm": self.max_grad_norm > 0,
+                "critic_warmup_iterations": self.critic_warmup_iterations >= 0,
             },
             self,
         )

@@ -24,6 +24,7 @@ REWARD_TERMS: tuple[str, ...] = (
     "dof_acc",
     "action_rate",
     "residual",
+    "alive",
     "termination",
 )
 
@@ -67,6 +68,7 @@ def reward_terms(x: RewardInputs, sigma: float) -> dict[str, NDArray[np.float64]
         "dof_acc": np.sum(x.joint_acc**2, axis=1),
         "action_rate": np.sum((x.action - x.last_action) ** 2, axis=1),
         "residual": np.sum(x.action**2, axis=1),
+        "alive": (~x.fell).astype(np.float64),
         "termination": x.fell.astype(np.float64),
     }
 

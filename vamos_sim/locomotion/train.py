@@ -5,7 +5,8 @@ drives the loop itself so that checkpoints, the wall-time record and resumption 
 ``rollout`` collects ``num_steps_per_env`` steps of every environment, ``update`` runs PPO on
 them, ``save`` writes a small resumable checkpoint (actor, critic, optimiser, curriculum levels,
 counters). The actor starts as a zero residual (its output layer zeroed): the perceptive trot
-itself, which PPO then improves on the curriculum.
+itself, which PPO then improves on the curriculum, after ``critic_warmup_iterations`` in which
+only the critic learns.
 """
 
 from __future__ import annotations
@@ -108,8 +109,19 @@ class Trainer:
         return {k: float(np.mean(v)) for k, v in logs.items()}
 
     def update(self) -> dict[str, float]:
-        """One PPO update on the collected rollout."""
-        return {k: float(v) for k, v in self.alg.update().items() if v is not None}
+        """One PPO update on the collected rollout (the critic's alone during the warm-up)."""
+        warmup = self.progress.iterations < self.ppo_cfg.critic_warmup_iterations
+        actor = [p for p in self.alg.actor.parameters() if p.requires_grad]
+        if warmup:
+            for p in actor:
+                p.requires_grad_(False)
+        try:
+            out = {k: float(v) for k, v in self.alg.update().items() if v is not None}
+        finally:
+            for p in actor:
+                p.requires_grad_(True)
+        out["critic_warmup"] = float(warmup)
+        return out
 
     def iteration(self, clock: ActiveClock) -> dict[str, float]:
         """Rollout + update + randomisation; updates ``progress``; returns the log line's values."""
