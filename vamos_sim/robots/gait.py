@@ -10,8 +10,10 @@
   and pitch (from ``LocomotionState.projected_gravity``), less an attitude correction, and then
   into joint targets by the closed-form leg IK ``spot_foot_ik``.
 - **Command.** The body-frame planar command is clipped to ``max_speed_mps`` and rate-limited
-  to ``max_accel`` (a step from rest would kick the body over); ``v`` is the measured base
-  velocity in H (from ``LocomotionState.lin_vel_body``).
+  to ``max_accel`` (a step from rest would kick the body over); above ``cruise_above_mps`` its
+  speed grows at no more than ``cruise_accel`` (a soft start: the first steps are short, then
+  the walk comes up to speed); ``v`` is the measured base velocity in H (from
+  ``LocomotionState.lin_vel_body``).
 - **Stance.** A stance foot starts where the foot really is at touchdown (FK of the measured
   joints: the swing lags its target, and a stance target ahead of the foot would brake the
   body), then moves backwards in H at the reference body velocity
@@ -162,6 +164,17 @@ class TrotGaitConfig:
     would otherwise kick the body over; at 3 a walk started on a 0.3 slope facing up had not
     reached the label's 0.3 m/s wall threshold at 0.5 s: 0.52 success at any heading there,
     0.88 at 5; BENCHMARKS.md)."""
+    cruise_above_mps: float = 0.5
+    """Above this commanded speed, m/s, the speed grows at no more than ``cruise_accel``
+    (turning and slowing down keep ``max_accel``)."""
+    cruise_accel: float = 1.5
+    """m/s^2, see ``cruise_above_mps``. A walk started at 5 m/s^2 all the way to 1 m/s (0.2 s)
+    took full-length steps before the body had settled into them: standing on a 0.3 slope
+    facing down, the downhill front foot landed 0.15 s late and the body dived onto it
+    (0.17 of starts succeeded straight down the ramp). 5 to 0.5 m/s, then 1.5 (1 m/s at 0.43
+    s, still past the wall test's 0.3 m/s at 0.5 s): ramp at any heading 0.74 -> 0.96, a start
+    on a 0.15 m staircase 0.54 -> 0.65, mounds 0.93 -> 0.97, irregular stairs 0.87 -> 0.91
+    (100 rollouts each; BENCHMARKS.md, "A soft start")."""
     stand_speed: float = 0.05
     """Planar commands slower than this stand still (see **Standing** above), m/s."""
     swing_clearance_m: float = 0.06
@@ -225,6 +238,8 @@ class TrotGaitConfig:
             "max_yaw_rate": self.max_yaw_rate >= 0,
             "max_step_m": self.max_step_m > 0,
             "max_accel": self.max_accel > 0,
+            "cruise_above_mps": self.cruise_above_mps >= 0,
+            "cruise_accel": self.cruise_accel > 0,
             "stand_speed": self.stand_speed >= 0,
             "swing_clearance_m": 0 <= self.swing_clearance_m <= 0.3,
             "max_swing_apex_m": 0 <= self.max_swing_apex_m <= 0.5,
@@ -415,6 +430,13 @@ class TrotGait:
         dv_norm = np.linalg.norm(dv, axis=1, keepdims=True)
         max_dv = cfg.max_accel * cfg.control_dt
         v_cmd = self._v_cmd + dv * np.minimum(1.0, max_dv / np.maximum(dv_norm, 1e-12))
+        # Soft start: above cruise_above_mps the speed grows at cruise_accel at most.
+        speed = np.linalg.norm(v_cmd, axis=1, keepdims=True)
+        cap = np.maximum(
+            cfg.cruise_above_mps,
+            np.linalg.norm(self._v_cmd, axis=1, keepdims=True) + cfg.cruise_accel * cfg.control_dt,
+        )
+        v_cmd = v_cmd * np.minimum(1.0, cap / np.maximum(speed, 1e-12))
         self._v_cmd = v_cmd
         # Body velocity in the level frame (planar part) and yaw rate about the vertical.
         v = np.einsum("nij,nj->ni", tilt, state.lin_vel_body)[:, :2]
