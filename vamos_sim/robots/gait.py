@@ -175,6 +175,14 @@ class TrotGaitConfig:
     s, still past the wall test's 0.3 m/s at 0.5 s): ramp at any heading 0.74 -> 0.96, a start
     on a 0.15 m staircase 0.54 -> 0.65, mounds 0.93 -> 0.97, irregular stairs 0.87 -> 0.91
     (100 rollouts each; BENCHMARKS.md, "A soft start")."""
+    descent_speed_mps: float = 0.75
+    """Perceptive only: the most the trot walks down ground that falls away along the command
+    steeper than ``descent_slope[1]``, m/s (Spot slows down for stairs too). At 1 m/s a walk
+    begun facing down a 0.15 m staircase in mid-flight pitched past the stairs' 20 deg onto its
+    front legs and fell or stalled in 5 of 6 starts."""
+    descent_slope: tuple[float, float] = (0.1, 0.2)
+    """Slopes (rise over run, along the command, of the ground under the feet) between which
+    the speed limit goes from ``max_speed_mps`` down to ``descent_speed_mps``."""
     stand_speed: float = 0.05
     """Planar commands slower than this stand still (see **Standing** above), m/s."""
     swing_clearance_m: float = 0.06
@@ -240,6 +248,8 @@ class TrotGaitConfig:
             "max_accel": self.max_accel > 0,
             "cruise_above_mps": self.cruise_above_mps >= 0,
             "cruise_accel": self.cruise_accel > 0,
+            "descent_speed_mps": self.descent_speed_mps > 0,
+            "descent_slope": 0 <= self.descent_slope[0] <= self.descent_slope[1],
             "stand_speed": self.stand_speed >= 0,
             "swing_clearance_m": 0 <= self.swing_clearance_m <= 0.3,
             "max_swing_apex_m": 0 <= self.max_swing_apex_m <= 0.5,
@@ -255,7 +265,7 @@ class TrotGaitConfig:
         }
         for name, ok in checks.items():
             value = getattr(self, name)
-            if not (ok and math.isfinite(value)):
+            if not (ok and np.all(np.isfinite(value))):
                 raise ValueError(
                     f"TrotGaitConfig.{name}={value!r} is out of range: see the field's docstring "
                     "(control_dt in (0, 0.1] s, period_s in [0.1, 2] s, duty_factor in [0.3, 0.8],"
@@ -419,13 +429,14 @@ class TrotGait:
             pitch_gain = st + blend * (cfg.terrain_attitude_gain - st)
             roll_gain = st + blend * (cfg.terrain_roll_gain - st)
             z_before = self._z_des.copy()
-            att_des = np.column_stack([roll_gain, pitch_gain]) * self._body_reference(
-                state.base_pos, yaw
-            )
+            ground_rp = self._body_reference(state.base_pos, yaw)
+            att_des = np.column_stack([roll_gain, pitch_gain]) * ground_rp
             # A standing body keeps its height: bending the legs to lower it slides the feet a
             # little, enough to take a foot placed near a riser edge off the tread.
             self._z_des[standing] = z_before[standing]
         v_goal, w_cmd = _clip_command(cmd, cfg)
+        if perceptive:
+            v_goal = _descent_limit(v_goal, ground_rp, cfg)
         dv = v_goal - self._v_cmd
         dv_norm = np.linalg.norm(dv, axis=1, keepdims=True)
         max_dv = cfg.max_accel * cfg.control_dt
@@ -651,6 +662,22 @@ class TrotGait:
         self._amp[:, legs] = amp
         horiz, line, bump = (a[..., 0] for a in shape(np.broadcast_to(s_now, z0.shape)[..., None]))
         return z0 + line * (z1 - z0) + amp * bump, horiz
+
+
+def _descent_limit(
+    v: NDArray[np.float64], ground_rp: NDArray[np.float64], cfg: TrotGaitConfig
+) -> NDArray[np.float64]:
+    """(N, 2) level-frame planar velocity goals capped on ground that falls away along them:
+    ``max_speed_mps`` where the ground's slope along ``v`` (from its (N, 2) roll / pitch,
+    ``_body_reference``) is above -``descent_slope[0]``, ``descent_speed_mps`` below
+    -``descent_slope[1]``, linear between."""
+    speed = np.linalg.norm(v, axis=1)
+    slope_x, slope_y = -np.tan(ground_rp[:, 1]), np.tan(ground_rp[:, 0])
+    along = (slope_x * v[:, 0] + slope_y * v[:, 1]) / np.maximum(speed, 1e-12)
+    lo, hi = cfg.descent_slope
+    f = np.clip((-along - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
+    cap = cfg.max_speed_mps + f * (cfg.descent_speed_mps - cfg.max_speed_mps)
+    return v * np.minimum(1.0, cap / np.maximum(speed, 1e-12))[:, None]
 
 
 def _clip_command(
