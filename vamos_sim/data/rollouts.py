@@ -121,6 +121,26 @@ class RolloutLabels:
         return np.asarray(np.linalg.norm(last - self.path[:, 0], axis=1))
 
 
+def _settings(
+    spec: RobotSpec,
+    config: LabelConfig | None,
+    horizon_s: float | None,
+    yaw_jitter_rad: float,
+    settle_s: float | None,
+) -> tuple[LabelConfig, float]:
+    """The label thresholds (``horizon_s`` overriding the config's) and the settle seconds
+    (default ``spec.settle_s``) of a labelling call; bad values are a ``ValueError``."""
+    cfg = config or LabelConfig()
+    if horizon_s is not None:
+        cfg = replace(cfg, horizon_s=float(horizon_s))
+    if not (math.isfinite(yaw_jitter_rad) and yaw_jitter_rad >= 0):
+        raise ValueError(f"yaw_jitter_rad must be a finite angle >= 0, got {yaw_jitter_rad}.")
+    settle = spec.settle_s if settle_s is None else float(settle_s)
+    if not (math.isfinite(settle) and settle >= 0):
+        raise ValueError(f"settle_s must be a finite number of seconds >= 0, got {settle_s!r}.")
+    return cfg, settle
+
+
 def _validate(
     robot: str,
     terrain: Terrain,
@@ -183,14 +203,7 @@ def label_rollouts(
     ``off_map`` (``LabelConfig.off_map_margin_m``).
     """
     spec, s, h = _validate(robot, terrain, starts, headings, backend, num_threads)
-    cfg = config or LabelConfig()
-    if horizon_s is not None:
-        cfg = replace(cfg, horizon_s=float(horizon_s))
-    if not (math.isfinite(yaw_jitter_rad) and yaw_jitter_rad >= 0):
-        raise ValueError(f"yaw_jitter_rad must be a finite angle >= 0, got {yaw_jitter_rad}.")
-    settle = spec.settle_s if settle_s is None else float(settle_s)
-    if not (math.isfinite(settle) and settle >= 0):
-        raise ValueError(f"settle_s must be a finite number of seconds >= 0, got {settle_s!r}.")
+    cfg, settle = _settings(spec, config, horizon_s, yaw_jitter_rad, settle_s)
     rng = np.random.default_rng(seed)
     yaw = h + rng.uniform(-yaw_jitter_rad, yaw_jitter_rad, size=len(h))
     model = build_scene(terrain, spec)
@@ -239,7 +252,8 @@ def label_rollouts_batch(
     coordinates carry the tile's offset; the heightfield is normalised over all tiles), which a
     chaotic rollout can amplify: on the collection's starts of the first 10 terrains of the
     default set (320 rows each), 97.8% of the Spot causes and 99.4% of the Hound causes agreed.
-    Terrains of different cell sizes are labelled one by one."""
+    Terrains of different cell sizes, and several terrains without ``off_map``, are labelled
+    one by one."""
     if not (len(terrains) == len(starts) == len(headings)) or not len(terrains):
         raise ValueError(
             f"give one starts and one headings array per terrain: got {len(terrains)} terrains, "
@@ -248,7 +262,8 @@ def label_rollouts_batch(
     cfg = config or LabelConfig()
     if horizon_s is not None:
         cfg = replace(cfg, horizon_s=float(horizon_s))
-    if len({t.cell_size for t in terrains}) > 1:
+    # Without off_map nothing would keep a robot on its own tile: one call per terrain then.
+    if len({t.cell_size for t in terrains}) > 1 or (not off_map and len(terrains) > 1):
         parts = [
             label_rollouts(
                 robot,
@@ -270,11 +285,7 @@ def label_rollouts_batch(
         for t, s, h in zip(terrains, starts, headings, strict=True)
     ]
     spec = checked[0][0]
-    if not (math.isfinite(yaw_jitter_rad) and yaw_jitter_rad >= 0):
-        raise ValueError(f"yaw_jitter_rad must be a finite angle >= 0, got {yaw_jitter_rad}.")
-    settle = spec.settle_s if settle_s is None else float(settle_s)
-    if not (math.isfinite(settle) and settle >= 0):
-        raise ValueError(f"settle_s must be a finite number of seconds >= 0, got {settle_s!r}.")
+    cfg, settle = _settings(spec, cfg, None, yaw_jitter_rad, settle_s)
     scene, x0 = _side_by_side(terrains)
     s = np.concatenate([c[1] for c in checked])
     h = np.concatenate([c[2] for c in checked])

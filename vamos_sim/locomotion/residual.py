@@ -7,10 +7,9 @@ staircase or lean into a turn, coherent changes that joint offsets alone would h
 The policy starts where the trot is (a zero residual is the trot itself) and PPO only has to
 learn the corrections. ``TrotDriver`` runs one
 ``TrotGait`` over a persistent batch whose environments reset at different times: the gait's
-clock is global (its legs' phases come from one ``time_s``), and ``reset_rows`` re-initialises
-the per-environment memory of the rows that start a new episode exactly as ``TrotGait`` does
-on its first call after ``reset`` (``tests/test_locomotion_env.py`` checks that against a fresh
-gait).
+clock is global (its legs' phases come from one ``time_s``), and ``reset_rows`` has
+``TrotGait.restart_rows`` start the rows that begin a new episode as its first call after
+``reset`` starts every row (``tests/test_locomotion_env.py`` checks that against a fresh gait).
 """
 
 from __future__ import annotations
@@ -19,9 +18,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vamos_sim.robots import LocomotionState, TrotGait, TrotGaitConfig
-from vamos_sim.robots.gait import roll_pitch, tilt_matrix
-from vamos_sim.robots.gait_terrain import yaw_of_quat
-from vamos_sim.robots.spot import spot_foot_fk
 from vamos_sim.terrain import Terrain
 
 #: Policy outputs: 12 joint-target residuals (``SPOT_JOINTS`` order), then (vx, vy, yaw rate)
@@ -75,7 +71,7 @@ class TrotDriver:
         """(N, 12) joint targets, rad, for body-frame ``command`` (N, 3); advances the clock."""
         g = self.gait
         if g._feet is not None and self._pending.any():
-            self._init_rows(state, np.flatnonzero(self._pending))
+            g.restart_rows(state, np.flatnonzero(self._pending))
         self._pending[:] = False
         out = g(
             LocomotionState(
@@ -92,23 +88,3 @@ class TrotDriver:
         )
         self.time_s += self.control_dt
         return out
-
-    def _init_rows(self, state: LocomotionState, rows: NDArray[np.intp]) -> None:
-        """What ``TrotGait.__call__`` does for the whole batch after ``reset``, for ``rows``."""
-        g = self.gait
-        assert g._feet is not None
-        rp = roll_pitch(state.projected_gravity[rows])
-        tilt = tilt_matrix(rp[:, 0], rp[:, 1])
-        feet = np.einsum("nij,nkj->nki", tilt, spot_foot_fk(state.joint_pos[rows]))
-        g._feet[rows] = feet
-        g._liftoff[rows] = feet
-        g._att_int[rows] = 0.0
-        g._v_cmd[rows] = 0.0
-        g._v_int[rows] = 0.0
-        g._amp[rows] = 0.0
-        g._down[rows] = False
-        g._frozen[rows] = False
-        yaw = yaw_of_quat(state.base_quat[rows])
-        g._ground[rows] = g._hmap.height(state.base_pos[rows], yaw, feet[:, :, :2])
-        g._z_des[rows] = state.base_pos[rows, 2] + g.config.stance_preload_m
-        g._walk_s[rows] = 0.0

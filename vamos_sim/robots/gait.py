@@ -69,7 +69,6 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import mujoco
@@ -390,6 +389,29 @@ class TrotGait:
         self._z_des = np.zeros(num_envs)
         self._walk_s = np.zeros(num_envs)
 
+    def restart_rows(self, state: LocomotionState, rows: NDArray[np.intp]) -> None:
+        """Start ``rows`` of a running batch afresh from the measured ``state`` (all N rows),
+        as the first call after ``reset`` starts every row: the feet where they are (placement
+        may have bent legs), no command, no integrals, the body-height reference
+        ``stance_preload_m`` above the base. A batch whose rows start new episodes at
+        different times (a training environment) calls it for those rows."""
+        if self._feet is None:
+            raise RuntimeError("restart_rows before the first call: that call starts every row.")
+        rp = roll_pitch(state.projected_gravity[rows])
+        tilt = tilt_matrix(rp[:, 0], rp[:, 1])
+        feet = np.einsum("nij,nkj->nki", tilt, spot_foot_fk(state.joint_pos[rows]))
+        self._feet[rows] = feet
+        self._liftoff[rows] = feet
+        for memory in (self._att_int, self._v_cmd, self._v_int, self._amp, self._aim):
+            memory[rows] = 0.0
+        self._down[rows] = False
+        self._frozen[rows] = False
+        self._walk_s[rows] = 0.0
+        if self.terrain is not None:
+            yaw = yaw_of_quat(state.base_quat[rows])
+            self._ground[rows] = self._hmap.height(state.base_pos[rows], yaw, feet[:, :, :2])
+            self._z_des[rows] = state.base_pos[rows, 2] + self.config.stance_preload_m
+
     def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
         """command: (N, 3) body-frame (vx m/s, vy m/s, yaw rate rad/s) -> (N, 12) targets, rad."""
         cfg = self.config
@@ -398,10 +420,8 @@ class TrotGait:
         rp = roll_pitch(state.projected_gravity)
         tilt = tilt_matrix(rp[:, 0], rp[:, 1])
         if self._feet is None or self._feet.shape[0] != n:
-            # Start from where the feet are, in the level frame (placement may have bent legs).
-            feet_b = spot_foot_fk(state.joint_pos)
-            self._feet = np.einsum("nij,nkj->nki", tilt, feet_b)
-            self._liftoff = self._feet.copy()
+            self._feet = np.zeros((n, 4, 3))
+            self._liftoff = np.zeros((n, 4, 3))
             self._att_int = np.zeros((n, 2))
             self._v_cmd = np.zeros((n, 2))
             self._v_int = np.zeros((n, 2))
@@ -410,10 +430,9 @@ class TrotGait:
             self._aim = np.zeros((n, 4, 2))
             self._frozen = np.zeros((n, 4), dtype=bool)
             self._walk_s = np.zeros(n)
-            if self.terrain is not None:
-                yaw0 = yaw_of_quat(state.base_quat)
-                self._ground = self._hmap.height(state.base_pos, yaw0, self._feet[:, :, :2])
-                self._z_des = state.base_pos[:, 2].astype(np.float64) + cfg.stance_preload_m
+            self._ground = np.zeros((n, 4))
+            self._z_des = np.zeros(n)
+            self.restart_rows(state, np.arange(n))
         perceptive = self.terrain is not None
         standing = np.linalg.norm(cmd[:, :2], axis=1) < cfg.stand_speed
         att_des = np.zeros((n, 2))
