@@ -16,6 +16,7 @@ from vamos_sim.robots._frames import rotate_inverse
 from vamos_sim.robots.gait import (
     TrotGait,
     TrotGaitConfig,
+    _descent_limit,
     leg_phase,
     make_blind_trot_controller,
     make_trot_controller,
@@ -318,6 +319,35 @@ def test_perceptive_trot_walks_down_stairs_of_0_15_m_rise() -> None:
     end = lab.path[np.arange(32), lab.path_len - 1]
     top = ter.height_at(starts[:1])[0]
     assert np.all(ter.height_at(end[lab.success]) <= top - 0.45 + 1e-6)
+
+
+def test_descent_limit_caps_the_speed_only_down_the_slope() -> None:
+    """The speed limit down ground that falls away along the command, by hand: ``ground_rp``
+    holds (roll, pitch) = (atan(slope_y), -atan(slope_x)) of the ground under the feet."""
+    cfg = TrotGaitConfig()
+    v = np.array([[1.0, 0.0]] * 5)
+    slope_x = np.array([0.0, -0.375, 0.375, -0.15, 0.0])  # flat, down, up, half-way, flat
+    slope_y = np.array([0.0, 0.0, 0.0, 0.0, -0.375])  # last: a side slope, walked across
+    rp = np.column_stack([np.arctan(slope_y), -np.arctan(slope_x)])
+    speed = np.linalg.norm(_descent_limit(v, rp, cfg), axis=1)
+    half = cfg.max_speed_mps + 0.5 * (cfg.descent_speed_mps - cfg.max_speed_mps)
+    np.testing.assert_allclose(speed, [1.0, cfg.descent_speed_mps, 1.0, min(1.0, half), 1.0])
+    # Walking down the side slope (the ground falls towards +y) is a descent too.
+    down_side = _descent_limit(np.array([[0.0, 1.0]]), rp[4:], cfg)
+    np.testing.assert_allclose(np.linalg.norm(down_side, axis=1), cfg.descent_speed_mps)
+
+
+def test_walks_off_from_a_stand_facing_down_a_ramp_and_a_staircase() -> None:
+    """Starts in the middle of a 0.3 ramp and of a 0.15 m staircase, facing straight down
+    (24 starts each, x in 3.9-6.1 m): before the soft start (``cruise_accel``) and the descent
+    limit (``descent_speed_mps``) 4 of 24 succeeded on each; 24 and 16 when this was written."""
+    xs = np.column_stack([np.linspace(3.9, 6.1, 24), np.full(24, 5.0)])
+    ramp = generate("ramp", seed=0, slope=(0.3, 0.3))
+    lab = label_rollouts("spot", ramp, xs, np.full(24, np.pi), seed=0)
+    assert lab.success.sum() >= 21, lab.cause
+    stairs = generate("stairs", seed=0, step_rise=(0.15, 0.15))
+    lab = label_rollouts("spot", stairs, xs, np.full(24, np.pi), seed=0)
+    assert lab.success.sum() >= 12, lab.cause
 
 
 def test_climbs_a_ramp_of_slope_0_2_mostly() -> None:
