@@ -197,6 +197,22 @@ def test_a_batch_over_several_terrains_gives_each_terrains_labels() -> None:
     )
     alone = label_rollouts("hound", flat(5.0, cell=0.1), starts[1], headings[1], seed=0)
     np.testing.assert_array_equal(mixed.path[2:], alone.path)
+    # Without off_map nothing keeps a robot on its own tile: terrain by terrain, so the Hound
+    # driving off the flat terrain's +x edge is not carried onto its neighbour's 0.15 m step.
+    free = label_rollouts_batch(
+        "hound",
+        [flat(5.0), step_up(0.15, at_x=0.5, size=5.0)],
+        [[[4.0, 2.5]], [[4.0, 2.5]]],
+        [[0.0], [np.pi / 2]],
+        seed=0,
+        horizon_s=3.0,
+        off_map=False,
+    )
+    alone = label_rollouts(
+        "hound", flat(5.0), [[4.0, 2.5]], [0.0], seed=0, horizon_s=3.0, off_map=False
+    )
+    assert free.cause[0] == alone.cause[0]
+    np.testing.assert_array_equal(free.path[:1], alone.path)
     with pytest.raises(ValueError, match="one starts and one headings array per terrain"):
         label_rollouts_batch("hound", terrains, starts[:2], headings, seed=0)
     with pytest.raises(ValueError, match="outside the terrain"):
