@@ -134,6 +134,25 @@ def test_commands_settle_then_heading_hold_by_hand() -> None:
     np.testing.assert_allclose(body[:, 0], c * cmds.world[:, 0] + s * cmds.world[:, 1])
 
 
+def test_forward_commands_follow_each_start_heading() -> None:
+    headings = np.array([0.0, 1.0, -2.5, 3.0])
+    for fraction, forward in ((1.0, 4), (0.0, 0)):
+        cfg = CommandConfig(
+            nominal_fraction=1.0, zero_fraction=0.0, forward_fraction=fraction, settle_s=0.0
+        )
+        cmds = Commands(cfg, 4, np.random.default_rng(3))
+        cmds.reset(np.arange(4), headings)
+        along = cmds.body_command(headings)  # body frame of bases still facing their headings
+        np.testing.assert_allclose(np.linalg.norm(along[:, :2], axis=1), 1.0)
+        assert int(np.sum(np.isclose(along[:, 0], 1.0))) == forward
+    # Over many draws the share walking forward is the fraction (the rest any direction).
+    cfg = CommandConfig(nominal_fraction=1.0, zero_fraction=0.0, forward_fraction=0.7, settle_s=0.0)
+    cmds = Commands(cfg, 2000, np.random.default_rng(4))
+    cmds.reset(np.arange(2000), np.full(2000, 0.4))
+    share = np.mean(np.isclose(cmds.body_command(np.full(2000, 0.4))[:, 0], 1.0))
+    assert 0.66 < share < 0.74
+
+
 def test_tiles_reproducible_rims_flat_and_stairs_rise() -> None:
     a, b = build_grid(SMALL_GRID), build_grid(SMALL_GRID)
     np.testing.assert_array_equal(a.terrain.heights, b.terrain.heights)

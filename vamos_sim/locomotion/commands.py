@@ -1,9 +1,10 @@
 """Velocity commands of the training environments, held in the world frame.
 
 Each episode starts with ``settle_s`` of zero command (the data set's settle phase), then a
-planar command: ``nominal_fraction`` of them a unit direction at the nominal speed (what the
-data set commands), ``zero_fraction`` zero for the whole episode (standing still), the rest a
-uniformly random speed and direction. The yaw rate either holds the heading the robot had at
+planar command: ``nominal_fraction`` of them at the nominal speed (what the data set commands),
+``zero_fraction`` zero for the whole episode (standing still), the rest a uniformly random
+speed; ``forward_fraction`` of them along the heading at the reset (the data set's direction),
+the rest in a uniformly random direction. The yaw rate either holds the heading the robot had at
 the reset (``SpotController``'s rule: ``clip(gain * (yaw0 - yaw))``) or is a constant rate.
 A new command is drawn every ``resample_s``.
 """
@@ -52,7 +53,11 @@ class Commands:
 
     def _draw(self, rows: NDArray[np.intp]) -> None:
         c, k = self.cfg, len(rows)
-        ang = self.rng.uniform(-np.pi, np.pi, k)
+        ang = np.where(
+            self.rng.random(k) < c.forward_fraction,
+            self._yaw0[rows],
+            self.rng.uniform(-np.pi, np.pi, k),
+        )
         speed = np.where(
             self.rng.random(k) < c.nominal_fraction,
             c.nominal_speed,

@@ -91,6 +91,10 @@ class CommandConfig:
     """Share of commands at exactly ``nominal_speed`` in a uniformly random direction."""
     zero_fraction: float = 0.1
     """Share of episodes commanded to stand still throughout."""
+    forward_fraction: float = 0.0
+    """Share of moving commands along the heading the robot had at its reset (the labels'
+    rule: ``label_rollouts`` commands the start heading); the rest point in a uniformly random
+    direction (the closed loop also walks sideways)."""
     max_speed: float = 1.2
     """Other commands: speed uniform in [0, max_speed], m/s, any direction."""
     settle_s: float = 0.5
@@ -112,6 +116,7 @@ class CommandConfig:
                 "nominal_speed": self.nominal_speed > 0,
                 "nominal_fraction": 0 <= self.nominal_fraction <= 1,
                 "zero_fraction": 0 <= self.zero_fraction <= 1,
+                "forward_fraction": 0 <= self.forward_fraction <= 1,
                 "max_speed": self.max_speed > 0,
                 "settle_s": self.settle_s >= 0,
                 "heading_fraction": 0 <= self.heading_fraction <= 1,
