@@ -199,6 +199,12 @@ def test_curriculum_off_draws_every_level_whatever_was_walked() -> None:
         cur.update(rows, walked, np.full(400, 4.0), fell)
         counts = np.bincount(cur.levels, minlength=top)
         assert counts.min() > 400 / top * 0.6  # falls do not demote, distance does not promote
+    # min_level takes the easy rows out of the draw, at the start and after every episode.
+    hard = replace(cfg, min_level=1)
+    cur = Curriculum(grid, hard, 400, np.random.default_rng(1))
+    assert np.all(cur.levels == 1)
+    cur.update(rows, np.zeros(400), np.full(400, 4.0), np.ones(400, bool))
+    assert np.all(cur.levels == 1)
 
 
 def test_reward_terms_by_hand() -> None:

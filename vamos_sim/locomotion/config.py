@@ -50,6 +50,9 @@ class CurriculumConfig:
     """Heightfield cell, metres: the data set's (the trot was tuned on 0.05 m cells)."""
     max_init_level: int = 2
     """New environments start on a uniformly random level in ``[0, max_init_level]``."""
+    min_level: int = 0
+    """With ``adaptive`` off, levels are drawn uniformly in ``[min_level, num_levels)``: the
+    easy rows leave the draw (the acceptance scenes' 0.15 m stairs are level 4 of 6)."""
     promote_fraction: float = 0.5
     """Promote when the episode walked farther than this fraction of the tile edge."""
     demote_fraction: float = 0.5
@@ -72,6 +75,7 @@ class CurriculumConfig:
                 "border_m": self.border_m >= 0.0,
                 "cell_size_m": 0.01 <= self.cell_size_m <= 0.2,
                 "max_init_level": 0 <= self.max_init_level < self.num_levels,
+                "min_level": 0 <= self.min_level < self.num_levels,
                 "promote_fraction": 0.0 < self.promote_fraction <= 1.0,
                 "demote_fraction": 0.0 <= self.demote_fraction < 1.0,
                 "seed": self.seed >= 0,

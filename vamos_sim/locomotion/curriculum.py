@@ -8,7 +8,7 @@ down when it walked less than
 a yaw-rate command walks a curve: only a fall demotes it). An environment that
 passes the top level is sent to a random level (legged_gym), so the hardest tiles never take
 the whole batch. With ``adaptive`` off, every episode draws a uniformly random level
-(legged_gym's ``curriculum=False``). Starts are uniform over the tile (0.5 m from its rim) at a
+(legged_gym's ``curriculum=False``), from ``min_level`` up. Starts are uniform over the tile (0.5 m from its rim) at a
 random heading.
 """
 
@@ -37,8 +37,10 @@ class Curriculum:
         self.cfg = cfg
         self.rng = rng
         self.kinds = np.arange(num_envs) % len(grid.kinds)
-        top = grid.num_levels if not cfg.adaptive else cfg.max_init_level + 1
-        self.levels = rng.integers(0, top, num_envs)
+        if cfg.adaptive:
+            self.levels = rng.integers(0, cfg.max_init_level + 1, num_envs)
+        else:
+            self.levels = rng.integers(cfg.min_level, grid.num_levels, num_envs)
 
     def update(
         self,
@@ -51,7 +53,9 @@ class Curriculum:
         """End of episode for ``rows``: walked / commanded displacements (metres), falls, and
         which episodes were steered by a yaw-rate command (curved paths: only a fall moves them)."""
         if not self.cfg.adaptive:
-            self.levels[rows] = self.rng.integers(0, self.grid.num_levels, len(rows))
+            self.levels[rows] = self.rng.integers(
+                self.cfg.min_level, self.grid.num_levels, len(rows)
+            )
             return
         far = walked > self.cfg.promote_fraction * self.grid.tile_size
         up = far | ((walked > PROMOTE_OF_COMMAND * commanded) & (commanded > 2.0))
