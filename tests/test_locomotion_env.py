@@ -27,7 +27,13 @@ from vamos_sim.locomotion.curriculum import Curriculum
 from vamos_sim.locomotion.env import SpotVecEnv
 from vamos_sim.locomotion.observations import CRITIC_EXTRA, OBS_DIM, OBS_LAYOUT, layout_manifest
 from vamos_sim.locomotion.residual import TrotDriver
-from vamos_sim.locomotion.rewards import REWARD_TERMS, RewardInputs, reward_terms, total_reward
+from vamos_sim.locomotion.rewards import (
+    REWARD_TERMS,
+    RewardInputs,
+    progress_term,
+    reward_terms,
+    total_reward,
+)
 from vamos_sim.locomotion.tiles import BLEND_M, STEP_RUN_M, build_grid
 
 #: A small grid: two kinds, two levels, 4 m tiles.
@@ -229,6 +235,13 @@ def test_reward_terms_by_hand() -> None:
     np.testing.assert_allclose(t["residual"], [12.0, 12.0])
     np.testing.assert_allclose(t["action_rate"], 0.0)
     np.testing.assert_allclose(t["alive"], [1.0, 0.0])  # paid only while standing
+    # Progress: 1 m/s along a 1 m/s command is past the 0.7 cap; 0.5 m/s is 0.5 / 0.7.
+    np.testing.assert_allclose(t["progress"], [1.0, 0.5 / 0.7])
+    cmd = np.array([[0.4, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    vel = np.array([[0.2, 0.3, 0.0], [0.5, -0.5, 0.0], [0.5, 0.0, 0.0], [3.0, 0.0, 0.0]])
+    np.testing.assert_allclose(
+        progress_term(cmd, vel, 0.7, 0.25), [0.5, 0.0, np.exp(-1.0), 1.0]
+    )  # below the cap the command's speed counts; backwards is 0; standing still is a kernel
     total, scaled = total_reward(t, RewardConfig(alive=2.0), 0.02)
     np.testing.assert_allclose(scaled["termination"], [0.0, -10.0 * 0.02])
     np.testing.assert_allclose(scaled["alive"], [2.0 * 0.02, 0.0])

@@ -177,6 +177,14 @@ class RewardConfig:
     """exp(-(w_cmd - w_z)^2 / sigma) (legged_gym 0.5)."""
     tracking_sigma: float = 0.25
     """(m/s)^2 of the tracking kernels (legged_gym 0.25)."""
+    progress: float = 0.0
+    """Speed along the command as a fraction of ``min(|command|, progress_cap_mps)``, clipped to
+    [0, 1] (``rewards.progress_term``; not in legged_gym). The labels score survival and
+    progress, not pace: a tracking kernel pays for every m/s up to the command, and the
+    residual bought the pace back down stairs where the trot slows for a reason."""
+    progress_cap_mps: float = 0.7
+    """Speed past which ``progress`` pays no more, m/s (the labels ask for half the command's
+    displacement, 0.5 m/s over 3 s, and 0.3 m/s at every step)."""
     lin_vel_z: float = -2.0
     """Vertical base velocity squared (legged_gym -2)."""
     ang_vel_xy: float = -0.05
@@ -200,7 +208,14 @@ class RewardConfig:
     """Once, on a fall (legged_gym 0; here falls end the labels' rollouts)."""
 
     def __post_init__(self) -> None:
-        _check("RewardConfig", {"tracking_sigma": self.tracking_sigma > 0}, self)
+        _check(
+            "RewardConfig",
+            {
+                "tracking_sigma": self.tracking_sigma > 0,
+                "progress_cap_mps": self.progress_cap_mps > 0,
+            },
+            self,
+        )
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -202,7 +202,7 @@ class SpotVecEnv(VecEnv):
             last_action=self.last_actions,
             fell=fell,
         )
-        terms = reward_terms(inputs, cfg.rewards.tracking_sigma)
+        terms = reward_terms(inputs, cfg.rewards.tracking_sigma, cfg.rewards.progress_cap_mps)
         reward, scaled = total_reward(terms, cfg.rewards, cfg.policy_dt)
         reward = np.where(ok, reward, 0.0)
         self.last_actions = a.copy()

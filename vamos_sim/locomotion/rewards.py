@@ -17,6 +17,7 @@ from vamos_sim.locomotion.config import RewardConfig
 REWARD_TERMS: tuple[str, ...] = (
     "tracking_lin_vel",
     "tracking_ang_vel",
+    "progress",
     "lin_vel_z",
     "ang_vel_xy",
     "orientation",
@@ -54,13 +55,30 @@ class RewardInputs:
     """(N,) terminated by a fall this step."""
 
 
-def reward_terms(x: RewardInputs, sigma: float) -> dict[str, NDArray[np.float64]]:
+def progress_term(
+    command: NDArray[np.float64], lin_vel: NDArray[np.float64], cap: float, sigma: float
+) -> NDArray[np.float64]:
+    """(N,) speed along the planar command as a fraction of ``min(|command|, cap)``, clipped to
+    [0, 1]: walking faster than ``cap`` earns nothing more (the labels ask for progress, not
+    pace). A zero command (|command| < 0.05 m/s) earns exp(-|v_xy|^2 / sigma), standing still."""
+    speed = np.linalg.norm(command[:, :2], axis=1)
+    moving = speed >= 0.05
+    along = np.sum(command[:, :2] * lin_vel[:, :2], axis=1) / np.maximum(speed, 1e-9)
+    frac = np.clip(along / np.maximum(np.minimum(speed, cap), 1e-9), 0.0, 1.0)
+    still = np.exp(-np.sum(lin_vel[:, :2] ** 2, axis=1) / sigma)
+    return np.where(moving, frac, still)
+
+
+def reward_terms(
+    x: RewardInputs, sigma: float, progress_cap: float = 0.7
+) -> dict[str, NDArray[np.float64]]:
     """The unscaled (N,) terms, keyed by ``REWARD_TERMS``."""
     lin_err = np.sum((x.command[:, :2] - x.lin_vel[:, :2]) ** 2, axis=1)
     ang_err = (x.command[:, 2] - x.ang_vel[:, 2]) ** 2
     return {
         "tracking_lin_vel": np.exp(-lin_err / sigma),
         "tracking_ang_vel": np.exp(-ang_err / sigma),
+        "progress": progress_term(x.command, x.lin_vel, progress_cap, sigma),
         "lin_vel_z": x.lin_vel[:, 2] ** 2,
         "ang_vel_xy": np.sum(x.ang_vel[:, :2] ** 2, axis=1),
         "orientation": np.sum(x.projected_gravity[:, :2] ** 2, axis=1),
