@@ -8,8 +8,8 @@ down when it walked less than
 a yaw-rate command walks a curve: only a fall demotes it). An environment that
 passes the top level is sent to a random level (legged_gym), so the hardest tiles never take
 the whole batch. With ``adaptive`` off, every episode draws a uniformly random level
-(legged_gym's ``curriculum=False``), from ``min_level`` up. Starts are uniform over the tile (0.5 m from its rim) at a
-random heading.
+(legged_gym's ``curriculum=False``), from ``min_level`` up. Starts are uniform over the tile
+(0.5 m from its rim) at a random heading.
 """
 
 from __future__ import annotations
