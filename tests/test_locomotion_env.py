@@ -26,7 +26,7 @@ from vamos_sim.locomotion.config import (
 from vamos_sim.locomotion.curriculum import Curriculum
 from vamos_sim.locomotion.env import SpotVecEnv
 from vamos_sim.locomotion.observations import CRITIC_EXTRA, OBS_DIM, OBS_LAYOUT, layout_manifest
-from vamos_sim.locomotion.residual import TrotDriver
+from vamos_sim.locomotion.residual import TrotDriver, offset_command
 from vamos_sim.locomotion.rewards import (
     REWARD_TERMS,
     RewardInputs,
@@ -157,6 +157,16 @@ def test_forward_commands_follow_each_start_heading() -> None:
     cmds.reset(np.arange(2000), np.full(2000, 0.4))
     share = np.mean(np.isclose(cmds.body_command(np.full(2000, 0.4))[:, 0], 1.0))
     assert 0.66 < share < 0.74
+
+
+def test_command_offsets_only_move_a_walking_command() -> None:
+    cmd = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.03, 0.03, 0.2], [0.0, -0.06, 0.0]])
+    off = np.array([[-0.2, 0.1, 0.3], [0.1, 0.1, 0.1], [0.1, 0.0, 0.0], [0.0, 0.0, 0.5]])
+    got = offset_command(cmd, off, 0.05)
+    np.testing.assert_allclose(got[0], [0.8, 0.1, 0.3])
+    np.testing.assert_allclose(got[1], 0.0)  # standing (the settle phase) stays standing
+    np.testing.assert_allclose(got[2], cmd[2])  # 0.042 m/s < stand_speed
+    np.testing.assert_allclose(got[3], [0.0, -0.06, 0.5])
 
 
 def test_tiles_reproducible_rims_flat_and_stairs_rise() -> None:

@@ -235,6 +235,9 @@ class EnvConfig:
     """Trot-command residual per unit action: vx, vy (m/s), yaw rate (rad/s)."""
     action_clip: float = 5.0
     """Actions are clipped to +-this before scaling."""
+    offset_when_walking: bool = False
+    """The command offsets apply only while the command walks (``residual.offset_command``):
+    a standing robot (the settle phase) is not made to step by them."""
     num_threads: int = 2
     """Native physics threads."""
     fall_tilt_rad: float = math.radians(45.0)

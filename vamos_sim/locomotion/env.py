@@ -34,7 +34,7 @@ from vamos_sim.locomotion.observations import (
     height_scan,
     policy_observation,
 )
-from vamos_sim.locomotion.residual import NUM_ACTIONS, TrotDriver, split_action
+from vamos_sim.locomotion.residual import NUM_ACTIONS, TrotDriver, offset_command, split_action
 from vamos_sim.locomotion.rewards import RewardInputs, reward_terms, total_reward
 from vamos_sim.locomotion.tiles import build_grid
 from vamos_sim.robots import SPOT_JOINTS, DefaultPosePD, LocomotionState, SpotController, get_robot
@@ -139,7 +139,11 @@ class SpotVecEnv(VecEnv):
         dq, dcmd = split_action(a, cfg.action_scale, cfg.command_scale)
         for _ in range(self._sub_steps):
             st = self._state()
-            cmd = self.commands.body_command(base_yaw(st)) + dcmd
+            cmd = self.commands.body_command(base_yaw(st))
+            if cfg.offset_when_walking:
+                cmd = offset_command(cmd, dcmd, self.trot.gait.config.stand_speed)
+            else:
+                cmd = cmd + dcmd
             targets = self.trot.targets(st, cmd) + dq
             ctrl = np.zeros((self.num_envs, self.model.nu))
             ctrl[:, self._act] = np.clip(targets, self._lo, self._hi)

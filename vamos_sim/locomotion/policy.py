@@ -36,7 +36,7 @@ from vamos_sim.locomotion.observations import (
     layout_manifest,
     policy_observation,
 )
-from vamos_sim.locomotion.residual import NUM_ACTIONS, TrotDriver, split_action
+from vamos_sim.locomotion.residual import NUM_ACTIONS, TrotDriver, offset_command, split_action
 from vamos_sim.robots import LocomotionState, SpotController, make_trot_controller
 from vamos_sim.robots.gait_terrain import terrain_from_model
 from vamos_sim.terrain import Terrain
@@ -119,6 +119,7 @@ def export_policy(
             "scale_rad": env["action_scale"],
             "command_scale": list(env["command_scale"]),
             "clip": env["action_clip"],
+            "offset_when_walking": bool(env.get("offset_when_walking", False)),
             "policy_dt_s": env["policy_dt"],
             "trot_dt_s": 0.01,
         },
@@ -157,12 +158,14 @@ class ResidualTrotPolicy:
         command_scale: tuple[float, float, float],
         action_clip: float,
         policy_every: int = 2,
+        offset_when_walking: bool = False,
     ) -> None:
         self.actor = actor
         self.terrain, self.origin = terrain, origin
         self.action_scale, self.action_clip = float(action_scale), float(action_clip)
         self.command_scale = command_scale
         self.policy_every = int(policy_every)
+        self.offset_when_walking = bool(offset_when_walking)
         self.trot = TrotDriver(terrain, origin, 1)
         self._k = 0
         self._last = np.zeros((1, NUM_ACTIONS))
@@ -193,7 +196,11 @@ class ResidualTrotPolicy:
             self._last = a
             self._dq, self._dcmd = split_action(a, self.action_scale, self.command_scale)
         self._k += 1
-        return self.trot.targets(state, command + self._dcmd) + self._dq
+        if self.offset_when_walking:
+            cmd = offset_command(command, self._dcmd, self.trot.gait.config.stand_speed)
+        else:
+            cmd = command + self._dcmd
+        return self.trot.targets(state, cmd) + self._dq
 
 
 def load_policy(model: mujoco.MjModel, directory: Path | None = None) -> ResidualTrotPolicy:
@@ -212,6 +219,7 @@ def load_policy(model: mujoco.MjModel, directory: Path | None = None) -> Residua
         command_scale=tuple(act["command_scale"]),
         action_clip=act["clip"],
         policy_every=round(act["policy_dt_s"] / act["trot_dt_s"]),
+        offset_when_walking=bool(act.get("offset_when_walking", False)),
     )
 
 

@@ -3,7 +3,9 @@
 The learned policy's action (``NUM_ACTIONS`` = 15) is a residual on the perceptive ``TrotGait``
 (``vamos_sim.robots.gait``): 12 joint-target offsets added to the trot's targets, and 3 offsets
 of the velocity command the trot is given (vx, vy, yaw rate: the policy can slow the trot down a
-staircase or lean into a turn, coherent changes that joint offsets alone would have to learn).
+staircase or lean into a turn, coherent changes that joint offsets alone would have to learn;
+policies trained with ``EnvConfig.offset_when_walking`` offset only a walking command,
+``offset_command``).
 The policy starts where the trot is (a zero residual is the trot itself) and PPO only has to
 learn the corrections. ``TrotDriver`` runs one
 ``TrotGait`` over a persistent batch whose environments reset at different times: the gait's
@@ -30,6 +32,18 @@ def split_action(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(N, 15) actions -> ((N, 12) joint offsets, rad; (N, 3) command offsets, m/s and rad/s)."""
     return joint_scale * action[:, :12], np.asarray(command_scale) * action[:, 12:15]
+
+
+def offset_command(
+    command: NDArray[np.float64], offset: NDArray[np.float64], stand_speed: float
+) -> NDArray[np.float64]:
+    """(N, 3) the trot's command: ``command`` plus the policy's ``offset`` where the planar
+    command walks (``|(vx, vy)| >= stand_speed``), ``command`` itself where it stands. An offset
+    on a standing command would make the trot walk: exploration noise of 0.07 m/s on the
+    command kept a trot settling on 0.15 m stairs stepping in place, and terminated 65 % of its
+    episodes there against 36 % without noise."""
+    walking = np.linalg.norm(command[:, :2], axis=1) >= stand_speed
+    return np.where(walking[:, None], command + offset, command)
 
 
 class TrotDriver:
