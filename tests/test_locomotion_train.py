@@ -153,7 +153,7 @@ def test_train_cli_checkpoint_resume_and_refusals(tmp_path: Path) -> None:
 
 def test_export_load_and_zero_residual_is_the_trot(tmp_path: Path) -> None:
     """A fresh (zero-residual) actor exported and loaded gives exactly the trot's targets."""
-    trainer = Trainer(replace(FLAT_ENV, num_envs=2), PPOConfig(), seed=0)
+    trainer = Trainer(replace(FLAT_ENV, num_envs=2, offset_when_walking=True), PPOConfig(), seed=0)
     from vamos_sim.locomotion.clock import ActiveClock
 
     clock = ActiveClock()
@@ -166,6 +166,7 @@ def test_export_load_and_zero_residual_is_the_trot(tmp_path: Path) -> None:
     assert read_policy_manifest(tmp_path / "policy")["policy_sha256"] == man["policy_sha256"]
     model = build_scene(_flat_terrain(), "spot")
     policy = load_policy(model, tmp_path / "policy")
+    assert man["action"]["offset_when_walking"] and policy.offset_when_walking
     ctrl = make_policy_controller(model, tmp_path / "policy")
     assert isinstance(ctrl, SpotController)
     from vamos_sim.robots import make_trot_controller
