@@ -25,8 +25,6 @@ from vamos_sim.locomotion.config import (
 )
 from vamos_sim.locomotion.curriculum import Curriculum
 from vamos_sim.locomotion.env import SpotVecEnv
-from vamos_sim.locomotion.observations import CRITIC_EXTRA, OBS_DIM, OBS_LAYOUT, layout_manifest
-from vamos_sim.locomotion.residual import TrotDriver, offset_command
 from vamos_sim.locomotion.rewards import (
     REWARD_TERMS,
     RewardInputs,
@@ -35,6 +33,8 @@ from vamos_sim.locomotion.rewards import (
     total_reward,
 )
 from vamos_sim.locomotion.tiles import BLEND_M, STEP_RUN_M, build_grid
+from vamos_sim.robots.observations import CRITIC_EXTRA, OBS_DIM, OBS_LAYOUT, layout_manifest
+from vamos_sim.robots.residual import TrotDriver, offset_command
 
 #: A small grid: two kinds, two levels, 4 m tiles.
 SMALL_GRID = CurriculumConfig(

@@ -21,16 +21,16 @@ from vamos_sim.locomotion.config import (
     RandomizationConfig,
     RewardConfig,
 )
-from vamos_sim.locomotion.observations import OBS_DIM, layout_manifest
-from vamos_sim.locomotion.policy import (
-    export_policy,
+from vamos_sim.locomotion.policy import export_policy
+from vamos_sim.locomotion.train import Trainer
+from vamos_sim.robots import SpotController
+from vamos_sim.robots.learned import (
     load_policy,
     make_policy_controller,
     policy_dir,
     read_policy_manifest,
 )
-from vamos_sim.locomotion.train import Trainer
-from vamos_sim.robots import SpotController
+from vamos_sim.robots.observations import OBS_DIM, layout_manifest
 from vamos_sim.sim import build_scene
 from vamos_sim.terrain import Terrain
 

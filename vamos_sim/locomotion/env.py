@@ -28,19 +28,19 @@ from tensordict import TensorDict
 from vamos_sim.locomotion.commands import Commands
 from vamos_sim.locomotion.config import EnvConfig
 from vamos_sim.locomotion.curriculum import Curriculum
-from vamos_sim.locomotion.observations import (
-    CRITIC_EXTRA,
-    base_yaw,
-    height_scan,
-    policy_observation,
-)
-from vamos_sim.locomotion.residual import NUM_ACTIONS, TrotDriver, offset_command, split_action
 from vamos_sim.locomotion.rewards import RewardInputs, reward_terms, total_reward
 from vamos_sim.locomotion.tiles import build_grid
 from vamos_sim.robots import SPOT_JOINTS, DefaultPosePD, LocomotionState, SpotController, get_robot
 from vamos_sim.robots._model import actuator_ids
 from vamos_sim.robots.gait import roll_pitch
 from vamos_sim.robots.gait_terrain import terrain_from_model
+from vamos_sim.robots.observations import (
+    CRITIC_EXTRA,
+    base_yaw,
+    height_scan,
+    policy_observation,
+)
+from vamos_sim.robots.residual import NUM_ACTIONS, TrotDriver, offset_command, split_action
 from vamos_sim.sim import build_scene, initial_qpos, make_initial_state
 from vamos_sim.sim._native import NativeBackend
 from vamos_sim.sim.engine import state_layout

@@ -114,7 +114,7 @@ def controller_factory(name: str, policy: Path | None = None) -> Callable[[Any],
     """ "policy" (the learned policy in the folder ``policy``, default the shipped one) or
     "trot" (the perceptive trot)."""
     if name == "policy":
-        from vamos_sim.locomotion.policy import make_policy_controller
+        from vamos_sim.robots.learned import make_policy_controller
 
         return lambda model: make_policy_controller(model, policy)
     if name == "trot":

@@ -1,60 +1,21 @@
-"""The shipped learned policy: export from a checkpoint, load, and run as a ``LocomotionPolicy``.
+"""Export a training checkpoint as the shipped policy (``policies/spot_proxy``).
 
-``policies/spot_proxy/`` holds ``policy.pt`` (the actor as TorchScript: observation normaliser +
-MLP, deterministic output; a few hundred kB) and ``manifest.json`` (algorithm, library and
-version, iterations, env steps, wall time, seed, the training command, the observation layout
-and its hash, the action definition, evaluation figures). ``ResidualTrotPolicy`` runs it: every
-second 100 Hz step (50 Hz, the training rate) the actor reads the observation
-(``observations.policy_observation``, the training code's own); its residual (``residual.
-split_action``), held for two steps, offsets the command the perceptive trot is given and is
-added to the trot's joint targets. ``make_policy_controller(model)`` is the
-engine-facing factory (a ``SpotController``); without a shipped policy it falls back to the trot
-with one warning.
+``export_policy`` writes the actor as TorchScript (``policy.pt``) and its ``manifest.json``;
+``vamos_sim.robots.learned`` loads and runs it (the robot layer owns the controller, this layer
+its training).
 """
 
 from __future__ import annotations
 
-import hashlib
-import json
-import logging
-import warnings
 from pathlib import Path
 from typing import Any
 
-import mujoco
-import numpy as np
 import torch
-from numpy.typing import NDArray
 from tensordict import TensorDict
 
-from vamos_sim._resources import resource
-from vamos_sim.locomotion.observations import (
-    CRITIC_EXTRA,
-    OBS_DIM,
-    base_yaw,
-    height_scan,
-    layout_manifest,
-    policy_observation,
-)
-from vamos_sim.locomotion.residual import NUM_ACTIONS, TrotDriver, offset_command, split_action
-from vamos_sim.robots import LocomotionState, SpotController, make_trot_controller
-from vamos_sim.robots.gait_terrain import terrain_from_model
-from vamos_sim.terrain import Terrain
-
-log = logging.getLogger(__name__)
-
-#: The shipped policy's manifest format.
-POLICY_FORMAT, POLICY_VERSION = "vamos-sim locomotion policy", 1
-
-
-def policy_dir() -> Path:
-    """Where the shipped Spot-proxy policy lives (``policies/spot_proxy``, package data)."""
-    return resource("policies", "spot_proxy", must_exist=False)
-
-
-def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of a file."""
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+from vamos_sim.robots.learned import POLICY_FORMAT, POLICY_VERSION, file_sha256
+from vamos_sim.robots.observations import CRITIC_EXTRA, OBS_DIM, layout_hash, layout_manifest
+from vamos_sim.robots.residual import NUM_ACTIONS
 
 
 def export_policy(
@@ -66,7 +27,7 @@ def export_policy(
     from rsl_rl.utils import resolve_callable
 
     from vamos_sim.locomotion.config import PPOConfig
-    from vamos_sim.locomotion.train import layout_hash, load_checkpoint
+    from vamos_sim.locomotion.train import load_checkpoint
     from vamos_sim.outputs import atomic_path, write_manifest
 
     state = load_checkpoint(checkpoint)
@@ -125,114 +86,3 @@ def export_policy(
         },
         evaluation=evaluation,
     )
-
-
-def read_policy_manifest(directory: Path) -> dict[str, Any]:
-    """The manifest of a shipped policy, checked against this code's observation layout and
-    robot (a mismatch is a ``ValueError`` naming it)."""
-    from vamos_sim.locomotion.train import layout_hash
-
-    man = json.loads((directory / "manifest.json").read_text())
-    if man.get("format") != POLICY_FORMAT:
-        raise ValueError(f"{directory}/manifest.json is not a {POLICY_FORMAT!r} manifest.")
-    if man.get("robot") != "spot":
-        raise ValueError(f"{directory} holds a policy for robot {man.get('robot')!r}, not 'spot'.")
-    if man.get("obs_dim") != OBS_DIM or man.get("obs_layout_hash") != layout_hash():
-        raise ValueError(
-            f"{directory} has observation layout {man.get('obs_layout_hash')} "
-            f"({man.get('obs_dim')} values); this code's is {layout_hash()} ({OBS_DIM})."
-        )
-    return man
-
-
-class ResidualTrotPolicy:
-    """``LocomotionPolicy``: the perceptive trot plus the learned residual (module docstring)."""
-
-    def __init__(
-        self,
-        actor: torch.jit.ScriptModule,
-        terrain: Terrain,
-        origin: tuple[float, float],
-        *,
-        action_scale: float,
-        command_scale: tuple[float, float, float],
-        action_clip: float,
-        policy_every: int = 2,
-        offset_when_walking: bool = False,
-    ) -> None:
-        self.actor = actor
-        self.terrain, self.origin = terrain, origin
-        self.action_scale, self.action_clip = float(action_scale), float(action_clip)
-        self.command_scale = command_scale
-        self.policy_every = int(policy_every)
-        self.offset_when_walking = bool(offset_when_walking)
-        self.trot = TrotDriver(terrain, origin, 1)
-        self._k = 0
-        self._last = np.zeros((1, NUM_ACTIONS))
-        self._dq = np.zeros((1, 12))
-        self._dcmd = np.zeros((1, 3))
-
-    @property
-    def control_dt(self) -> float:
-        """Seconds between calls: the trot's step (the actor runs every ``policy_every``)."""
-        return self.trot.control_dt
-
-    def reset(self, num_envs: int) -> None:
-        """New episodes: the trot's memory, the clock, the last action."""
-        self.trot = TrotDriver(self.terrain, self.origin, num_envs, config=self.trot.gait.config)
-        self._k = 0
-        self._last = np.zeros((num_envs, NUM_ACTIONS))
-        self._dq = np.zeros((num_envs, 12))
-        self._dcmd = np.zeros((num_envs, 3))
-
-    def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(N, 3) body-frame command -> (N, 12) joint targets, rad."""
-        if self._k % self.policy_every == 0:
-            ground = height_scan(self.terrain, self.origin, state.base_pos, base_yaw(state))
-            obs = policy_observation(state, command, self._last, self.trot.phase, ground)
-            with torch.inference_mode():
-                a = self.actor(torch.from_numpy(obs)).numpy().astype(np.float64)
-            a = np.clip(np.nan_to_num(a), -self.action_clip, self.action_clip)
-            self._last = a
-            self._dq, self._dcmd = split_action(a, self.action_scale, self.command_scale)
-        self._k += 1
-        if self.offset_when_walking:
-            cmd = offset_command(command, self._dcmd, self.trot.gait.config.stand_speed)
-        else:
-            cmd = command + self._dcmd
-        return self.trot.targets(state, cmd) + self._dq
-
-
-def load_policy(model: mujoco.MjModel, directory: Path | None = None) -> ResidualTrotPolicy:
-    """The shipped policy in ``directory`` (default ``policy_dir()``) for a compiled scene."""
-    d = policy_dir() if directory is None else Path(directory)
-    man = read_policy_manifest(d)
-    actor = torch.jit.load(str(d / man["policy_file"]), map_location="cpu")
-    actor.eval()
-    terrain, origin = terrain_from_model(model)
-    act = man["action"]
-    return ResidualTrotPolicy(
-        actor,
-        terrain,
-        origin,
-        action_scale=act["scale_rad"],
-        command_scale=tuple(act["command_scale"]),
-        action_clip=act["clip"],
-        policy_every=round(act["policy_dt_s"] / act["trot_dt_s"]),
-        offset_when_walking=bool(act.get("offset_when_walking", False)),
-    )
-
-
-def make_policy_controller(model: mujoco.MjModel, directory: Path | None = None) -> SpotController:
-    """The learned policy behind the world-command wrapper, for ``RobotSpec.make_controller``.
-
-    A missing ``policies/spot_proxy`` (or a scene without the "terrain" hfield the policy reads)
-    falls back to the perceptive trot, with one warning."""
-    d = policy_dir() if directory is None else Path(directory)
-    has_terrain = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_HFIELD, "terrain") >= 0
-    if not (d / "manifest.json").is_file() or not has_terrain:
-        why = f"no learned policy at {d}" if has_terrain else "the scene has no 'terrain' hfield"
-        warnings.warn(f"{why}: the Spot-proxy walks with the perceptive trot.", stacklevel=2)
-        return make_trot_controller(model)
-    torch.set_num_threads(1)
-    return SpotController(model, load_policy(model, d))

@@ -12,8 +12,6 @@ only the critic learns.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import logging
 import os
 import time
@@ -28,19 +26,13 @@ from rsl_rl.runners import OnPolicyRunner
 from vamos_sim.locomotion.clock import ActiveClock
 from vamos_sim.locomotion.config import EnvConfig, PPOConfig
 from vamos_sim.locomotion.env import SpotVecEnv
-from vamos_sim.locomotion.observations import OBS_DIM, layout_manifest
+from vamos_sim.robots.observations import OBS_DIM, layout_hash
 
 log = logging.getLogger(__name__)
 
 #: Checkpoint format tag and version (checked on resume).
 CHECKPOINT_FORMAT = "vamos-sim/locomotion-checkpoint"
 CHECKPOINT_VERSION = 1
-
-
-def layout_hash() -> str:
-    """Short hash of the observation layout: a checkpoint from another layout is refused."""
-    blob = json.dumps(layout_manifest(), sort_keys=True).encode()
-    return hashlib.sha256(blob).hexdigest()[:16]
 
 
 @dataclass

@@ -1,17 +1,21 @@
 """Observations of the residual-trot policy (Rudin et al. 2022 layout plus the trot's clock).
 
-One function, ``policy_observation``, serves training (``env.SpotVecEnv``) and deployment
-(``policy.ResidualTrotPolicy``), so the two cannot drift apart; ``OBS_LAYOUT`` names each slice
-and goes into the shipped policy's manifest. Scales and noise levels are legged_gym's.
+One function, ``policy_observation``, serves training (``vamos_sim.locomotion.env.SpotVecEnv``)
+and deployment (``learned.ResidualTrotPolicy``), so the two cannot drift apart; ``OBS_LAYOUT``
+names each slice and goes into the shipped policy's manifest. Scales and noise levels are
+legged_gym's.
 """
 
 from __future__ import annotations
 
+import hashlib
+import json
+
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.robots import SPOT_REST_POSE, LocomotionState
 from vamos_sim.robots.gait_terrain import yaw_of_quat
+from vamos_sim.robots.spot import SPOT_REST_POSE, LocomotionState
 from vamos_sim.terrain import Terrain
 
 #: Height-sample grid in the base's yaw frame: 17 points fore-aft x 11 sideways at 0.1 m.
@@ -48,6 +52,13 @@ def layout_manifest() -> list[dict[str, object]]:
         out.append({"name": name, "start": start, "size": n, "scale": scale, "noise": noise})
         start += n
     return out
+
+
+def layout_hash() -> str:
+    """Short hash of the observation layout: a checkpoint or policy from another layout is
+    refused."""
+    blob = json.dumps(layout_manifest(), sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
 
 
 def scan_points() -> NDArray[np.float64]:

@@ -19,7 +19,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.robots import LocomotionState, TrotGait, TrotGaitConfig
+from vamos_sim.robots.gait import TrotGait, TrotGaitConfig
+from vamos_sim.robots.spot import LocomotionState
 from vamos_sim.terrain import Terrain
 
 #: Policy outputs: 12 joint-target residuals (``SPOT_JOINTS`` order), then (vx, vy, yaw rate)
