@@ -456,17 +456,13 @@ class TrotGait:
         v_goal, w_cmd = _clip_command(cmd, cfg)
         if perceptive:
             v_goal = _descent_limit(v_goal, ground_rp, cfg)
-        dv = v_goal - self._v_cmd
-        dv_norm = np.linalg.norm(dv, axis=1, keepdims=True)
-        max_dv = cfg.max_accel * cfg.control_dt
-        v_cmd = self._v_cmd + dv * np.minimum(1.0, max_dv / np.maximum(dv_norm, 1e-12))
+        v_cmd = self._v_cmd + _cap_norm(v_goal - self._v_cmd, cfg.max_accel * cfg.control_dt)
         # Soft start: above cruise_above_mps the speed grows at cruise_accel at most.
-        speed = np.linalg.norm(v_cmd, axis=1, keepdims=True)
         cap = np.maximum(
             cfg.cruise_above_mps,
-            np.linalg.norm(self._v_cmd, axis=1, keepdims=True) + cfg.cruise_accel * cfg.control_dt,
+            np.linalg.norm(self._v_cmd, axis=1) + cfg.cruise_accel * cfg.control_dt,
         )
-        v_cmd = v_cmd * np.minimum(1.0, cap / np.maximum(speed, 1e-12))
+        v_cmd = _cap_norm(v_cmd, cap)
         self._v_cmd = v_cmd
         # Body velocity in the level frame (planar part) and yaw rate about the vertical.
         v = np.einsum("nij,nj->ni", tilt, state.lin_vel_body)[:, :2]
@@ -695,17 +691,20 @@ def _descent_limit(
     along = (slope_x * v[:, 0] + slope_y * v[:, 1]) / np.maximum(speed, 1e-12)
     lo, hi = cfg.descent_slope
     f = np.clip((-along - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
-    cap = cfg.max_speed_mps + f * (cfg.descent_speed_mps - cfg.max_speed_mps)
-    return v * np.minimum(1.0, cap / np.maximum(speed, 1e-12))[:, None]
+    return _cap_norm(v, cfg.max_speed_mps + f * (cfg.descent_speed_mps - cfg.max_speed_mps))
+
+
+def _cap_norm(v: NDArray[np.float64], cap: float | NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, 2) vectors scaled down where longer than ``cap`` (a scalar or (N,)), else as given."""
+    norm = np.linalg.norm(v, axis=1)
+    return v * np.minimum(1.0, cap / np.maximum(norm, 1e-12))[:, None]
 
 
 def _clip_command(
     cmd: NDArray[np.float64], cfg: TrotGaitConfig
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(N, 3) command -> ((N, 2) planar velocity, (N,) yaw rate), clipped to the config limits."""
-    v = cmd[:, :2]
-    speed = np.linalg.norm(v, axis=1, keepdims=True)
-    v = v * np.minimum(1.0, cfg.max_speed_mps / np.maximum(speed, 1e-12))
+    v = _cap_norm(cmd[:, :2], cfg.max_speed_mps)
     return v, np.clip(cmd[:, 2], -cfg.max_yaw_rate, cfg.max_yaw_rate)
 
 
