@@ -27,9 +27,9 @@ and a falling quadruped is chaotic, so per-rollout equality is not expected):
 
 Prints the card (``jax.devices()``, ``nvidia-smi``), the load average and a markdown table for
 ``BENCHMARKS.md``; exit status 1 if a tolerance fails. The Spot controller is the numpy
-perceptive trot, evaluated on the host between device steps (no learned policy ships in the
-data path yet), so Spot's figure includes a device -> host -> device round trip per control
-step.
+perceptive trot, evaluated on the host between device steps (the learned policy is not the
+data path's default), so Spot's figure includes a device -> host -> device round trip per
+control step.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """What PPO's exploration noise costs the residual-trot policy, measured in the training env.
 
-    .venv/bin/python scripts/policy_noise_check.py [--policy DIR] [--level 4] [--noise 0.146]
+    .venv/bin/python scripts/policy_noise_check.py [--policy DIR] [--level 4] [--noise 0]
         [--joint-scale 1] [--command-scale 1] [--action-scale 0.2] [--offset-when-walking]
 
 Runs ``SpotVecEnv`` on its two stairs kinds (pyramid: walking out goes down; inverted: up) at
@@ -96,7 +96,7 @@ def main(a: Args) -> None:
                 act = actor(obs["policy"]) if actor is not None else torch.zeros(a.envs, 15)
                 act = act + scale * torch.randn(a.envs, 15)
             obs, _, done, extras = env.step(act)
-            timeout = extras["time_outs"].numpy()  # type: ignore[union-attr]
+            timeout = extras["time_outs"].numpy()  # type: ignore[attr-defined]
             for i in np.flatnonzero(done.numpy()):
                 k = env.curriculum.kinds[i]
                 ended[k] += 1

@@ -221,6 +221,24 @@ def test_curriculum_off_draws_every_level_whatever_was_walked() -> None:
     assert np.all(cur.levels == 1)
     cur.update(rows, np.zeros(400), np.full(400, 4.0), np.ones(400, bool))
     assert np.all(cur.levels == 1)
+    cur.set_levels(np.zeros(400, np.int64))  # a checkpoint from a run without the floor
+    assert np.all(cur.levels == 1)
+    with pytest.raises(ValueError, match="min_level"):
+        replace(SMALL_GRID, adaptive=True, min_level=1)
+
+
+def test_the_robot_layer_runs_a_policy_without_the_training_layer() -> None:
+    """robots (where the learned policy runs) imports neither locomotion nor, until a policy
+    loads, torch."""
+    code = textwrap.dedent(
+        """
+        import sys
+        import vamos_sim.robots, vamos_sim.robots.learned
+        assert "torch" not in sys.modules, "torch imported"
+        assert not [m for m in sys.modules if m.startswith("vamos_sim.locomotion")]
+        """
+    )
+    subprocess.run([sys.executable, "-c", code], check=True)
 
 
 def test_reward_terms_by_hand() -> None:

@@ -53,11 +53,11 @@ class Commands:
 
     def _draw(self, rows: NDArray[np.intp]) -> None:
         c, k = self.cfg, len(rows)
-        ang = np.where(
-            self.rng.random(k) < c.forward_fraction,
-            self._yaw0[rows],
-            self.rng.uniform(-np.pi, np.pi, k),
-        )
+        if c.forward_fraction > 0:
+            forward = self.rng.random(k) < c.forward_fraction
+            ang = np.where(forward, self._yaw0[rows], self.rng.uniform(-np.pi, np.pi, k))
+        else:  # no extra draw: seeded runs without forward commands stay as they were
+            ang = self.rng.uniform(-np.pi, np.pi, k)
         speed = np.where(
             self.rng.random(k) < c.nominal_fraction,
             c.nominal_speed,

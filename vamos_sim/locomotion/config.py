@@ -52,7 +52,8 @@ class CurriculumConfig:
     """New environments start on a uniformly random level in ``[0, max_init_level]``."""
     min_level: int = 0
     """With ``adaptive`` off, levels are drawn uniformly in ``[min_level, num_levels)``: the
-    easy rows leave the draw (the acceptance scenes' 0.15 m stairs are level 4 of 6)."""
+    easy rows leave the draw (the acceptance scenes' 0.15 m stairs are level 4 of 6). Above 0
+    only with ``adaptive`` off (the adaptive rule moves levels by distance walked)."""
     promote_fraction: float = 0.5
     """Promote when the episode walked farther than this fraction of the tile edge."""
     demote_fraction: float = 0.5
@@ -75,7 +76,8 @@ class CurriculumConfig:
                 "border_m": self.border_m >= 0.0,
                 "cell_size_m": 0.01 <= self.cell_size_m <= 0.2,
                 "max_init_level": 0 <= self.max_init_level < self.num_levels,
-                "min_level": 0 <= self.min_level < self.num_levels,
+                "min_level": 0 <= self.min_level < self.num_levels
+                and (self.min_level == 0 or not self.adaptive),
                 "promote_fraction": 0.0 < self.promote_fraction <= 1.0,
                 "demote_fraction": 0.0 <= self.demote_fraction < 1.0,
                 "seed": self.seed >= 0,
@@ -92,7 +94,7 @@ class CommandConfig:
     nominal_speed: float = 1.0
     """The data set's command speed, m/s (a unit vector at 1 m/s)."""
     nominal_fraction: float = 0.6
-    """Share of commands at exactly ``nominal_speed`` in a uniformly random direction."""
+    """Share of commands at exactly ``nominal_speed`` (direction: ``forward_fraction``)."""
     zero_fraction: float = 0.1
     """Share of episodes commanded to stand still throughout."""
     forward_fraction: float = 0.0
@@ -100,7 +102,7 @@ class CommandConfig:
     rule: ``label_rollouts`` commands the start heading); the rest point in a uniformly random
     direction (the closed loop also walks sideways)."""
     max_speed: float = 1.2
-    """Other commands: speed uniform in [0, max_speed], m/s, any direction."""
+    """Other commands: speed uniform in [0, max_speed], m/s (direction: ``forward_fraction``)."""
     settle_s: float = 0.5
     """Every episode begins with a zero command for this long (the data set's settle phase)."""
     heading_fraction: float = 0.7

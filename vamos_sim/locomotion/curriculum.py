@@ -69,8 +69,9 @@ class Curriculum:
         self.levels[rows] = lv
 
     def set_levels(self, levels: NDArray[np.int64]) -> None:
-        """Restore levels (from a checkpoint); clipped to the grid."""
-        self.levels = np.clip(np.asarray(levels, dtype=np.int64), 0, self.grid.num_levels - 1)
+        """Restore levels (from a checkpoint); clipped to the grid (and to ``min_level``)."""
+        lo = 0 if self.cfg.adaptive else self.cfg.min_level
+        self.levels = np.clip(np.asarray(levels, dtype=np.int64), lo, self.grid.num_levels - 1)
 
     def sample_starts(
         self, rows: NDArray[np.intp]

@@ -4,13 +4,14 @@ A persistent batch of ``num_envs`` environments on the native batched engine
 (``vamos_sim.sim._native.NativeBackend``, full-physics states plus solver warm starts carried
 between steps). One policy step (50 Hz) is two steps of the perceptive trot (100 Hz, 2 physics
 steps of 5 ms each); the action, a residual on the trot's command and joint targets
-(``residual.split_action``), is held over both.
+(``vamos_sim.robots.residual.split_action``), is held over both.
 Environments that fall, leave the grid, diverge or time out are reset individually, anywhere
 on a tile of their curriculum level (``curriculum.Curriculum``). Friction and payload differ
 per model bucket (``RandomizationConfig``); pushes kick the base's planar velocity.
 
 Observations: ``{"policy": (N, OBS_DIM), "critic": (N, OBS_DIM + CRITIC_EXTRA)}`` float32
-(``observations.OBS_LAYOUT``); ``extras["time_outs"]`` (N,) bool, ``extras["log"]`` scalars.
+(``vamos_sim.robots.observations.OBS_LAYOUT``); ``extras["time_outs"]`` (N,) bool,
+``extras["log"]`` scalars.
 """
 
 from __future__ import annotations

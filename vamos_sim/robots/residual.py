@@ -41,8 +41,9 @@ def offset_command(
     """(N, 3) the trot's command: ``command`` plus the policy's ``offset`` where the planar
     command walks (``|(vx, vy)| >= stand_speed``), ``command`` itself where it stands. An offset
     on a standing command would make the trot walk: exploration noise of 0.07 m/s on the
-    command kept a trot settling on 0.15 m stairs stepping in place, and terminated 65 % of its
-    episodes there against 36 % without noise."""
+    command kept a trot settling on 0.15 m stairs stepping in place: 0.669 / 0.574 of its
+    episodes there ended in a fall or stall, against 0.344 / 0.385 without noise
+    (``scripts/policy_noise_check.py``)."""
     walking = np.linalg.norm(command[:, :2], axis=1) >= stand_speed
     return np.where(walking[:, None], command + offset, command)
 

@@ -276,5 +276,5 @@ def make_spot_controller(
 ) -> SpotController:
     """A Spot controller around ``policy`` (default ``DefaultPosePD``: the robot stands still).
     The registry's default is ``vamos_sim.robots.gait.make_trot_controller`` (the walking trot)
-    until a learned velocity-tracking policy ships."""
+    (``robots.learned`` runs the shipped learned policy, not the default yet)."""
     return SpotController(model, DefaultPosePD() if policy is None else policy)
