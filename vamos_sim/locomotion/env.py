@@ -74,6 +74,8 @@ class SpotVecEnv(VecEnv):
         self._kv = -self.model.actuator_biasprm[self._act, 2].copy()
         self._tau_max = np.abs(self.model.actuator_forcerange[self._act, 1]).copy()
         self.trot = TrotDriver(self.terrain, self.origin, n)
+        # Commands at least this fast take the policy's command offsets (0: every command).
+        self._offset_above = self.trot.gait.config.stand_speed if cfg.offset_when_walking else 0.0
         self._sub_steps = round(cfg.policy_dt / self.trot.control_dt)
         self._nsub = round(self.trot.control_dt / float(self.model.opt.timestep))
         self.curriculum = Curriculum(self.grid, cfg.curriculum, n, self.rng)
@@ -141,10 +143,7 @@ class SpotVecEnv(VecEnv):
         for _ in range(self._sub_steps):
             st = self._state()
             cmd = self.commands.body_command(base_yaw(st))
-            if cfg.offset_when_walking:
-                cmd = offset_command(cmd, dcmd, self.trot.gait.config.stand_speed)
-            else:
-                cmd = cmd + dcmd
+            cmd = offset_command(cmd, dcmd, self._offset_above)
             targets = self.trot.targets(st, cmd) + dq
             ctrl = np.zeros((self.num_envs, self.model.nu))
             ctrl[:, self._act] = np.clip(targets, self._lo, self._hi)

@@ -26,7 +26,7 @@ from rsl_rl.runners import OnPolicyRunner
 from vamos_sim.locomotion.clock import ActiveClock
 from vamos_sim.locomotion.config import EnvConfig, PPOConfig
 from vamos_sim.locomotion.env import SpotVecEnv
-from vamos_sim.robots.observations import OBS_DIM, layout_hash
+from vamos_sim.robots.observations import OBS_DIM, check_layout, layout_hash
 
 log = logging.getLogger(__name__)
 
@@ -187,10 +187,5 @@ def load_checkpoint(path: Path) -> dict[str, Any]:
         raise ValueError(f"{path} is not a vamos-sim locomotion checkpoint ({CHECKPOINT_FORMAT}).")
     if state.get("robot") != "spot":
         raise ValueError(f"{path} was trained for robot {state.get('robot')!r}, not 'spot'.")
-    if state.get("obs_dim") != OBS_DIM or state.get("obs_layout_hash") != layout_hash():
-        raise ValueError(
-            f"{path} has observation layout {state.get('obs_layout_hash')} ({state.get('obs_dim')} "
-            f"values); this code's is {layout_hash()} ({OBS_DIM}): retrain or check out the code "
-            "it was trained with."
-        )
+    check_layout(path, state)
     return state

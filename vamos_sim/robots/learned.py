@@ -29,10 +29,9 @@ from vamos_sim._resources import resource
 from vamos_sim.robots.gait import make_trot_controller
 from vamos_sim.robots.gait_terrain import terrain_from_model
 from vamos_sim.robots.observations import (
-    OBS_DIM,
     base_yaw,
+    check_layout,
     height_scan,
-    layout_hash,
     policy_observation,
 )
 from vamos_sim.robots.residual import NUM_ACTIONS, TrotDriver, offset_command, split_action
@@ -61,11 +60,7 @@ def read_policy_manifest(directory: Path) -> dict[str, Any]:
         raise ValueError(f"{directory}/manifest.json is not a {POLICY_FORMAT!r} manifest.")
     if man.get("robot") != "spot":
         raise ValueError(f"{directory} holds a policy for robot {man.get('robot')!r}, not 'spot'.")
-    if man.get("obs_dim") != OBS_DIM or man.get("obs_layout_hash") != layout_hash():
-        raise ValueError(
-            f"{directory} has observation layout {man.get('obs_layout_hash')} "
-            f"({man.get('obs_dim')} values); this code's is {layout_hash()} ({OBS_DIM})."
-        )
+    check_layout(directory, man)
     return man
 
 
@@ -122,11 +117,8 @@ class ResidualTrotPolicy:
             self._last = a
             self._dq, self._dcmd = split_action(a, self.action_scale, self.command_scale)
         self._k += 1
-        if self.offset_when_walking:
-            cmd = offset_command(command, self._dcmd, self.trot.gait.config.stand_speed)
-        else:
-            cmd = command + self._dcmd
-        return self.trot.targets(state, cmd) + self._dq
+        above = self.trot.gait.config.stand_speed if self.offset_when_walking else 0.0
+        return self.trot.targets(state, offset_command(command, self._dcmd, above)) + self._dq
 
 
 def load_policy(model: mujoco.MjModel, directory: Path | None = None) -> ResidualTrotPolicy:

@@ -61,6 +61,17 @@ def layout_hash() -> str:
     return hashlib.sha256(blob).hexdigest()[:16]
 
 
+def check_layout(source: object, record: dict[str, object]) -> None:
+    """Refuse (``ValueError`` naming both layouts) a checkpoint or policy ``record`` whose
+    ``obs_dim`` / ``obs_layout_hash`` are not this code's; ``source`` names it."""
+    if record.get("obs_dim") != OBS_DIM or record.get("obs_layout_hash") != layout_hash():
+        raise ValueError(
+            f"{source} has observation layout {record.get('obs_layout_hash')} "
+            f"({record.get('obs_dim')} values); this code's is {layout_hash()} ({OBS_DIM}): "
+            "retrain or check out the code it was trained with."
+        )
+
+
 def scan_points() -> NDArray[np.float64]:
     """(P, 2) height-sample offsets in the yaw frame, metres (x fore-aft, y left)."""
     gx, gy = np.meshgrid(np.asarray(SCAN_X), np.asarray(SCAN_Y), indexing="ij")

@@ -39,7 +39,8 @@ def offset_command(
     command: NDArray[np.float64], offset: NDArray[np.float64], stand_speed: float
 ) -> NDArray[np.float64]:
     """(N, 3) the trot's command: ``command`` plus the policy's ``offset`` where the planar
-    command walks (``|(vx, vy)| >= stand_speed``), ``command`` itself where it stands. An offset
+    command walks (``|(vx, vy)| >= stand_speed``), ``command`` itself where it stands
+    (``stand_speed`` 0: every command is offset, the policies trained before this rule). An offset
     on a standing command would make the trot walk: exploration noise of 0.07 m/s on the
     command kept a trot settling on 0.15 m stairs stepping in place: 0.669 / 0.574 of its
     episodes there ended in a fall or stall, against 0.344 / 0.385 without noise
