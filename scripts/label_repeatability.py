@@ -2,6 +2,10 @@
 
     .venv/bin/python scripts/label_repeatability.py datasets/spot_trot_paper1000 --shift-m 0.02
     .venv/bin/python scripts/label_repeatability.py datasets/hound_paper1000 --shift-m 0.02
+    .venv/bin/python scripts/label_repeatability.py DATA --policy policies/spot_proxy
+
+``--policy DIR`` rolls Spot out with that learned policy (for a data set collected with it);
+without it, with the robot's registry controller.
 
 For ``--terrains`` terrains drawn at random (seed 0), up to ``--rows`` labelled rows each
 (timeout, wall or fall) are rolled out again through ``label_rollouts`` with the same heading
@@ -15,10 +19,15 @@ affordance model can predict from the terrain alone: a label that flips when the
 from __future__ import annotations
 
 import argparse
+import contextlib
+from functools import partial
+from pathlib import Path
 
 import numpy as np
 
-from vamos_sim.data import label_rollouts, load_dataset
+from vamos_sim.data import Dataset, label_rollouts, load_dataset
+from vamos_sim.robots._registry import use_controller
+from vamos_sim.robots.learned import make_policy_controller
 
 LABELS = ("timeout", "wall", "fall")
 
@@ -30,9 +39,20 @@ def main() -> None:
     ap.add_argument("--shift-m", type=float, default=0.02)
     ap.add_argument("--terrains", type=int, default=40)
     ap.add_argument("--rows", type=int, default=12, help="rows per terrain")
+    ap.add_argument("--policy", type=Path, default=None, help="a learned Spot policy folder")
     args = ap.parse_args()
     ds = load_dataset(args.data, terrains=args.terrains_dir)
     robot = ds.robot
+    swap = (
+        contextlib.nullcontext()
+        if args.policy is None
+        else use_controller(robot, partial(make_policy_controller, directory=args.policy))
+    )
+    with swap:
+        _repeat(ds, robot, args)
+
+
+def _repeat(ds: Dataset, robot: str, args: argparse.Namespace) -> None:
     c = ds.columns
     rng = np.random.default_rng(0)
     picked = rng.choice(np.unique(c["terrain_index"]), args.terrains, replace=False)

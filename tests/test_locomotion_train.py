@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import warnings
 from dataclasses import replace
 from pathlib import Path
@@ -135,6 +136,22 @@ def test_train_cli_checkpoint_resume_and_refusals(tmp_path: Path) -> None:
     prog = json.loads((out / "progress.json").read_text())
     assert prog["iterations"] == 2 and prog["runs"] == 2
     assert json.loads((tmp_path / "state" / "progress.json").read_text())["iterations"] == 2
+    assert [h["from_iteration"] for h in prog["history"]] == [0, 1]
+    # What the actor's outputs mean may not change on resume: refused, naming the flag back.
+    with pytest.raises(ValueError, match=re.escape("resume with --env.action-scale 0.2 ")):
+        run_train(replace(cfg, resume=True, env=replace(tiny, action_scale=0.1)))
+    with pytest.raises(ValueError, match=re.escape("--env.no-offset-when-walking")):
+        run_train(replace(cfg, resume=True, env=replace(tiny, offset_when_walking=True)))
+    # Anything else is a fine-tune, kept in the history (and so in an exported manifest).
+    two_columns = replace(tiny, curriculum=replace(FLAT, kinds=("rolling", "rolling")))
+    assert run_train(replace(cfg, resume=True, env=two_columns)) == 0
+    prog = json.loads((out / "progress.json").read_text())
+    assert prog["iterations"] == 3 and len(prog["history"]) == 3
+    assert prog["history"][-1]["changed"] == {
+        "env.curriculum.kinds": [["rolling"], ["rolling", "rolling"]]
+    }
+    manifest = export_policy(out / "checkpoint.pt", tmp_path / "exported", command="c")
+    assert [h["from_iteration"] for h in manifest["training_history"]] == [0, 1, 2]
     # Another, fresh run leaves the state it does not continue alone (here: the 2-iteration one).
     held = (tmp_path / "state" / "checkpoint.pt").read_bytes()
     assert run_train(replace(cfg, out=tmp_path / "other")) == 0

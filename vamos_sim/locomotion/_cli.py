@@ -101,14 +101,19 @@ def run_train(cfg: TrainPolicyConfig) -> int:
         cfg.env, num_envs=cfg.num_envs, num_threads=cfg.num_threads, seed=cfg.seed
     )
     trainer = Trainer(env_cfg, cfg.ppo, seed=cfg.seed)
-    offset = 0.0
+    changes: dict[str, object] = {}
     if source is not None:
-        offset = trainer.load(source)  # a mismatched checkpoint is a ValueError naming it
+        changes = trainer.load(source)  # a mismatched checkpoint is a ValueError naming it
         log.info("resumed from %s at iteration %d", source, trainer.progress.iterations)
+        if not trainer.history:  # a checkpoint from before runs kept their history
+            trainer.history.append({"command": _recorded_command(source), "from_iteration": 0})
     trainer.progress.runs += 1
     mirror = _mirrors_state(cfg.state_dir, trainer.progress.iterations if source else None)
     command = " ".join(["vamos-sim", *sys.argv[1:]]) if sys.argv else "vamos-sim train-policy"
-    clock = ActiveClock(offset_s=offset)
+    trainer.history.append(
+        {"command": command, "from_iteration": trainer.progress.iterations, "changed": changes}
+    )
+    clock = ActiveClock(offset_s=trainer.progress.active_s)
     stop = {"now": False}
 
     def _graceful(signum: int, frame: object) -> None:
@@ -143,7 +148,7 @@ def run_train(cfg: TrainPolicyConfig) -> int:
                     "  ".join(
                         f"{k}: {info.get(f'Curriculum/level_{k}', 0.0):.2f} / "
                         f"{1000 * info.get(f'Episode/fall_rate_{k}', 0.0):.1f}"
-                        for k in trainer.env.grid.kinds
+                        for k in dict.fromkeys(trainer.env.grid.kinds)
                     ),
                 )
             due = time.monotonic() - last_save > 60 * cfg.checkpoint_minutes
@@ -185,6 +190,14 @@ def _mirrors_state(state_dir: Path | None, resumed_at: int | None) -> Path | Non
     return None
 
 
+def _recorded_command(checkpoint: Path) -> str:
+    """The command in the ``progress.json`` beside ``checkpoint`` ("unknown" without one)."""
+    try:
+        return str(json.loads((checkpoint.parent / "progress.json").read_text())["command"])
+    except (OSError, ValueError, KeyError):
+        return "unknown"
+
+
 def _save(
     trainer: object,
     clock: ActiveClock,
@@ -201,6 +214,7 @@ def _save(
         "format": "vamos-sim/locomotion-progress",
         "format_version": 1,
         "command": command,
+        "history": trainer.history,
         "updated_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         **progress,
         "last_iteration_log": {k: v for k, v in info.items() if math.isfinite(v)},

@@ -38,8 +38,10 @@ class CurriculumConfig:
         "mounds",
         "irregular_stairs",
     )
-    """One column per kind. Pyramid stairs have the top in the tile centre (walking out goes down),
-    inverted ones the bottom (walking out goes up), as legged_gym's pyramid stairs."""
+    """One column per entry. Pyramid stairs have the top in the tile centre (walking out goes
+    down), inverted ones the bottom (walking out goes up), as legged_gym's pyramid stairs. A kind
+    may repeat: each entry is a column of its own terrains, and environments are dealt to columns
+    in turn, so a kind named twice gets twice the share of environments."""
     num_levels: int = 6
     """Rows of the grid; row ``r`` has difficulty ``r / (num_levels - 1)``."""
     tile_size_m: float = 8.0

@@ -230,8 +230,8 @@ class SpotVecEnv(VecEnv):
         log_info["Episode/fall_rate"] = float(fell.mean())
         log_info["Episode/stall_rate"] = float(stalled.mean())
         kinds = self.curriculum.kinds
-        for k, name in enumerate(self.grid.kinds):
-            mine = kinds == k
+        for name in dict.fromkeys(self.grid.kinds):  # a kind may fill several columns
+            mine = np.isin(kinds, [k for k, n in enumerate(self.grid.kinds) if n == name])
             log_info[f"Curriculum/level_{name}"] = float(self.curriculum.levels[mine].mean())
             log_info[f"Episode/fall_rate_{name}"] = float(fell[mine].mean())
         st = self._state()

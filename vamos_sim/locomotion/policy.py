@@ -68,6 +68,7 @@ def export_policy(
         training_runs=p["runs"],
         seed=state["seed"],
         training_command=command,
+        training_history=state.get("history") or [{"command": command, "from_iteration": 0}],
         policy_file="policy.pt",
         policy_sha256=file_sha256(out_dir / "policy.pt"),
         obs_dim=OBS_DIM,

@@ -34,6 +34,50 @@ log = logging.getLogger(__name__)
 CHECKPOINT_FORMAT = "vamos-sim/locomotion-checkpoint"
 CHECKPOINT_VERSION = 1
 
+#: Settings a resumed run must share with its checkpoint: what the actor's outputs mean, the
+#: networks' shapes and the environments the curriculum levels belong to. Any other setting
+#: (curriculum, rewards, commands, PPO's step sizes) may change on resume, which fine-tunes the
+#: policy; the change is logged and kept in the run's history.
+FIXED_SETTINGS = (
+    "env.policy_dt",
+    "env.action_scale",
+    "env.command_scale",
+    "env.action_clip",
+    "env.offset_when_walking",
+    "env.num_envs",
+    "ppo.actor_hidden_dims",
+    "ppo.critic_hidden_dims",
+    "ppo.activation",
+    "ppo.obs_normalization",
+)
+
+
+def _flat(prefix: str, d: Any) -> dict[str, Any]:
+    """Dotted keys of a nested dict of settings; sequences as lists (checkpoints hold lists)."""
+    if isinstance(d, dict):
+        return {k: v for key, sub in d.items() for k, v in _flat(f"{prefix}.{key}", sub).items()}
+    return {prefix: list(d) if isinstance(d, (list, tuple)) else d}
+
+
+def settings_changes(
+    state: dict[str, Any], env_cfg: EnvConfig, ppo_cfg: PPOConfig
+) -> dict[str, Any]:
+    """``{"env.x.y": [checkpoint value, this run's value]}`` for every setting that differs."""
+    old = _flat("env", state["env_cfg"]) | _flat("ppo", state["ppo_cfg"])
+    new = _flat("env", dataclasses.asdict(env_cfg)) | _flat("ppo", dataclasses.asdict(ppo_cfg))
+    return {k: [old.get(k), v] for k, v in new.items() if old.get(k) != v}
+
+
+def restore_flag(key: str, value: Any) -> str:
+    """The train-policy flag that sets dotted setting ``key`` to ``value``."""
+    flag = "--num-envs" if key == "env.num_envs" else "--" + key.replace("_", "-")
+    if isinstance(value, bool):
+        head, _, name = flag.rpartition(".")
+        return flag if value else f"{head}.no-{name}"
+    if isinstance(value, list):
+        return f"{flag} {' '.join(str(x) for x in value)}"
+    return f"{flag} {value}"
+
 
 @dataclass
 class Progress:
@@ -69,6 +113,8 @@ class Trainer:
             last.weight.zero_()
             last.bias.zero_()
         self.progress = Progress()
+        self.history: list[dict[str, Any]] = []
+        """One record per training run: its command, first iteration and changed settings."""
         self._physics0 = 0
         self._cpu0 = 0.0
         self._paused0 = 0.0
@@ -131,7 +177,7 @@ class Trainer:
         info["mean_episode_length"] = float(np.mean([n for _, n in recent])) if recent else 0.0
         info["collect_s"], info["learn_s"] = t1 - t0, time.monotonic() - t1
         info["steps_per_s"] = self.env_cfg.num_envs * self.ppo_cfg.num_steps_per_env / (t1 - t0)
-        info["action_std"] = float(self.alg.get_policy().output_std.mean())
+        info["action_std"] = float(self.alg.get_policy().output_std.detach().mean())
         return info
 
     # --- checkpoints ---------------------------------------------------------------------------
@@ -156,6 +202,7 @@ class Trainer:
             "seed": self.seed,
             "env_cfg": dataclasses.asdict(self.env_cfg),
             "ppo_cfg": dataclasses.asdict(self.ppo_cfg),
+            "history": list(self.history),
         }
 
     def save(self, path: Path, clock: ActiveClock) -> dict[str, Any]:
@@ -167,16 +214,32 @@ class Trainer:
         os.replace(tmp, path)
         return dict(state["progress"])
 
-    def load(self, path: Path) -> float:
-        """Restore a checkpoint; returns the active seconds it had (the clock's offset)."""
+    def load(self, path: Path) -> dict[str, Any]:
+        """Restore a checkpoint; returns the settings this run changes (``settings_changes``).
+
+        Refused with a ``ValueError`` naming the setting and the flag that restores it when a
+        ``FIXED_SETTINGS`` entry differs; other changes are logged (a fine-tune)."""
         state = load_checkpoint(path)
+        changes = settings_changes(state, self.env_cfg, self.ppo_cfg)
+        fixed = [k for k in FIXED_SETTINGS if k in changes]
+        if fixed:
+            raise ValueError(
+                f"{path} was trained with "
+                + ", ".join(f"{k}={changes[k][0]!r} (this run: {changes[k][1]!r})" for k in fixed)
+                + "; resume with "
+                + " ".join(restore_flag(k, changes[k][0]) for k in fixed)
+                + " (these fix what the actor's outputs and weights mean)."
+            )
+        for k, (was, now) in changes.items():
+            log.warning("resuming %s with %s = %r (the checkpoint's run: %r)", path, k, now, was)
         self.alg.load(state["model"], None, strict=True)
         self.env.curriculum.set_levels(state["levels"])
         self.progress = Progress(**state["progress"])
         self._physics0 = self.progress.physics_steps
         self._cpu0 = self.progress.cpu_s
         self._paused0 = self.progress.paused_s
-        return float(self.progress.active_s)
+        self.history = list(state.get("history", []))
+        return changes
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
