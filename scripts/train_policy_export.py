@@ -19,6 +19,7 @@ import tyro
 
 from vamos_sim.locomotion.evaluate import evaluate, format_table
 from vamos_sim.locomotion.policy import export_policy
+from vamos_sim.outputs import write_json
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,6 +36,9 @@ class ExportArgs:
     """Rollouts per acceptance scene and controller (0: export only)."""
     seed: int = 0
     """Seed of the evaluation's terrains and starts."""
+    stand_with_trot: bool | None = None
+    """Run the policy with the trot alone holding a stand (``export_policy``); default: as
+    trained."""
     scenes: tuple[str, ...] = ()
     """Scenes to evaluate (default: all of ``vamos_sim.locomotion.evaluate.SCENES``)."""
 
@@ -43,7 +47,7 @@ def main(args: ExportArgs) -> None:
     """Export, evaluate both controllers, record."""
     progress = args.checkpoint.parent / "progress.json"
     command = json.loads(progress.read_text())["command"] if progress.is_file() else "unknown"
-    export_policy(args.checkpoint, args.out, command=command)
+    export_policy(args.checkpoint, args.out, command=command, stand_with_trot=args.stand_with_trot)
     if args.eval_episodes <= 0:
         return
     scenes = tuple(args.scenes) or None
@@ -53,15 +57,19 @@ def main(args: ExportArgs) -> None:
     ]
     for r in results:
         print(format_table(r), "\n")
-    export_policy(
-        args.checkpoint,
-        args.out,
-        command=command,
-        evaluation={
-            "command": f"scripts/train_policy_export.py --eval-episodes {args.eval_episodes}"
-            + (f" --scenes {' '.join(args.scenes)}" if args.scenes else ""),
-            "policy": results[0],
-            "trot": results[1],
+    # The manifest alone: a second export would write other bytes (TorchScript archives are not
+    # byte-reproducible), and data sets name the policy by its sha256.
+    manifest = json.loads((args.out / "manifest.json").read_text())
+    write_json(
+        args.out / "manifest.json",
+        manifest
+        | {
+            "evaluation": {
+                "command": f"scripts/train_policy_export.py --eval-episodes {args.eval_episodes}"
+                + (f" --scenes {' '.join(args.scenes)}" if args.scenes else ""),
+                "policy": results[0],
+                "trot": results[1],
+            }
         },
     )
 

@@ -89,3 +89,26 @@ def test_manifest_records_what_it_describes(robot: str) -> None:
     for key in ("training_command", "seed", "data_manifest_sha256", "controller", "test"):
         assert key in m, key
     assert m["test"]["all"]["roc_auc"] >= 0.90, m["test"]["all"]
+
+
+def test_spot_default_data_and_model_name_the_shipped_policy() -> None:
+    """The registry's Spot default is the learned policy, and the default Spot data set and the
+    shipped Spot model say they are of those very weights."""
+    import json
+    from pathlib import Path
+
+    from vamos_sim.robots import make_policy_controller
+    from vamos_sim.robots.learned import file_sha256, policy_dir
+
+    spec = get_robot("spot")
+    if not (policy_dir() / "manifest.json").is_file():
+        pytest.skip("no shipped Spot policy")
+    assert spec.make_controller is make_policy_controller
+    weights = file_sha256(policy_dir() / "policy.pt")
+    assert json.loads((policy_dir() / "manifest.json").read_text())["policy_sha256"] == weights
+    data = Path(__file__).resolve().parents[1] / "datasets" / "spot_policy_paper1000"
+    assert (
+        json.loads((data / "manifest.json").read_text())["controller"]["artifact_sha256"] == weights
+    )
+    model = _model("spot").manifest
+    assert model["controller"]["controller"]["artifact_sha256"] == weights

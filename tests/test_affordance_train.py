@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import torch
 
 from vamos_sim import cli
 from vamos_sim.affordance import _cli as train_cli
@@ -22,6 +23,7 @@ from vamos_sim.affordance.devdata import geometric_columns, geometric_success
 from vamos_sim.affordance.metrics import brier, calibration_error, report, roc_auc, summary
 from vamos_sim.affordance.train import (
     TrainConfig,
+    _fit,
     build_examples,
     labelled_rows,
     split_terrains,
@@ -140,6 +142,41 @@ def test_same_seed_same_model(learned: Any) -> None:
         cols, terrain, dataclasses.replace(cfg, objective="regression"), robot="hound"
     )
     assert 0.0 <= reg.metrics["test"]["all"]["brier"] <= 1.0
+
+
+def test_distilled_student_learns_its_teachers_targets(learned: Any) -> None:
+    """With a teacher, the labels pick the batches but the targets are the teacher's: against a
+    teacher that says 0.8 everywhere the training loss falls to the entropy of 0.8 (0.500), the
+    least any model can reach on those targets; on the labels it ends elsewhere."""
+    cols, terrain, _result = learned
+    ex = build_examples(cols, terrain, FAST.crop, start_fall="exclude")
+    split = split_terrains(ex.terrain, ex.kind, FAST)
+    tr, va = (ex.take(np.isin(ex.terrain, split[k])) for k in ("train", "val"))
+
+    class Constant(torch.nn.Module):
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            return torch.full((x.shape[0],), math.log(0.8 / 0.2))
+
+    cfg = dataclasses.replace(FAST, max_epochs=8, patience=8)
+    entropy = -(0.8 * math.log(0.8) + 0.2 * math.log(0.2))
+    _, taught = _fit(tr, va, cfg, Constant())
+    _, labelled = _fit(tr, va, cfg)
+    assert abs(taught[-1]["train_loss"] - entropy) < 0.015, (taught[-1], labelled[-1])
+    assert abs(labelled[-1]["train_loss"] - entropy) > 0.05, labelled[-1]  # 0.58 when written
+
+
+def test_teachers_are_reported_and_the_student_is_one_plain_model(learned: Any) -> None:
+    cols, terrain, _result = learned
+    cfg = dataclasses.replace(FAST, max_epochs=2)
+    plain = train_affordance(cols, terrain, cfg, robot="hound")
+    distilled = train_affordance(cols, terrain, dataclasses.replace(cfg, teachers=2), robot="hound")
+    t = distilled.metrics["teachers"]
+    assert len(t["val"]["roc_auc"]) == len(t["test"]["roc_auc"]) == 2
+    assert 0.5 < t["test"]["ensemble_roc_auc"] <= 1.0
+    assert "teachers" not in plain.metrics
+    a, b = plain.model.net.to_arrays(), distilled.model.net.to_arrays()
+    assert {k: v.shape for k, v in a.items()} == {k: v.shape for k, v in b.items()}
+    assert not all(np.array_equal(a[k], b[k]) for k in a)
 
 
 class FakeDataset:

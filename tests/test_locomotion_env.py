@@ -34,7 +34,7 @@ from vamos_sim.locomotion.rewards import (
 )
 from vamos_sim.locomotion.tiles import BLEND_M, STEP_RUN_M, build_grid
 from vamos_sim.robots.observations import CRITIC_EXTRA, OBS_DIM, OBS_LAYOUT, layout_manifest
-from vamos_sim.robots.residual import TrotDriver, offset_command
+from vamos_sim.robots.residual import TrotDriver, joint_offsets, offset_command
 
 #: A small grid: two kinds, two levels, 4 m tiles.
 SMALL_GRID = CurriculumConfig(
@@ -167,6 +167,15 @@ def test_command_offsets_only_move_a_walking_command() -> None:
     np.testing.assert_allclose(got[1], 0.0)  # standing (the settle phase) stays standing
     np.testing.assert_allclose(got[2], cmd[2])  # 0.042 m/s < stand_speed
     np.testing.assert_allclose(got[3], [0.0, -0.06, 0.5])
+
+
+def test_joint_offsets_leave_a_standing_trot_to_the_trot() -> None:
+    cmd = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.5], [0.03, 0.03, 0.0]])
+    dq = np.arange(36, dtype=float).reshape(3, 12)
+    got = joint_offsets(dq, cmd, 0.05)
+    np.testing.assert_array_equal(got[0], dq[0])
+    np.testing.assert_array_equal(got[1:], 0.0)  # a turn on the spot and 0.042 m/s stand
+    np.testing.assert_array_equal(joint_offsets(dq, cmd, 0.0), dq)  # the rule off
 
 
 def test_tiles_reproducible_rims_flat_and_stairs_rise() -> None:

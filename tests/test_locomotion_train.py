@@ -184,6 +184,12 @@ def test_export_load_and_zero_residual_is_the_trot(tmp_path: Path) -> None:
     model = build_scene(_flat_terrain(), "spot")
     policy = load_policy(model, tmp_path / "policy")
     assert man["action"]["offset_when_walking"] and policy.offset_when_walking
+    assert not man["action"]["stand_with_trot"] and not policy.stand_with_trot
+    ruled = export_policy(
+        tmp_path / "checkpoint.pt", tmp_path / "ruled", command="test", stand_with_trot=True
+    )
+    assert ruled["action"]["stand_with_trot"] and not ruled["action"]["stand_with_trot_in_training"]
+    assert load_policy(model, tmp_path / "ruled").stand_with_trot
     ctrl = make_policy_controller(model, tmp_path / "policy")
     assert isinstance(ctrl, SpotController)
     from vamos_sim.robots import make_trot_controller

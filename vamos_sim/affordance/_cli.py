@@ -87,6 +87,7 @@ def _test_summary(result: TrainResult) -> dict[str, Any]:
         "per_kind": {k: v for k, v in test.get("per_kind", {}).items()},
         "rows": result.metrics.get("rows"),
         "epochs": result.metrics.get("epochs"),
+        **({"teachers": result.metrics["teachers"]} if "teachers" in result.metrics else {}),
         "wall_s": round(result.wall_s, 2),
     }
 

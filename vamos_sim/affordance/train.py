@@ -21,6 +21,9 @@ The input is the data set's rollout columns plus a terrain accessor (``ds.column
   regions (a forward cut-off or a rectangle of the crop set unknown, as in a real local map),
   so the model has seen what it does not know.
 - **Early stopping** on the validation loss (class-balanced), the best epoch's weights kept.
+- **Distillation** (``teachers`` > 0): ``teachers`` models trained first, then the one that
+  ships on their mean prediction for each augmented batch (the labels still pick the batches and
+  the stopping epoch); the teachers' and their ensemble's ROC-AUC are reported beside it.
 - **Metrics** (``metrics.report``) of the deployed score, ``sigmoid(logit) x gate``, on the
   validation and test terrains, overall and per kind.
 """
@@ -100,6 +103,13 @@ class TrainConfig:
     backshift_m: tuple[float, ...] = (0.5, 1.0, 1.5)
     """Back-shift augmentation (``_backshift``): each training row is also a row this many
     metres further back along its heading, where that approach is flat; () for none."""
+    teachers: int = 0
+    """Distil from an ensemble: first train this many models (seeds ``seed + 1``, ...), then
+    the model that ships on their mean prediction (logits averaged) for each augmented batch;
+    the labels still choose the balanced batches and the early stopping. 0: train on the labels
+    alone. Where a label flips when the start moves 2 cm (``scripts/label_repeatability.py``),
+    one model fits part of that noise; an ensemble's mean fits less of it, and a student of one
+    model's size keeps the speed (BENCHMARKS.md, "Distilled from five")."""
     threads: int = 1
     """torch threads while training (the CI machine has 2 cores, shared)."""
 
@@ -116,6 +126,7 @@ class TrainConfig:
             "max_epochs/patience": self.max_epochs >= 1 and self.patience >= 1,
             "unknown_prob": 0 <= self.unknown_prob <= 1,
             "threads": self.threads >= 1,
+            "teachers": self.teachers >= 0,
         }
         bad = [k for k, ok in checks.items() if not ok]
         if bad:
@@ -308,7 +319,7 @@ def balanced_loss(net: nn.Module, ex: Examples, objective: str) -> float:
         return float(torch.stack(parts).mean())
 
 
-def scores(net: AffordanceNet, ex: Examples) -> NDArray[np.float64]:
+def scores(net: nn.Module, ex: Examples) -> NDArray[np.float64]:
     """The deployed score of each row: sigmoid(logit) x gate."""
     with torch.no_grad():
         z = net(torch.from_numpy(ex.x)).numpy().astype(np.float64)
@@ -357,11 +368,28 @@ def train_on_examples(
         va = tr  # a tiny set (fewer than 3 terrains of every kind): early-stop on training rows
     threads = torch.get_num_threads()
     torch.set_num_threads(cfg.threads)
+    teachers: list[AffordanceNet] = []
     try:
-        net, history = _fit(tr, va, cfg)
+        for k in range(cfg.teachers):
+            teachers.append(_fit(tr, va, replace(cfg, seed=cfg.seed + 1 + k))[0])
+            log.info("teacher %d of %d trained", k + 1, cfg.teachers)
+        net, history = _fit(tr, va, cfg, _Mean(teachers) if teachers else None)
     finally:
         torch.set_num_threads(threads)
     metrics: dict[str, Any] = {}
+    if teachers:
+        metrics["teachers"] = {
+            name: {
+                "roc_auc": [
+                    report(p.success, scores(t, p), p.kind)["all"]["roc_auc"] for t in teachers
+                ],
+                "ensemble_roc_auc": report(p.success, scores(_Mean(teachers), p), p.kind)["all"][
+                    "roc_auc"
+                ],
+            }
+            for name, p in (("val", va), ("test", parts["test"]))
+            if len(p.success)
+        }
     for name in ("val", "test"):
         part = parts[name]
         if len(part.success):
@@ -378,10 +406,22 @@ def train_on_examples(
     )
 
 
+class _Mean(nn.Module):
+    """An ensemble: the mean logit of its members."""
+
+    def __init__(self, members: list[AffordanceNet]) -> None:
+        super().__init__()
+        self.members = nn.ModuleList(members)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.stack([m(x) for m in self.members]).mean(0)
+
+
 def _fit(
-    tr: Examples, va: Examples, cfg: TrainConfig
+    tr: Examples, va: Examples, cfg: TrainConfig, teacher: nn.Module | None = None
 ) -> tuple[AffordanceNet, list[dict[str, float]]]:
-    """Adam on balanced batches with augmentation; early stopping on the validation loss."""
+    """Adam on balanced batches with augmentation; early stopping on the validation loss. With
+    a ``teacher``, the targets of each batch are its probabilities on the augmented batch."""
     gen = torch.Generator().manual_seed(cfg.seed)
     torch.manual_seed(cfg.seed)
     net: nn.Module = (
@@ -403,8 +443,12 @@ def _fit(
         total = 0.0
         for _ in range(steps):
             idx = _balanced_batch(pos, neg, cfg.batch_size, gen)
-            logits = net(augment(x[idx], cfg.crop, cfg, gen))
-            loss = _loss(logits, y[idx], t[idx], cfg.objective)
+            xa = augment(x[idx], cfg.crop, cfg, gen)
+            yb, tb = y[idx], t[idx]
+            if teacher is not None:
+                with torch.no_grad():
+                    yb = tb = torch.sigmoid(teacher(xa))
+            loss = _loss(net(xa), yb, tb, cfg.objective)
             opt.zero_grad()
             loss.backward()
             opt.step()

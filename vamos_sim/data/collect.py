@@ -164,12 +164,19 @@ def _validate(cfg: CollectConfig) -> RobotSpec:
     return get_robot(cfg.robot)
 
 
+def _artifact(spec: RobotSpec) -> dict[str, str]:
+    """``{"artifact_sha256": ...}`` where the controller loads trained weights (a learned
+    policy's), so that the manifest names them; {} for a controller of code alone."""
+    a = getattr(spec.make_controller, "artifact_sha256", "")
+    return {"artifact_sha256": str(a)} if a else {}
+
+
 def _settings(cfg: CollectConfig, spec: RobotSpec, tmanifest: dict[str, Any]) -> dict[str, Any]:
     """Everything the rows depend on: a data set with other settings is another data set."""
     label = LabelConfig()
     return {
         "robot": spec.name,
-        "controller": controller_identity(spec),
+        "controller": controller_identity(spec) | _artifact(spec),
         "rows_code": rows_code_hash(),
         "terrain_set_hash": terrain_set_hash(tmanifest),
         "terrain_count": len(tmanifest["terrains"]),

@@ -242,6 +242,10 @@ class EnvConfig:
     offset_when_walking: bool = False
     """The command offsets apply only while the command walks (``residual.offset_command``):
     a standing robot (the settle phase) is not made to step by them."""
+    stand_with_trot: bool = False
+    """The joint offsets apply only while the command walks too (``residual.joint_offsets``):
+    the trot alone holds a stand. The shipped policy runs with it (its manifest's
+    ``action.stand_with_trot``) but was trained without it."""
     num_threads: int = 2
     """Native physics threads."""
     fall_tilt_rad: float = math.radians(45.0)

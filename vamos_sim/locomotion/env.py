@@ -41,7 +41,13 @@ from vamos_sim.robots.observations import (
     height_scan,
     policy_observation,
 )
-from vamos_sim.robots.residual import NUM_ACTIONS, TrotDriver, offset_command, split_action
+from vamos_sim.robots.residual import (
+    NUM_ACTIONS,
+    TrotDriver,
+    joint_offsets,
+    offset_command,
+    split_action,
+)
 from vamos_sim.sim import build_scene, initial_qpos, make_initial_state
 from vamos_sim.sim._native import NativeBackend
 from vamos_sim.sim.engine import state_layout
@@ -75,7 +81,9 @@ class SpotVecEnv(VecEnv):
         self._tau_max = np.abs(self.model.actuator_forcerange[self._act, 1]).copy()
         self.trot = TrotDriver(self.terrain, self.origin, n)
         # Commands at least this fast take the policy's command offsets (0: every command).
-        self._offset_above = self.trot.gait.config.stand_speed if cfg.offset_when_walking else 0.0
+        stand = self.trot.gait.config.stand_speed
+        self._offset_above = stand if cfg.offset_when_walking else 0.0
+        self._stand_above = stand if cfg.stand_with_trot else 0.0
         self._sub_steps = round(cfg.policy_dt / self.trot.control_dt)
         self._nsub = round(self.trot.control_dt / float(self.model.opt.timestep))
         self.curriculum = Curriculum(self.grid, cfg.curriculum, n, self.rng)
@@ -143,8 +151,9 @@ class SpotVecEnv(VecEnv):
         for _ in range(self._sub_steps):
             st = self._state()
             cmd = self.commands.body_command(base_yaw(st))
+            applied = joint_offsets(dq, cmd, self._stand_above)
             cmd = offset_command(cmd, dcmd, self._offset_above)
-            targets = self.trot.targets(st, cmd) + dq
+            targets = self.trot.targets(st, cmd) + applied
             ctrl = np.zeros((self.num_envs, self.model.nu))
             ctrl[:, self._act] = np.clip(targets, self._lo, self._hi)
             ok &= self._physics(ctrl)

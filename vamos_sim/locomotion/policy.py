@@ -19,10 +19,17 @@ from vamos_sim.robots.residual import NUM_ACTIONS
 
 
 def export_policy(
-    checkpoint: Path, out_dir: Path, *, command: str, evaluation: Any = None
+    checkpoint: Path,
+    out_dir: Path,
+    *,
+    command: str,
+    evaluation: Any = None,
+    stand_with_trot: bool | None = None,
 ) -> dict[str, Any]:
     """Write ``out_dir/policy.pt`` (TorchScript actor) and ``manifest.json`` from a training
-    checkpoint; returns the manifest."""
+    checkpoint; returns the manifest. stand_with_trot: run it with the trot alone holding a
+    stand (``residual.joint_offsets``); None: as it was trained (``EnvConfig.stand_with_trot``).
+    The manifest records both."""
     import rsl_rl
     from rsl_rl.utils import resolve_callable
 
@@ -82,6 +89,10 @@ def export_policy(
             "command_scale": list(env["command_scale"]),
             "clip": env["action_clip"],
             "offset_when_walking": bool(env.get("offset_when_walking", False)),
+            "stand_with_trot": bool(
+                env.get("stand_with_trot", False) if stand_with_trot is None else stand_with_trot
+            ),
+            "stand_with_trot_in_training": bool(env.get("stand_with_trot", False)),
             "policy_dt_s": env["policy_dt"],
             "trot_dt_s": 0.01,
         },

@@ -44,6 +44,7 @@ FIXED_SETTINGS = (
     "env.command_scale",
     "env.action_clip",
     "env.offset_when_walking",
+    "env.stand_with_trot",
     "env.num_envs",
     "ppo.actor_hidden_dims",
     "ppo.critic_hidden_dims",
@@ -63,7 +64,11 @@ def settings_changes(
     state: dict[str, Any], env_cfg: EnvConfig, ppo_cfg: PPOConfig
 ) -> dict[str, Any]:
     """``{"env.x.y": [checkpoint value, this run's value]}`` for every setting that differs."""
-    old = _flat("env", state["env_cfg"]) | _flat("ppo", state["ppo_cfg"])
+    # A setting newer than the checkpoint had its default in the checkpoint's run.
+    old = _flat("env", dataclasses.asdict(EnvConfig())) | _flat(
+        "ppo", dataclasses.asdict(PPOConfig())
+    )
+    old |= _flat("env", state["env_cfg"]) | _flat("ppo", state["ppo_cfg"])
     new = _flat("env", dataclasses.asdict(env_cfg)) | _flat("ppo", dataclasses.asdict(ppo_cfg))
     return {k: [old.get(k), v] for k, v in new.items() if old.get(k) != v}
 

@@ -10,7 +10,8 @@ Public API::
     HoundDriver, SpotDriver                      the built-in robots' closed-loop drivers
     LocomotionPolicy, LocomotionState            Spot: velocity command -> joint targets
     DefaultPosePD, SpotController                Spot: stand-still policy, world-command wrapper
-    TrotGait, TrotGaitConfig, make_trot_controller   Spot: perceptive model-based trot (default)
+    make_policy_controller                           Spot: the learned PPO policy (the default)
+    TrotGait, TrotGaitConfig, make_trot_controller   Spot: perceptive model-based trot (its base)
     make_blind_trot_controller                       Spot: the blind trot (faster, no steps)
     PurePursuitController, PurePursuitConfig     Hound: pure pursuit on a kinematic bicycle
 """
@@ -41,6 +42,7 @@ from vamos_sim.robots.hound import (
     PurePursuitConfig,
     PurePursuitController,
 )
+from vamos_sim.robots.learned import make_policy_controller
 from vamos_sim.robots.spot import (
     SPOT_JOINTS,
     SPOT_REST_POSE,
@@ -80,6 +82,7 @@ __all__ = [
     "check_robot",
     "get_robot",
     "make_blind_trot_controller",
+    "make_policy_controller",
     "make_trot_controller",
     "refused_robots",
     "reload_robots",

@@ -20,8 +20,8 @@ from vamos_sim._resources import resource
 from vamos_sim.errors import UserError
 from vamos_sim.robots.base import RobotCamera, RobotSpec
 from vamos_sim.robots.drivers import make_hound_driver, make_spot_driver
-from vamos_sim.robots.gait import make_trot_controller
 from vamos_sim.robots.hound import make_hound_controller
+from vamos_sim.robots.learned import make_policy_controller
 from vamos_sim.robots.spot import SPOT_REST_POSE, spot_leg_ik
 
 #: The robots' MJCF files: the repository's ``assets/`` folder, shipped in the package as
@@ -41,9 +41,10 @@ _BUILTIN_ROBOTS: dict[str, RobotSpec] = {
         # The paper's Spot data: "a uniformly random unit vector as our velocity target".
         command_speed=1.0,
         rest_height=0.518,
-        # The model-based trot (robots/gait.py) until the learned policy of [policy] ships;
+        # The learned PPO policy (policies/spot_proxy, a residual on the perceptive trot); the
+        # trot itself is make_trot_controller (use_controller("spot", make_trot_controller)).
         # make_spot_controller(model, DefaultPosePD()) gives a robot that only stands.
-        make_controller=make_trot_controller,
+        make_controller=make_policy_controller,
         default_joint_pos=SPOT_REST_POSE,
         # Foot-sphere bottoms at SPOT_REST_POSE with a level base (the settled base pitches
         # about 0.1 deg nose-down).
@@ -62,7 +63,7 @@ _BUILTIN_ROBOTS: dict[str, RobotSpec] = {
         make_driver=make_spot_driver,
         camera=RobotCamera(position=(0.35, 0.0, 0.55), pitch=math.radians(15.0)),
         affordance_model=_POLICIES / "spot_affordance",
-        description="Spot-proxy quadruped, 1.1 m x 0.45 m, 32 kg (perceptive trot)",
+        description="Spot-proxy quadruped, 1.1 m x 0.45 m, 32 kg (learned PPO policy)",
     ),
     "hound": RobotSpec(
         name="hound",
@@ -171,8 +172,8 @@ def check_robot(name: str, *, flag: str = "--robot") -> str:
 def use_controller(name: str, make_controller: Callable[[Any], Any]) -> Iterator[RobotSpec]:
     """Within the block, robot ``name`` is built with ``make_controller`` (a ``RobotSpec.
     make_controller`` factory) by everything that looks it up (``label_rollouts``, ``collect``):
-    how a controller that is not the default, e.g. a learned policy under evaluation, is measured
-    through the same code. Restored on exit; not thread-safe."""
+    how a controller that is not the default (the trot, ``make_trot_controller``, or a policy
+    under evaluation) is measured through the same code. Restored on exit; not thread-safe."""
     old = get_robot(name)
     _ROBOTS[name] = dataclasses.replace(old, make_controller=make_controller)
     try:

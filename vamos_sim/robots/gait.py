@@ -1,4 +1,4 @@
-"""A model-based trot for the Spot-proxy: an interim ``LocomotionPolicy`` until a learned one ships.
+"""A model-based trot for the Spot-proxy: the base that the learned policy's residual acts on.
 
 ``TrotGait`` walks by kinematics alone, batched over N environments in numpy:
 

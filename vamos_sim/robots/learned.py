@@ -34,7 +34,13 @@ from vamos_sim.robots.observations import (
     height_scan,
     policy_observation,
 )
-from vamos_sim.robots.residual import NUM_ACTIONS, TrotDriver, offset_command, split_action
+from vamos_sim.robots.residual import (
+    NUM_ACTIONS,
+    TrotDriver,
+    joint_offsets,
+    offset_command,
+    split_action,
+)
 from vamos_sim.robots.spot import LocomotionState, SpotController
 from vamos_sim.terrain import Terrain
 
@@ -50,6 +56,16 @@ def policy_dir() -> Path:
 def file_sha256(path: Path) -> str:
     """Hex SHA-256 of a file."""
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def shipped_policy_sha256(directory: Path | None = None) -> str:
+    """The ``policy_sha256`` its manifest gives for the policy in ``directory`` (default the
+    shipped one); "" where there is none."""
+    d = policy_dir() if directory is None else Path(directory)
+    try:
+        return str(json.loads((d / "manifest.json").read_text())["policy_sha256"])
+    except (OSError, ValueError, KeyError):
+        return ""
 
 
 def read_policy_manifest(directory: Path) -> dict[str, Any]:
@@ -78,6 +94,7 @@ class ResidualTrotPolicy:
         action_clip: float,
         policy_every: int = 2,
         offset_when_walking: bool = False,
+        stand_with_trot: bool = False,
     ) -> None:
         self.actor = actor
         self.terrain, self.origin = terrain, origin
@@ -85,6 +102,7 @@ class ResidualTrotPolicy:
         self.command_scale = command_scale
         self.policy_every = int(policy_every)
         self.offset_when_walking = bool(offset_when_walking)
+        self.stand_with_trot = bool(stand_with_trot)
         self.trot = TrotDriver(terrain, origin, 1)
         self._k = 0
         self._last = np.zeros((1, NUM_ACTIONS))
@@ -117,8 +135,10 @@ class ResidualTrotPolicy:
             self._last = a
             self._dq, self._dcmd = split_action(a, self.action_scale, self.command_scale)
         self._k += 1
-        above = self.trot.gait.config.stand_speed if self.offset_when_walking else 0.0
-        return self.trot.targets(state, offset_command(command, self._dcmd, above)) + self._dq
+        stand = self.trot.gait.config.stand_speed
+        above = stand if self.offset_when_walking else 0.0
+        dq = joint_offsets(self._dq, command, stand if self.stand_with_trot else 0.0)
+        return self.trot.targets(state, offset_command(command, self._dcmd, above)) + dq
 
 
 def load_policy(model: mujoco.MjModel, directory: Path | None = None) -> ResidualTrotPolicy:
@@ -140,6 +160,7 @@ def load_policy(model: mujoco.MjModel, directory: Path | None = None) -> Residua
         action_clip=act["clip"],
         policy_every=round(act["policy_dt_s"] / act["trot_dt_s"]),
         offset_when_walking=bool(act.get("offset_when_walking", False)),
+        stand_with_trot=bool(act.get("stand_with_trot", False)),
     )
 
 
@@ -158,3 +179,9 @@ def make_policy_controller(model: mujoco.MjModel, directory: Path | None = None)
 
     torch.set_num_threads(1)
     return SpotController(model, load_policy(model, d))
+
+
+#: The weights the registry's factory loads: ``data.rows.controller_identity`` hashes them with
+#: the code, and data sets name them (``vamos-sim collect``), so a data set of one policy is not
+#: taken for another's.
+make_policy_controller.artifact_sha256 = shipped_policy_sha256()  # type: ignore[attr-defined]

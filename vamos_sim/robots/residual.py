@@ -5,7 +5,7 @@ The learned policy's action (``NUM_ACTIONS`` = 15) is a residual on the percepti
 of the velocity command the trot is given (vx, vy, yaw rate: the policy can slow the trot down a
 staircase or lean into a turn, coherent changes that joint offsets alone would have to learn;
 policies trained with ``EnvConfig.offset_when_walking`` offset only a walking command,
-``offset_command``).
+``offset_command``; with ``stand_with_trot`` the joint offsets too, ``joint_offsets``).
 The policy starts where the trot is (a zero residual is the trot itself) and PPO only has to
 learn the corrections. ``TrotDriver`` runs one
 ``TrotGait`` over a persistent batch whose environments reset at different times: the gait's
@@ -45,8 +45,23 @@ def offset_command(
     command kept a trot settling on 0.15 m stairs stepping in place: 0.669 / 0.574 of its
     episodes there ended in a fall or stall, against 0.344 / 0.385 without noise
     (``scripts/policy_noise_check.py``)."""
-    walking = np.linalg.norm(command[:, :2], axis=1) >= stand_speed
-    return np.where(walking[:, None], command + offset, command)
+    return np.where(standing(command, stand_speed)[:, None], command, command + offset)
+
+
+def standing(command: NDArray[np.float64], stand_speed: float) -> NDArray[np.bool_]:
+    """(N,) rows of ``command`` (N, 3) whose planar speed is under ``stand_speed``."""
+    return np.asarray(np.linalg.norm(command[:, :2], axis=1) < stand_speed)
+
+
+def joint_offsets(
+    dq: NDArray[np.float64], command: NDArray[np.float64], stand_speed: float
+) -> NDArray[np.float64]:
+    """(N, 12) the joint-target offsets applied: ``dq`` where the command walks, 0 where it
+    stands (``stand_speed`` 0: everywhere ``dq``). With this rule (``stand_with_trot``) the trot
+    alone holds a stand: the shipped policy's PPO episodes stand only for their 0.5 s settle
+    phase, and its offsets over a 2 s stand on a 0.12 m staircase toppled 18 of 144 placements
+    that the trot holds (BENCHMARKS.md, "Run 13")."""
+    return np.where(standing(command, stand_speed)[:, None], 0.0, dq)
 
 
 class TrotDriver:

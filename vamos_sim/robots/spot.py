@@ -275,6 +275,6 @@ def make_spot_controller(
     model: mujoco.MjModel, policy: LocomotionPolicy | None = None
 ) -> SpotController:
     """A Spot controller around ``policy`` (default ``DefaultPosePD``: the robot stands still).
-    The registry's default is ``vamos_sim.robots.gait.make_trot_controller`` (the walking trot)
-    (``robots.learned`` runs the shipped learned policy, not the default yet)."""
+    The registry's default is ``vamos_sim.robots.learned.make_policy_controller`` (the learned
+    policy on the perceptive trot); ``vamos_sim.robots.gait.make_trot_controller`` is the trot."""
     return SpotController(model, DefaultPosePD() if policy is None else policy)
