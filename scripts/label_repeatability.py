@@ -43,6 +43,8 @@ def main() -> None:
     args = ap.parse_args()
     ds = load_dataset(args.data, terrains=args.terrains_dir)
     robot = ds.robot
+    if args.policy is not None and robot != "spot":
+        raise SystemExit(f"--policy runs a Spot policy; {args.data} holds {robot}'s rollouts.")
     swap = (
         contextlib.nullcontext()
         if args.policy is None

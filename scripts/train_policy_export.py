@@ -66,6 +66,12 @@ def main(args: ExportArgs) -> None:
         | {
             "evaluation": {
                 "command": f"scripts/train_policy_export.py --eval-episodes {args.eval_episodes}"
+                + f" --seed {args.seed}"
+                + (
+                    f" --stand-with-trot {args.stand_with_trot}"
+                    if args.stand_with_trot is not None
+                    else ""
+                )
                 + (f" --scenes {' '.join(args.scenes)}" if args.scenes else ""),
                 "policy": results[0],
                 "trot": results[1],

@@ -176,6 +176,9 @@ def test_joint_offsets_leave_a_standing_trot_to_the_trot() -> None:
     np.testing.assert_array_equal(got[0], dq[0])
     np.testing.assert_array_equal(got[1:], 0.0)  # a turn on the spot and 0.042 m/s stand
     np.testing.assert_array_equal(joint_offsets(dq, cmd, 0.0), dq)  # the rule off
+    with pytest.raises(ValueError, match="stand_with_trot"):  # a stand offset into a walk
+        EnvConfig(stand_with_trot=True)
+    assert EnvConfig(stand_with_trot=True, offset_when_walking=True).stand_with_trot
 
 
 def test_tiles_reproducible_rims_flat_and_stairs_rise() -> None:

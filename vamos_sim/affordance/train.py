@@ -22,8 +22,8 @@ The input is the data set's rollout columns plus a terrain accessor (``ds.column
   so the model has seen what it does not know.
 - **Early stopping** on the validation loss (class-balanced), the best epoch's weights kept.
 - **Distillation** (``teachers`` > 0): ``teachers`` models trained first, then the one that
-  ships on their mean prediction for each augmented batch (the labels still pick the batches and
-  the stopping epoch); the teachers' and their ensemble's ROC-AUC are reported beside it.
+  ships on the sigmoid of their mean logit for each augmented batch (the labels still pick the
+  batches and the stopping epoch); the teachers' and their ensemble's ROC-AUC are reported.
 - **Metrics** (``metrics.report``) of the deployed score, ``sigmoid(logit) x gate``, on the
   validation and test terrains, overall and per kind.
 """
@@ -109,7 +109,8 @@ class TrainConfig:
     the labels still choose the balanced batches and the early stopping. 0: train on the labels
     alone. Where a label flips when the start moves 2 cm (``scripts/label_repeatability.py``),
     one model fits part of that noise; an ensemble's mean fits less of it, and a student of one
-    model's size keeps the speed (BENCHMARKS.md, "Distilled from five")."""
+    model's size keeps the speed (BENCHMARKS.md, "Distilled from five"). ``train-affordance``'s
+    comparison of the other objective is trained the same way, teachers included."""
     threads: int = 1
     """torch threads while training (the CI machine has 2 cores, shared)."""
 
@@ -387,7 +388,7 @@ def train_on_examples(
                     "roc_auc"
                 ],
             }
-            for name, p in (("val", va), ("test", parts["test"]))
+            for name, p in (("val", parts["val"]), ("test", parts["test"]))
             if len(p.success)
         }
     for name in ("val", "test"):

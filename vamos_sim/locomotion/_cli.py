@@ -106,7 +106,13 @@ def run_train(cfg: TrainPolicyConfig) -> int:
         changes = trainer.load(source)  # a mismatched checkpoint is a ValueError naming it
         log.info("resumed from %s at iteration %d", source, trainer.progress.iterations)
         if not trainer.history:  # a checkpoint from before runs kept their history
-            trainer.history.append({"command": _recorded_command(source), "from_iteration": 0})
+            one_run = trainer.progress.runs <= 1  # else progress.json names only the last run
+            trainer.history.append(
+                {
+                    "command": _recorded_command(source) if one_run else "unknown",
+                    "from_iteration": 0,
+                }
+            )
     trainer.progress.runs += 1
     mirror = _mirrors_state(cfg.state_dir, trainer.progress.iterations if source else None)
     command = " ".join(["vamos-sim", *sys.argv[1:]]) if sys.argv else "vamos-sim train-policy"

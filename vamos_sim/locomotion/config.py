@@ -283,6 +283,9 @@ class EnvConfig:
                 "action_clip": self.action_clip > 0,
                 "num_threads": self.num_threads >= 1,
                 "seed": self.seed >= 0,
+                # A standing command offset into a walk would walk the trot without the joint
+                # offsets: the two rules go together.
+                "stand_with_trot": not self.stand_with_trot or self.offset_when_walking,
             },
             self,
         )

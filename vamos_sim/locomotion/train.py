@@ -53,6 +53,11 @@ FIXED_SETTINGS = (
 )
 
 
+#: Settings a resume does not use: the initial action std (the checkpoint's std is restored) and
+#: the physics threads (results do not depend on them). Not reported as changes.
+NO_EFFECT = ("ppo.init_std", "env.num_threads")
+
+
 def _flat(prefix: str, d: Any) -> dict[str, Any]:
     """Dotted keys of a nested dict of settings; sequences as lists (checkpoints hold lists)."""
     if isinstance(d, dict):
@@ -70,7 +75,7 @@ def settings_changes(
     )
     old |= _flat("env", state["env_cfg"]) | _flat("ppo", state["ppo_cfg"])
     new = _flat("env", dataclasses.asdict(env_cfg)) | _flat("ppo", dataclasses.asdict(ppo_cfg))
-    return {k: [old.get(k), v] for k, v in new.items() if old.get(k) != v}
+    return {k: [old.get(k), v] for k, v in new.items() if old.get(k) != v and k not in NO_EFFECT}
 
 
 def restore_flag(key: str, value: Any) -> str:
@@ -238,7 +243,13 @@ class Trainer:
         for k, (was, now) in changes.items():
             log.warning("resuming %s with %s = %r (the checkpoint's run: %r)", path, k, now, was)
         self.alg.load(state["model"], None, strict=True)
-        self.env.curriculum.set_levels(state["levels"])
+        if any(
+            k.startswith(("env.curriculum.kinds", "env.curriculum.num_levels")) for k in changes
+        ):
+            # Environments are dealt to columns in turn: the saved levels belong to other kinds.
+            log.warning("the curriculum's grid changed: levels are drawn afresh, not restored")
+        else:
+            self.env.curriculum.set_levels(state["levels"])
         self.progress = Progress(**state["progress"])
         self._physics0 = self.progress.physics_steps
         self._cpu0 = self.progress.cpu_s
