@@ -243,9 +243,7 @@ class Trainer:
         for k, (was, now) in changes.items():
             log.warning("resuming %s with %s = %r (the checkpoint's run: %r)", path, k, now, was)
         self.alg.load(state["model"], None, strict=True)
-        if any(
-            k.startswith(("env.curriculum.kinds", "env.curriculum.num_levels")) for k in changes
-        ):
+        if {"env.curriculum.kinds", "env.curriculum.num_levels"} & changes.keys():
             # Environments are dealt to columns in turn: the saved levels belong to other kinds.
             log.warning("the curriculum's grid changed: levels are drawn afresh, not restored")
         else:
