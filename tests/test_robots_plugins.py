@@ -4,6 +4,9 @@
 from __future__ import annotations
 
 import json
+import re
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -114,19 +117,37 @@ def test_an_mjcf_that_does_not_compile_is_refused(tmp_path: Path) -> None:
         assert "MJCF: " in reason and "does not compile" in reason and str(bad) in reason
 
 
+@contextmanager
+def _installed(tmp: Path, plugin: str | None) -> Iterator[None]:
+    """The block with ``plugin`` (None, or "jackal": as after the README's ``pip install -e
+    examples/jackal_plugin``) registered, so a test holds whatever plugins a user installed."""
+    if plugin is None:
+        yield
+    else:
+        assert plugin == "jackal"
+        with jackal_registered(tmp / "installed"):
+            yield
+
+
+@pytest.mark.parametrize("installed", [None, "jackal"])
 def test_a_name_clash_with_a_builtin_is_an_error(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], installed: str | None
 ) -> None:
     from _plugins import JACKAL_SRC
 
-    with plugins_on_path(_variant(tmp_path, "hound", "command_speed=2.0"), JACKAL_SRC):
+    with (
+        _installed(tmp_path, installed),
+        plugins_on_path(_variant(tmp_path, "hound", "command_speed=2.0"), JACKAL_SRC),
+    ):
         with pytest.raises(UserError, match=r"badbot-dist.*name 'hound' is taken by the built-in"):
             get_robot("hound")
         assert cli.main(["bench", "--scenario", "cross-embodiment", "--robot", "hound"]) == 2
         err = capsys.readouterr().err.strip()
         assert "name 'hound' is taken by the built-in robot" in err and len(err.splitlines()) == 1
         assert cli.main(["robots", "list"]) == 0
-        assert "hound  REFUSED: robot plugin badbot-dist" in capsys.readouterr().out
+        # The name column is as wide as the longest registered name (an installed plugin's too).
+        out = capsys.readouterr().out
+        assert re.search(r"^hound +REFUSED: robot plugin badbot-dist", out, re.MULTILINE), out
     assert get_robot("hound").command_speed == 1.0  # never overridden
 
 
