@@ -32,6 +32,7 @@ from vamos_sim.locomotion.config import (
     RandomizationConfig,
 )
 from vamos_sim.locomotion.env import SpotVecEnv
+from vamos_sim.robots.learned import load_actor
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -39,7 +40,7 @@ class Args:
     """Noise-sensitivity check of a residual-trot policy (see the module docstring)."""
 
     policy: Path | None = None
-    """Exported policy folder (policy.pt); None: the zero residual, the trot."""
+    """Exported policy folder (policy.npz + manifest.json); None: the zero residual, the trot."""
     level: int = 4
     """Curriculum level of the stairs tiles (rise 0.04 + 0.14 * level / 5 m)."""
     noise: float = 0.0
@@ -84,7 +85,7 @@ def main(a: Args) -> None:
         ),
     )
     torch.manual_seed(a.seed)
-    actor = torch.jit.load(str(a.policy / "policy.pt")) if a.policy else None
+    actor = load_actor(a.policy)[0] if a.policy else None
     scale = torch.tensor([a.joint_scale] * 12 + [a.command_scale] * 3) * a.noise
     env = SpotVecEnv(cfg)
     ended, failed = np.zeros(2), np.zeros(2)

@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/train_policy_export.py [--checkpoint PATH] [--eval-episodes 100]
 
-Writes ``policies/spot_proxy/policy.pt`` (TorchScript actor) and ``manifest.json`` (training
+Writes ``policies/spot_proxy/policy.npz`` (the actor's arrays) and ``manifest.json`` (training
 record from the checkpoint, the training command from its ``progress.json``, the observation
 layout) and, with ``--eval-episodes N``, the acceptance scenes of ``vamos_sim.locomotion.evaluate``
 for the exported policy and the perceptive trot in the same run, recorded in the manifest.
@@ -57,8 +57,7 @@ def main(args: ExportArgs) -> None:
     ]
     for r in results:
         print(format_table(r), "\n")
-    # The manifest alone: a second export would write other bytes (TorchScript archives are not
-    # byte-reproducible), and data sets name the policy by its sha256.
+    # The manifest alone: the weights are as exported (data sets name them by policy_identity).
     manifest = json.loads((args.out / "manifest.json").read_text())
     write_json(
         args.out / "manifest.json",

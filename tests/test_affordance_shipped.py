@@ -98,14 +98,15 @@ def test_spot_default_data_and_model_name_the_shipped_policy() -> None:
     from pathlib import Path
 
     from vamos_sim.robots import make_policy_controller
-    from vamos_sim.robots.learned import file_sha256, policy_dir
+    from vamos_sim.robots.learned import load_actor, policy_dir, policy_identity
 
     spec = get_robot("spot")
     if not (policy_dir() / "manifest.json").is_file():
         pytest.skip("no shipped Spot policy")
     assert spec.make_controller is make_policy_controller
-    weights = file_sha256(policy_dir() / "policy.pt")
-    assert json.loads((policy_dir() / "manifest.json").read_text())["policy_sha256"] == weights
+    _, manifest = load_actor(policy_dir())  # checks the weights against the manifest
+    weights = policy_identity(manifest)
+    assert make_policy_controller.artifact_sha256 == weights  # type: ignore[attr-defined]
     data = Path(__file__).resolve().parents[1] / "datasets" / "spot_policy_paper1000"
     assert (
         json.loads((data / "manifest.json").read_text())["controller"]["artifact_sha256"] == weights

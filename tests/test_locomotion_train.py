@@ -23,7 +23,7 @@ from vamos_sim.locomotion.config import (
     RewardConfig,
 )
 from vamos_sim.locomotion.policy import export_policy
-from vamos_sim.locomotion.train import Trainer
+from vamos_sim.locomotion.train import Trainer, load_checkpoint, write_checkpoint
 from vamos_sim.robots import SpotController
 from vamos_sim.robots.learned import (
     load_policy,
@@ -157,13 +157,13 @@ def test_train_cli_checkpoint_resume_and_refusals(tmp_path: Path) -> None:
     assert run_train(replace(cfg, out=tmp_path / "other")) == 0
     assert (tmp_path / "state" / "checkpoint.pt").read_bytes() == held
     # A checkpoint of another observation layout is refused, naming the layouts.
-    state = torch.load(out / "checkpoint.pt", weights_only=False)
+    state = load_checkpoint(out / "checkpoint.pt")
     state["obs_layout_hash"], state["obs_dim"] = "0123456789abcdef", OBS_DIM - 1
-    torch.save(state, out / "checkpoint.pt")
+    write_checkpoint(out / "checkpoint.pt", state)
     with pytest.raises(ValueError, match="observation layout 0123456789abcdef"):
         run_train(replace(cfg, resume=True))
     state["obs_layout_hash"], state["obs_dim"], state["robot"] = "x", OBS_DIM, "hound"
-    torch.save(state, out / "checkpoint.pt")
+    write_checkpoint(out / "checkpoint.pt", state)
     with pytest.raises(ValueError, match="robot 'hound'"):
         run_train(replace(cfg, resume=True))
 
@@ -180,7 +180,11 @@ def test_export_load_and_zero_residual_is_the_trot(tmp_path: Path) -> None:
     man = export_policy(tmp_path / "checkpoint.pt", tmp_path / "policy", command="test")
     assert man["algorithm"] == "PPO" and man["library"] == "rsl-rl-lib"
     assert man["obs_layout"] == layout_manifest()
-    assert read_policy_manifest(tmp_path / "policy")["policy_sha256"] == man["policy_sha256"]
+    assert read_policy_manifest(tmp_path / "policy")["weights_sha256"] == man["weights_sha256"]
+    assert sorted(p.name for p in (tmp_path / "policy").iterdir()) == [
+        "manifest.json",
+        "policy.npz",
+    ]
     model = build_scene(_flat_terrain(), "spot")
     policy = load_policy(model, tmp_path / "policy")
     assert man["action"]["offset_when_walking"] and policy.offset_when_walking

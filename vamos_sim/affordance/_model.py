@@ -203,14 +203,15 @@ def load(name_or_path: str | os.PathLike[str], *, robot: str | None = None) -> A
     missing model, another format or version, another robot, damaged weights)."""
     path = resolve(name_or_path)
     if not path.is_dir():
-        cmd = f"vamos-sim train-affordance --robot {name_or_path} --data DIR --out DIR"
-        hint = f"train one with `{cmd}`"
-        what = (
-            ""
-            if os.fspath(name_or_path) in robots()
-            else (f" (neither a model directory nor a registered robot: {', '.join(robots())})")
+        if os.fspath(name_or_path) in robots():  # a robot whose shipped model is not there
+            cmd = f"vamos-sim train-affordance --robot {name_or_path} --data DIR --out DIR"
+            raise FileNotFoundError(f"no affordance model at {str(path)!r}; train one with `{cmd}`.")
+        what = "is a file, not a model directory" if path.exists() else "does not exist"
+        cmd = f"vamos-sim train-affordance --robot {robot or 'R'} --data DIR --out DIR"
+        raise FileNotFoundError(
+            f"no affordance model at {str(path)!r}: it {what}, and it is not a registered robot "
+            f"({', '.join(robots())}); give a robot's name or the --out directory of `{cmd}`."
         )
-        raise FileNotFoundError(f"no affordance model at {str(path)!r}{what}; {hint}.")
     manifest = read_manifest(path)
     if manifest is None:
         raise OutputError(f"{str(path)!r} has no readable manifest.json; it is not a {FORMAT}.")
@@ -223,7 +224,7 @@ def load(name_or_path: str | os.PathLike[str], *, robot: str | None = None) -> A
             f"{robot!r}; load the {robot!r} model instead."
         )
     try:
-        with np.load(path / WEIGHTS) as z:
+        with np.load(path / WEIGHTS, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
         net = AffordanceNet.from_arrays(arrays)
         crop = CropConfig(**manifest["crop"])

@@ -10,15 +10,17 @@ the same (``vamos_sim.data.collect``).
 
 from __future__ import annotations
 
+import functools
 import hashlib
-import inspect
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.code_identity import code_hash
 from vamos_sim.data.labels import LabelConfig
 from vamos_sim.data.rollouts import concat_labels, label_rollouts, label_rollouts_batch
 from vamos_sim.data.sampling import heading_of_bin, sample_starts, travel_distance
@@ -28,46 +30,33 @@ from vamos_sim.sim import build_scene, initial_qpos, standable
 
 def controller_identity(spec: RobotSpec) -> dict[str, str]:
     """Name and hash of the controller a robot's data describes: the factory's qualified name,
-    and a sha256 over the source of its package (``vamos_sim.robots`` or wherever the factory
-    lives), the robot's MJCF, and the factory's ``artifact_sha256`` if it has one (a learned
-    policy's checkpoint). Any change to the controller's code, model or weights changes it."""
+    and a sha256 over what decides how it drives: the code reachable from the factory
+    (``vamos_sim.code_identity.code_hash``: syntax trees without docstrings, so a docstring or
+    comment edit, or a definition moved unchanged, leaves it as it was), the robot's MJCF in
+    canonical form (comments and layout dropped) and the factory's ``artifact_sha256`` if it has
+    one (a learned policy's ``policy_identity``: its weights' contents and action block)."""
     factory = spec.make_controller
     name = f"{factory.__module__}.{getattr(factory, '__qualname__', repr(factory))}"
     h = hashlib.sha256()
-    src = inspect.getsourcefile(factory)
-    if src is not None:
-        for f in sorted(Path(src).parent.glob("*.py")):
-            h.update(f.name.encode())
-            h.update(f.read_bytes())
-    h.update(Path(spec.mjcf_path).read_bytes())
+    h.update(code_hash(factory).encode())
+    h.update(_canonical_mjcf(spec.mjcf_path))
     h.update(str(getattr(factory, "artifact_sha256", "")).encode())
     return {"name": name, "hash": h.hexdigest()}
 
 
-#: The modules whose code decides a data set's rows besides the controller's: this one (the
-#: rows of a terrain), sampling, placement, the engine, the labels. Not ``collect.py``: how the
-#: work is spread and reported does not change a row.
-_ROW_CODE = (
-    "data/rows.py",
-    "data/sampling.py",
-    "data/rollouts.py",
-    "data/labels.py",
-    "sim/scene.py",
-    "sim/engine.py",
-    "sim/_native.py",
-    "sim/state.py",
-)
+def _canonical_mjcf(path: str | Path) -> bytes:
+    """The MJCF as canonical XML (C14N 2.0, comments and whitespace-only text dropped)."""
+    return ElementTree.canonicalize(from_file=str(path), strip_text=True).encode()
 
 
+@functools.cache
 def rows_code_hash() -> str:
-    """sha256 over the source of ``_ROW_CODE``: a data set made by other code is another data
+    """``code_hash`` of the code that decides a data set's rows besides its controller: the
+    rows of a terrain (``shard_rows``, ``terrain_rows``, ``terrain_starts``) and all they
+    reach (sampling, placement, the engine, the labels). Not ``collect.py``: how the work is
+    spread and reported does not change a row. A data set made by other code is another data
     set (a resume would mix the two), even at the same package version."""
-    root = Path(__file__).resolve().parents[1]
-    h = hashlib.sha256()
-    for rel in _ROW_CODE:
-        h.update(rel.encode())
-        h.update((root / rel).read_bytes())
-    return h.hexdigest()
+    return code_hash(shard_rows, terrain_rows, terrain_starts)
 
 
 def terrain_starts(

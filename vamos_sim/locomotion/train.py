@@ -4,14 +4,16 @@
 drives the loop itself so that checkpoints, the wall-time record and resumption are ours:
 ``rollout`` collects ``num_steps_per_env`` steps of every environment, ``update`` runs PPO on
 them, ``save`` writes a small resumable checkpoint (actor, critic, optimiser, curriculum levels,
-counters). The actor starts as a zero residual (its output layer zeroed): the perceptive trot
-itself, which PPO then improves on the curriculum, after ``critic_warmup_iterations`` in which
-only the critic learns.
+counters): tensors only, its other state as JSON, so ``torch.load(..., weights_only=True)``
+reads it and a checkpoint someone gave you runs none of their code when resumed. The actor
+starts as a zero residual (its output layer zeroed): the perceptive trot itself, which PPO then
+improves on the curriculum, after ``critic_warmup_iterations`` in which only the critic learns.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import json
 import logging
 import os
 import time
@@ -30,9 +32,10 @@ from vamos_sim.robots.observations import OBS_DIM, check_layout, layout_hash
 
 log = logging.getLogger(__name__)
 
-#: Checkpoint format tag and version (checked on resume).
+#: Checkpoint format tag and version (checked on resume). 2: tensors plus JSON (``save``); 1 was
+#: a pickled dict, which only an unpickler that runs code can read.
 CHECKPOINT_FORMAT = "vamos-sim/locomotion-checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
 
 #: Settings a resumed run must share with its checkpoint: what the actor's outputs mean, the
 #: networks' shapes and the environments the curriculum levels belong to. Any other setting
@@ -59,7 +62,8 @@ NO_EFFECT = ("ppo.init_std", "env.num_threads")
 
 
 def _flat(prefix: str, d: Any) -> dict[str, Any]:
-    """Dotted keys of a nested dict of settings; sequences as lists (checkpoints hold lists)."""
+    """Dotted keys of a nested dict of settings; sequences as lists (checkpoints hold JSON)."""
+    d = json.loads(json.dumps(d))
     if isinstance(d, dict):
         return {k: v for key, sub in d.items() for k, v in _flat(f"{prefix}.{key}", sub).items()}
     return {prefix: list(d) if isinstance(d, (list, tuple)) else d}
@@ -193,7 +197,8 @@ class Trainer:
     # --- checkpoints ---------------------------------------------------------------------------
 
     def state_dict(self, clock: ActiveClock) -> dict[str, Any]:
-        """Everything a resumed run needs."""
+        """Everything a resumed run needs: ``model`` (rsl-rl's state dicts: tensors), ``levels``
+        (the curriculum's, an array) and JSON-ready records."""
         p = dataclasses.replace(
             self.progress,
             active_s=clock.active_s,
@@ -216,12 +221,9 @@ class Trainer:
         }
 
     def save(self, path: Path, clock: ActiveClock) -> dict[str, Any]:
-        """Write the checkpoint atomically; returns its progress record."""
-        path.parent.mkdir(parents=True, exist_ok=True)
+        """Write the checkpoint atomically (``write_checkpoint``); returns its progress record."""
         state = self.state_dict(clock)
-        tmp = path.with_suffix(".tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, path)
+        write_checkpoint(path, state)
         return dict(state["progress"])
 
     def load(self, path: Path) -> dict[str, Any]:
@@ -256,12 +258,52 @@ class Trainer:
         return changes
 
 
+def write_checkpoint(path: Path, state: dict[str, Any]) -> None:
+    """Write ``state`` (``Trainer.state_dict``'s keys) atomically as a file that
+    ``torch.load(..., weights_only=True)`` reads: ``{"model": tensors, "levels": tensor,
+    "state_json": the rest as JSON}``."""
+    rest = {k: v for k, v in state.items() if k not in ("model", "levels")}
+    blob = {
+        "model": state["model"],
+        "levels": torch.from_numpy(np.ascontiguousarray(state["levels"])),
+        "state_json": json.dumps(rest, sort_keys=True),
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".tmp")
+    torch.save(blob, tmp)
+    os.replace(tmp, path)
+
+
 def load_checkpoint(path: Path) -> dict[str, Any]:
-    """A checkpoint's dict, refused with a message naming the mismatch when it was written for
-    another robot, observation layout or format."""
-    state = torch.load(path, map_location="cpu", weights_only=False)
-    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{path} is not a vamos-sim locomotion checkpoint ({CHECKPOINT_FORMAT}).")
+    """A checkpoint's dict (``Trainer.state_dict``'s keys), read with ``weights_only=True``
+    (no code runs); refused with a message naming the mismatch when it is not a checkpoint of
+    this format, or was written for another robot or observation layout."""
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except Exception:  # torch raises many kinds for a file it refuses
+        # weights_only refuses anything but tensors and plain containers (format 1's pickled
+        # numpy arrays, a crafted object) before it runs any of it.
+        raise ValueError(
+            f"{path} cannot be read as a vamos-sim locomotion checkpoint of format "
+            f"{CHECKPOINT_VERSION} (tensors and JSON, read without running code): it is "
+            "damaged, a format-1 pickle, or not a checkpoint."
+        ) from None
+    try:
+        state = json.loads(blob["state_json"])
+        state["model"], state["levels"] = blob["model"], blob["levels"].numpy()
+    except (KeyError, TypeError, ValueError, AttributeError):
+        raise ValueError(
+            f"{path} is not a vamos-sim locomotion checkpoint ({CHECKPOINT_FORMAT})."
+        ) from None
+    if state.get("format") != CHECKPOINT_FORMAT or state.get("format_version") != (
+        CHECKPOINT_VERSION
+    ):
+        raise ValueError(
+            f"{path} is not a vamos-sim locomotion checkpoint ({CHECKPOINT_FORMAT}, "
+            f"version {CHECKPOINT_VERSION})."
+        )
     if state.get("robot") != "spot":
         raise ValueError(f"{path} was trained for robot {state.get('robot')!r}, not 'spot'.")
     check_layout(path, state)

@@ -1,12 +1,15 @@
 """The learned Spot-proxy policy at run time: load ``policies/spot_proxy`` and walk with it.
 
-``policies/spot_proxy/`` holds ``policy.pt`` (the actor as TorchScript: observation normaliser +
-MLP, deterministic output; a few hundred kB) and ``manifest.json`` (algorithm, library and
-version, iterations, env steps, wall time, seed, the training command, the observation layout
-and its hash, the action definition, evaluation figures), written by
-``vamos_sim.locomotion.policy.export_policy``. ``ResidualTrotPolicy`` runs it: every second
-100 Hz step (50 Hz, the training rate) the actor reads the observation
-(``observations.policy_observation``, the training code's own); its residual
+``policies/spot_proxy/`` holds ``policy.npz`` (the actor's weights as plain arrays: observation
+normaliser + MLP, built in code by ``actor.build_actor``; a few hundred kB) and ``manifest.json``
+(algorithm, library and version, iterations, env steps, wall time, seed, the training command,
+the network, the weights' content hash, the observation layout and its hash, the action
+definition, evaluation figures), written by ``vamos_sim.locomotion.policy.export_policy``.
+``policy_identity`` names what decides how the policy walks (weights, network, action block,
+observation layout), so a new file format is not a new policy.
+
+``ResidualTrotPolicy`` runs it: every second 100 Hz step (50 Hz, the training rate) the actor
+reads the observation (``observations.policy_observation``, the training code's own); its residual
 (``residual.split_action``), held for two steps, offsets the command the perceptive trot is
 given and is added to the trot's joint targets. ``make_policy_controller(model)`` is the
 engine-facing factory (a ``SpotController``); without a shipped policy it falls back to the trot
@@ -26,6 +29,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vamos_sim._resources import resource
+from vamos_sim.robots.actor import build_actor, read_weights
 from vamos_sim.robots.gait import make_trot_controller
 from vamos_sim.robots.gait_terrain import terrain_from_model
 from vamos_sim.robots.observations import (
@@ -44,8 +48,18 @@ from vamos_sim.robots.residual import (
 from vamos_sim.robots.spot import LocomotionState, SpotController
 from vamos_sim.terrain import Terrain
 
-#: The shipped policy's manifest format.
-POLICY_FORMAT, POLICY_VERSION = "vamos-sim locomotion policy", 1
+#: The shipped policy's manifest format (2: weights as arrays; 1 was a TorchScript archive).
+POLICY_FORMAT, POLICY_VERSION = "vamos-sim locomotion policy", 2
+#: The ``action`` entries ``load_policy`` reads: with the weights, they decide the walk.
+ACTION_KEYS = (
+    "scale_rad",
+    "command_scale",
+    "clip",
+    "policy_dt_s",
+    "trot_dt_s",
+    "offset_when_walking",
+    "stand_with_trot",
+)
 
 
 def policy_dir() -> Path:
@@ -53,31 +67,59 @@ def policy_dir() -> Path:
     return resource("policies", "spot_proxy", must_exist=False)
 
 
-def file_sha256(path: Path) -> str:
-    """Hex SHA-256 of a file."""
-    return hashlib.sha256(path.read_bytes()).hexdigest()
+def policy_identity(manifest: dict[str, Any]) -> str:
+    """sha256 of what decides how a policy walks, read off its manifest: the weights' content
+    hash, the network, the ``ACTION_KEYS`` of its action block and the observation layout. Not
+    the file's bytes, the training record or prose: re-exporting the same weights in another
+    container, or editing the description, leaves it as it was."""
+    act = manifest.get("action", {})
+    blob = {
+        "weights_sha256": manifest.get("weights_sha256"),
+        "network": manifest.get("network"),
+        "action": {k: act.get(k) for k in ACTION_KEYS},
+        "obs_layout_hash": manifest.get("obs_layout_hash"),
+    }
+    return hashlib.sha256(json.dumps(blob, sort_keys=True).encode()).hexdigest()
 
 
-def shipped_policy_sha256(directory: Path | None = None) -> str:
-    """The ``policy_sha256`` its manifest gives for the policy in ``directory`` (default the
-    shipped one); "" where there is none."""
+def shipped_policy_identity(directory: Path | None = None) -> str:
+    """``policy_identity`` of the policy in ``directory`` (default the shipped one); "" where
+    there is none or its manifest is not this format's."""
     d = policy_dir() if directory is None else Path(directory)
     try:
-        return str(json.loads((d / "manifest.json").read_text())["policy_sha256"])
-    except (OSError, ValueError, KeyError):
+        man = json.loads((d / "manifest.json").read_text())
+    except (OSError, ValueError):
         return ""
+    if man.get("format") != POLICY_FORMAT or man.get("format_version") != POLICY_VERSION:
+        return ""
+    return policy_identity(man)
 
 
 def read_policy_manifest(directory: Path) -> dict[str, Any]:
-    """The manifest of a shipped policy, checked against this code's observation layout and
-    robot (a mismatch is a ``ValueError`` naming it)."""
+    """The manifest of a shipped policy, checked against this code's format, observation layout
+    and robot (a mismatch is a ``ValueError`` naming it)."""
     man = json.loads((directory / "manifest.json").read_text())
     if man.get("format") != POLICY_FORMAT:
         raise ValueError(f"{directory}/manifest.json is not a {POLICY_FORMAT!r} manifest.")
+    if man.get("format_version") != POLICY_VERSION:
+        raise ValueError(
+            f"{directory} holds a policy of format version {man.get('format_version')} "
+            f"(version 1 was a TorchScript archive, which runs code when loaded); this code "
+            f"reads version {POLICY_VERSION}: export it again from its training checkpoint "
+            "with scripts/train_policy_export.py."
+        )
     if man.get("robot") != "spot":
         raise ValueError(f"{directory} holds a policy for robot {man.get('robot')!r}, not 'spot'.")
     check_layout(directory, man)
     return man
+
+
+def load_actor(directory: Path) -> tuple[Any, dict[str, Any]]:
+    """(actor module, manifest) of the policy in ``directory``; its weights are checked
+    against the manifest's ``weights_sha256`` (``actor.read_weights``)."""
+    man = read_policy_manifest(directory)
+    arrays = read_weights(directory / man["policy_file"], man["network"], man["weights_sha256"])
+    return build_actor(arrays, man["network"]), man
 
 
 class ResidualTrotPolicy:
@@ -144,11 +186,7 @@ class ResidualTrotPolicy:
 def load_policy(model: mujoco.MjModel, directory: Path | None = None) -> ResidualTrotPolicy:
     """The shipped policy in ``directory`` (default ``policy_dir()``) for a compiled scene."""
     d = policy_dir() if directory is None else Path(directory)
-    man = read_policy_manifest(d)
-    import torch
-
-    actor = torch.jit.load(str(d / man["policy_file"]), map_location="cpu")
-    actor.eval()
+    actor, man = load_actor(d)
     terrain, origin = terrain_from_model(model)
     act = man["action"]
     return ResidualTrotPolicy(
@@ -181,7 +219,7 @@ def make_policy_controller(model: mujoco.MjModel, directory: Path | None = None)
     return SpotController(model, load_policy(model, d))
 
 
-#: The weights the registry's factory loads: ``data.rows.controller_identity`` hashes them with
-#: the code, and data sets name them (``vamos-sim collect``), so a data set of one policy is not
-#: taken for another's.
-make_policy_controller.artifact_sha256 = shipped_policy_sha256()  # type: ignore[attr-defined]
+#: The policy the registry's factory loads (``policy_identity``): ``data.rows.controller_identity``
+#: hashes it with the code, and data sets name it (``vamos-sim collect``), so a data set of one
+#: policy is not taken for another's.
+make_policy_controller.artifact_sha256 = shipped_policy_identity()  # type: ignore[attr-defined]
