@@ -211,3 +211,32 @@ def test_online_stop_test_equals_offline_flags(seed: int, window: float) -> None
     for k in range(1, T + 1):
         np.testing.assert_array_equal(stop(k, rows, traj), (wall | fall)[:, k])
     assert (wall | fall).any() and not (wall | fall).all()  # the data exercises both outcomes
+
+
+def test_termination_predicates_by_hand() -> None:
+    """The rules every user calls (labels, settle phase, PPO env, closed loop), on numbers."""
+    from vamos_sim.data import along_command, fell, off_map, stalled
+
+    cfg = LabelConfig()
+    tilt = np.radians([0.0, 44.0, 46.0, 0.0, 0.0])
+    assert fell(np.array([0.0, 0.0, 0.0, -1.01, -0.99]), tilt, 0 * tilt, cfg).tolist() == [
+        False, False, True, True, False
+    ]  # fmt: skip
+    assert fell(np.zeros(2), np.zeros(2), np.radians([-46.0, 44.0]), cfg).tolist() == [True, False]
+    v = np.array([[0.2, 5.0], [0.4, 0.0], [-1.0, 0.0]])
+    along = along_command(v, np.array([[2.0, 0.0]] * 3))
+    np.testing.assert_allclose(along, [0.2, 0.4, -1.0])
+    assert along_command(np.array([[1.0, 1.0]]), np.zeros((1, 2))).tolist() == [0.0]
+    t = np.array([0.6, 0.6, 0.4])
+    assert stalled(along, t, cfg).tolist() == [True, False, False]  # grace 0.5 s, tau 0.3
+    gated = LabelConfig(wall_min_command_mps=0.5)
+    speed = np.array([0.4, 0.6, 0.6])
+    assert stalled(along, t, gated, command_speed=speed).tolist() == [False, False, False]
+    assert stalled(np.zeros(2), np.ones(2), gated, command_speed=np.array([0.4, 0.6])).tolist() == [
+        False, True
+    ]  # fmt: skip
+    xy = np.array([[0.5, 1.0], [0.7, 1.0], [1.0, 9.5], [np.nan, 1.0]])
+    assert off_map(xy, (0.6, 0.6, 9.4, 9.4)).tolist() == [True, False, True, False]
+    assert not off_map(xy, None).any()
+    with pytest.raises(ValueError, match="wall_min_command_mps"):
+        LabelConfig(wall_min_command_mps=-1.0)

@@ -332,3 +332,77 @@ def test_active_clock_does_not_count_a_sigstop_pause() -> None:
     assert wall >= 4.0
     assert paused >= 3.5
     assert active < 1.5
+
+
+# --- the terms of a step, one by one -------------------------------------------------------------
+
+
+def test_actions_term_clips_and_zeroes_nan() -> None:
+    env = small_env(n=2)
+    try:
+        a = torch.full((2, 15), 99.0)
+        a[1, 3] = float("nan")
+        got = env._actions(a)
+        assert got.max() == env.cfg.action_clip and got[1, 3] == 0.0
+        assert np.array_equal(env.actions, got)
+    finally:
+        env.close()
+
+
+def _standing(env: SpotVecEnv) -> None:
+    """Every env at rest, upright, mid-tile, 1.0 s into its episode, commanded 0.8 m/s along x
+    for 1.0 s; its base velocity set to move along at that speed."""
+    lay = env._lay
+    env.episode_length_buf[:] = round(1.0 / env.cfg.policy_dt)
+    env.commands.world[:] = [0.8, 0.0]
+    env.commands.since_onset[:] = 1.0
+    env.states[:, lay.qvel] = 0.0
+    env.states[:, lay.qvel.start] = 0.8
+
+
+def test_terminations_term_applies_the_labels_rules_by_hand() -> None:
+    """Tilt, drop speed (after its grace), stall (gated by command speed), the grid's edge and a
+    diverged step, each on one env whose state was set by hand; the others stay alive."""
+    env = small_env(n=7, episode_s=5.0)
+    lay, q0 = env._lay, env._lay.qpos.start
+    try:
+        _standing(env)
+        ok = np.ones(7, dtype=bool)
+        base = env._terminations(env._state(), ok)
+        assert not base.fell.any() and not base.time_out.any()
+        # 0: rolled 60 degrees about x (a fall at once).
+        half = np.radians(60.0) / 2
+        env.states[0, q0 + 3 : q0 + 7] = [np.cos(half), np.sin(half), 0.0, 0.0]
+        # 1: dropping at 2 m/s; 2: the same within the first 0.3 s of its episode (no fall).
+        env.states[[1, 2], lay.qvel.start + 2] = -2.0
+        env.episode_length_buf[2] = 5
+        # 3: no progress on a 0.8 m/s command (a stall); 4: the same on a 0.3 m/s one (none).
+        env.states[[3, 4], lay.qvel.start] = 0.0
+        env.commands.world[4] = [0.3, 0.0]
+        # 5: beyond the grid's edge less the 0.5 m margin (a time-out, not a failure).
+        env.states[5, q0] = env.origin[0] + 0.2
+        # 6: the physics diverged.
+        ok[6] = False
+        t = env._terminations(env._state(), ok)
+        assert t.fell.tolist() == [True, True, False, True, False, False, False]
+        assert t.stalled.tolist() == [False, False, False, True, False, False, False]
+        assert t.off_map.tolist() == [False] * 5 + [True, False]
+        assert t.time_out.tolist() == [False] * 5 + [True, True]
+    finally:
+        env.close()
+
+
+def test_rewards_term_charges_a_fall_and_log_term_counts_it() -> None:
+    env = small_env(n=2, episode_s=5.0)
+    try:
+        _standing(env)
+        st = env._state()
+        ctrl = np.zeros((2, env.model.nu))
+        a = np.zeros((2, 15))
+        reward, scaled = env._rewards(st, ctrl, a, np.array([True, False]))
+        assert reward[0] < reward[1] and scaled["termination"][0] < 0 == scaled["termination"][1]
+        t = env._terminations(st, np.ones(2, dtype=bool))
+        log = env._log(scaled, t)
+        assert log["Episode/fall_rate"] == 0.0 and "Curriculum/mean_level" in log
+    finally:
+        env.close()

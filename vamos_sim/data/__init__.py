@@ -8,6 +8,7 @@ Public API::
     load_dataset(DIR) -> Dataset                                    a collected data set
     CollectConfig, collect                                          ``vamos-sim collect``
     LabelConfig, Cause, CAUSES, compute_labels, termination_flags   the labels, in one place
+    fell, stalled, along_command, off_map, map_bounds              the termination rules
 """
 
 from vamos_sim.data.dataset import Dataset, load_dataset
@@ -17,9 +18,14 @@ from vamos_sim.data.labels import (
     Cause,
     LabelConfig,
     Labels,
+    along_command,
     compute_labels,
+    fell,
     make_stop_fn,
+    map_bounds,
+    off_map,
     roll_pitch,
+    stalled,
     termination_flags,
 )
 from vamos_sim.data.rollouts import (
@@ -37,12 +43,17 @@ __all__ = [
     "LabelConfig",
     "Labels",
     "RolloutLabels",
+    "along_command",
     "compute_labels",
+    "fell",
     "label_rollouts",
     "label_rollouts_batch",
     "label_states",
     "load_dataset",
     "make_stop_fn",
+    "map_bounds",
+    "off_map",
     "roll_pitch",
+    "stalled",
     "termination_flags",
 ]

@@ -1,6 +1,11 @@
 """Rollout labels, in one place for every robot and backend (paper, appendix "Dataset Generation").
 
 Pure numpy on base trajectories sampled once per control step (``vamos_sim.sim.Trajectory``).
+The termination rules are the vectorised predicates ``fell``, ``stalled`` (with
+``along_command``) and ``off_map``, each with a ``LabelConfig``: the labels here, the settle
+phase (``rollouts``), the PPO training env (``locomotion.env``, its own ``LabelConfig``: an
+instantaneous stall, a 0.5 m margin, a speed gate) and the closed loop call them, so no
+threshold is written twice.
 Control step ``k`` (``k = 1 .. T``) is the state after ``k`` control intervals, at time
 ``t_k = k * control_dt``; row 0 is the initial state, which never terminates.
 
@@ -36,6 +41,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -93,6 +99,10 @@ class LabelConfig:
     settle_max_drift_m: float = 0.25
     """A robot whose base slides further than this (horizontal, metres) during the settle phase
     did not stand: ``start_fall``."""
+    wall_min_command_mps: float = 0.0
+    """The wall test applies only to commands faster than this, m/s (0: every command; the
+    labels always command the robot's travel speed). The PPO env's commands include slow and
+    zero ones, for which making no progress is no stall."""
 
     def __post_init__(self) -> None:
         checks = {
@@ -105,13 +115,15 @@ class LabelConfig:
             "horizon_s": math.isfinite(self.horizon_s) and self.horizon_s > 0,
             "off_map_margin_m": math.isfinite(self.off_map_margin_m) and self.off_map_margin_m >= 0,
             "settle_max_drift_m": self.settle_max_drift_m > 0,
+            "wall_min_command_mps": math.isfinite(self.wall_min_command_mps)
+            and self.wall_min_command_mps >= 0,
         }
         for name, ok in checks.items():
             if not ok:
                 raise ValueError(
                     f"LabelConfig.{name}={getattr(self, name)!r} is out of range (finite; "
-                    "grace/window/margin >= 0; 0 < fall_tilt_deg <= 180; 0 < gamma <= 1; "
-                    "horizon_s > 0; settle_max_drift_m > 0)."
+                    "grace/window/margin/min command >= 0; 0 < fall_tilt_deg <= 180; "
+                    "0 < gamma <= 1; horizon_s > 0; settle_max_drift_m > 0)."
                 )
 
     def window_steps(self, control_dt: float) -> int:
@@ -136,11 +148,12 @@ def map_bounds(size: tuple[float, float], cfg: LabelConfig) -> Bounds:
     return (m, m, float(size[0]) - m, float(size[1]) - m)
 
 
-def _outside(
+def off_map(
     xy: NDArray[np.float64], bounds: Bounds | None, rows: NDArray[np.int64] | None = None
 ) -> NDArray[np.bool_]:
-    """(n, ..., 2) -> (n, ...) True where outside ``bounds`` (never for None or NaN); per-rollout
-    bounds are taken at ``rows`` (default all), aligned with the first axis of ``xy``."""
+    """The off-map rule: (n, ..., 2) base positions -> (n, ...) True where outside ``bounds``
+    (never for None or NaN); per-rollout bounds are taken at ``rows`` (default all), aligned
+    with the first axis of ``xy``."""
     if bounds is None:
         return np.zeros(xy.shape[:-1], dtype=bool)
     b = np.asarray(bounds, dtype=np.float64)
@@ -149,6 +162,41 @@ def _outside(
     x0, y0, x1, y1 = (b[..., j] for j in range(4))
     x, y = xy[..., 0], xy[..., 1]
     return np.asarray((x < x0) | (x > x1) | (y < y0) | (y > y1))
+
+
+def fell(
+    vz: NDArray[np.float64],
+    roll: NDArray[np.float64],
+    pitch: NDArray[np.float64],
+    cfg: LabelConfig,
+) -> NDArray[np.bool_]:
+    """The fall rule, elementwise: vertical base velocity ``vz`` (m/s) below ``cfg.fall_vz``, or
+    ``|roll|`` or ``|pitch|`` (radians) beyond ``cfg.fall_tilt_deg``. NaN -> False."""
+    tilt = math.radians(cfg.fall_tilt_deg)
+    return np.asarray((vz < cfg.fall_vz) | (np.abs(roll) > tilt) | (np.abs(pitch) > tilt))
+
+
+def along_command(v_planar: NDArray[np.float64], commands: NDArray[np.float64]) -> NDArray[Any]:
+    """(..., 2) planar velocities and commands (m/s, one frame) -> (...) the velocity's
+    component along the command, m/s (0 command: 0 / 1e-9, i.e. 0)."""
+    speed = np.maximum(np.linalg.norm(commands, axis=-1), 1e-9)
+    return np.asarray(np.einsum("...i,...i->...", v_planar, commands) / speed)
+
+
+def stalled(
+    along: NDArray[np.float64],
+    t: NDArray[np.float64],
+    cfg: LabelConfig,
+    command_speed: NDArray[np.float64] | None = None,
+) -> NDArray[np.bool_]:
+    """The wall (stall) rule, elementwise: progress ``along`` the command (m/s,
+    ``along_command``) below ``cfg.wall_tau`` once ``t`` (seconds since the command began)
+    reaches ``cfg.wall_grace_s``; with ``command_speed`` (m/s), only where it exceeds
+    ``cfg.wall_min_command_mps``. NaN -> False."""
+    out = (t >= cfg.wall_grace_s - 1e-9) & (along < cfg.wall_tau)
+    if command_speed is not None:
+        out &= command_speed > cfg.wall_min_command_mps
+    return np.asarray(out)
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -198,13 +246,9 @@ def _terminations(
 
     v_planar, commands: (..., 2) m/s world frame; vz, t: (...); quat: (..., 4). NaN -> False.
     """
-    speed = np.linalg.norm(commands, axis=-1)
-    along = np.einsum("...i,...i->...", v_planar, commands) / speed
-    wall = (t >= cfg.wall_grace_s - 1e-9) & (along < cfg.wall_tau)
+    wall = stalled(along_command(v_planar, commands), t, cfg)
     roll, pitch = roll_pitch(quat)
-    tilt = math.radians(cfg.fall_tilt_deg)
-    fall = (vz < cfg.fall_vz) | (np.abs(roll) > tilt) | (np.abs(pitch) > tilt)
-    return wall, fall
+    return wall, fell(vz, roll, pitch, cfg)
 
 
 def _planar_velocity(traj: Trajectory, steps: NDArray[np.int64], w: int) -> NDArray[np.float64]:
@@ -245,7 +289,7 @@ def off_map_flags(traj: Trajectory, bounds: Bounds | None) -> NDArray[np.bool_]:
     """(N, T+1) bool: which control steps have the base outside ``bounds`` (``map_bounds``).
     Row 0 and rows past ``num_steps`` are False; all False for ``bounds=None``."""
     t1 = traj.base_pos.shape[1]
-    off = _outside(traj.base_pos[:, :, :2], bounds)
+    off = off_map(traj.base_pos[:, :, :2], bounds)
     steps = np.arange(t1)
     off &= (steps[None, :] >= 1) & (steps[None, :] <= traj.num_steps[:, None])
     return off
@@ -277,7 +321,7 @@ def make_stop_fn(
             commands=commands[rows],
             cfg=cfg,
         )
-        return np.asarray(wall | fall | _outside(traj.base_pos[rows, k, :2], bounds, rows))
+        return np.asarray(wall | fall | off_map(traj.base_pos[rows, k, :2], bounds, rows))
 
     return stop
 
@@ -305,9 +349,9 @@ def compute_labels(
     has_term = term.any(axis=1)
     k = np.where(has_term, np.argmax(term, axis=1), -1).astype(np.int64)
     rows = np.arange(n)
-    fell = has_term & fall[rows, np.maximum(k, 0)]
-    walled = has_term & ~fell & wall[rows, np.maximum(k, 0)]
-    left = has_term & ~fell & ~walled
+    fallen = has_term & fall[rows, np.maximum(k, 0)]
+    walled = has_term & ~fallen & wall[rows, np.maximum(k, 0)]
+    left = has_term & ~fallen & ~walled
     valid = np.asarray(traj.valid, dtype=bool)
     timed_out = valid & ~has_term & (traj.num_steps == horizon)
     cut = valid & ~has_term & ~timed_out
@@ -318,7 +362,7 @@ def compute_labels(
             "a termination under this LabelConfig; label with the config the engine stopped on."
         )
     cause = np.select(
-        [~valid, fell, walled, left],
+        [~valid, fallen, walled, left],
         [Cause.INVALID.value, Cause.FALL.value, Cause.WALL.value, Cause.OFF_MAP.value],
         Cause.TIMEOUT.value,
     ).astype("<U10")

@@ -40,6 +40,7 @@ from vamos_sim.data.labels import (
     Cause,
     LabelConfig,
     compute_labels,
+    fell,
     make_stop_fn,
     map_bounds,
     roll_pitch,
@@ -491,11 +492,9 @@ def _settle_stop_fn(cfg: LabelConfig) -> StopFn:
 
     def stop(k: int, rows: NDArray[np.int64], traj: Trajectory) -> NDArray[np.bool_]:
         roll, pitch = roll_pitch(traj.base_quat[rows, k])
-        tilt = math.radians(cfg.fall_tilt_deg)
-        fell = (traj.base_linvel[rows, k, 2] < cfg.fall_vz) | (np.abs(roll) > tilt)
-        fell |= np.abs(pitch) > tilt
+        down = fell(traj.base_linvel[rows, k, 2], roll, pitch, cfg)
         slid = np.linalg.norm(traj.base_pos[rows, k, :2] - traj.base_pos[rows, 0, :2], axis=1)
-        return np.asarray(fell | (slid > cfg.settle_max_drift_m))
+        return np.asarray(down | (slid > cfg.settle_max_drift_m))
 
     return stop
 

@@ -7,9 +7,10 @@ where it does not (a 2-core CPU budget, a residual action around the perceptive 
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any, Literal
+
+from vamos_sim.data.labels import LabelConfig
 
 #: Columns of the curriculum grid, one terrain kind each (``tiles.TILE_KINDS`` builds them).
 TileKind = Literal[
@@ -222,6 +223,16 @@ class RewardConfig:
         )
 
 
+#: The labels' rules (``vamos_sim.data.labels``) as the training env applies them: the labels'
+#: thresholds (tilt 45 deg, vz -1 m/s, progress 0.3 m/s after 0.5 s) with an instantaneous
+#: velocity (no 0.2 s window: episodes reset at once), a 0.5 m margin to the grid's edge (a time-
+#: out, not a failure) and the stall tested only for commands over 0.5 m/s (slow and zero
+#: commands are trained too). The values the shipped policy was trained with.
+TRAINING_TERMINATIONS = LabelConfig(
+    wall_window_s=0.0, off_map_margin_m=0.5, wall_min_command_mps=0.5
+)
+
+
 @dataclass(frozen=True, kw_only=True)
 class EnvConfig:
     """The training environment."""
@@ -248,17 +259,11 @@ class EnvConfig:
     ``action.stand_with_trot``) but was trained without it."""
     num_threads: int = 2
     """Native physics threads."""
-    fall_tilt_rad: float = math.radians(45.0)
-    """Terminate when roll or pitch exceeds this (the labels' fall)."""
-    fall_vz: float = -1.0
-    """Terminate when the base drops faster than this, m/s (the labels' fall), after the first
-    0.3 s of an episode (placement settles)."""
-    wall_speed: float = 0.3
-    """Terminate as a stall (the labels' wall) when the speed along a planar command over
-    0.5 m/s drops below this, m/s, from ``wall_grace_s`` after the command began: the tracking
-    reward alone let a policy start too slowly for the labels' 0.5 s grace."""
-    wall_grace_s: float = 0.5
-    """Seconds after a command starts before the stall test applies (the labels' 0.5 s)."""
+    terminations: LabelConfig = field(default_factory=lambda: TRAINING_TERMINATIONS)
+    """The labels' termination rules as training applies them (``TRAINING_TERMINATIONS``)."""
+    fall_vz_grace_s: float = 0.3
+    """The fall's vertical-speed test starts this many seconds into an episode (a placed robot
+    settles onto the ground first); the tilt test applies at once."""
     min_base_height_m: float = 0.18
     """Terminate when the base is this close to the ground under it (body contact), metres."""
     seed: int = 0

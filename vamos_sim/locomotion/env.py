@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import logging
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -26,6 +27,7 @@ from numpy.typing import NDArray
 from rsl_rl.env import VecEnv
 from tensordict import TensorDict
 
+from vamos_sim.data.labels import along_command, fell, map_bounds, off_map, stalled
 from vamos_sim.locomotion.commands import Commands
 from vamos_sim.locomotion.config import EnvConfig
 from vamos_sim.locomotion.curriculum import Curriculum
@@ -53,6 +55,22 @@ from vamos_sim.sim._native import NativeBackend
 from vamos_sim.sim.engine import state_layout
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Terminations:
+    """Why episodes end this step, each (N,) bool."""
+
+    fell: NDArray[np.bool_]
+    """A failure: fell, stalled or touched the ground with the body (charged the termination
+    reward); never where the physics diverged."""
+    stalled: NDArray[np.bool_]
+    """The stall rule held (part of ``fell``)."""
+    off_map: NDArray[np.bool_]
+    """The base left the grid less ``terminations.off_map_margin_m`` (a time-out)."""
+    time_out: NDArray[np.bool_]
+    """The episode ended without failing: its time is up, it left the grid, or the physics
+    diverged (bootstrapped by PPO, ``extras["time_outs"]``, where not also ``fell``)."""
 
 
 class SpotVecEnv(VecEnv):
@@ -138,16 +156,59 @@ class SpotVecEnv(VecEnv):
     def step(
         self, actions: torch.Tensor
     ) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict[str, object]]:
-        """Apply (N, 15) residual actions (``residual.split_action``) for one policy step."""
-        cfg = self.cfg
-        a = np.clip(
-            actions.detach().cpu().numpy().astype(np.float64), -cfg.action_clip, cfg.action_clip
+        """Apply (N, 15) residual actions (``residual.split_action``) for one policy step: the
+        terms below, in order (actions, physics, terminations, rewards, resets and logging)."""
+        a = self._actions(actions)
+        ctrl, ok = self._simulate(a)
+        self._cmd_disp += self.commands.world[:, :2] * self.cfg.policy_dt
+        self.episode_length_buf += 1
+        self.total_env_steps += self.num_envs
+        self._push()
+        st = self._state()
+        term = self._terminations(st, ok)
+        reward, scaled = self._rewards(st, ctrl, a, term.fell)
+        reward = np.where(ok, reward, 0.0)
+        self.last_actions = a.copy()
+        self._last_qd = st.joint_vel.copy()
+        done = term.fell | term.time_out
+        rows = np.flatnonzero(done)
+        if len(rows):
+            xy = st.base_pos[rows, :2] - np.asarray(self.origin)
+            self.curriculum.update(
+                rows,
+                np.linalg.norm(xy - self._start_xy[rows], axis=1),
+                np.linalg.norm(self._cmd_disp[rows], axis=1),
+                term.fell[rows],
+                self.commands.steered[rows],
+            )
+            self._reset_rows(rows)
+        self._obs = self._observe(self._state())
+        extras = {"time_outs": torch.as_tensor(term.time_out & ~term.fell), "log": {}}
+        extras["log"] = self._log(scaled, term)
+        return (
+            self._obs,
+            torch.as_tensor(reward, dtype=torch.float32),
+            torch.as_tensor(done),
+            extras,
         )
+
+    # --- the terms of a step -------------------------------------------------------------------
+
+    def _actions(self, actions: torch.Tensor) -> NDArray[np.float64]:
+        """(N, 15) actions as the env applies them: clipped to +-``action_clip``, NaN -> 0."""
+        clip = self.cfg.action_clip
+        a = np.clip(actions.detach().cpu().numpy().astype(np.float64), -clip, clip)
         a = np.nan_to_num(a)
         self.actions = a
+        return a
+
+    def _simulate(self, a: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        """Hold ``a`` over the policy step's trot steps; returns (last (N, nu) controls, (N,)
+        physics stayed finite)."""
+        cfg = self.cfg
         ok = np.ones(self.num_envs, dtype=bool)
-        dt = self.trot.control_dt
         dq, dcmd = split_action(a, cfg.action_scale, cfg.command_scale)
+        ctrl = np.zeros((self.num_envs, self.model.nu))
         for _ in range(self._sub_steps):
             st = self._state()
             cmd = self.commands.body_command(base_yaw(st))
@@ -157,45 +218,51 @@ class SpotVecEnv(VecEnv):
             ctrl = np.zeros((self.num_envs, self.model.nu))
             ctrl[:, self._act] = np.clip(targets, self._lo, self._hi)
             ok &= self._physics(ctrl)
-            self.commands.advance(dt)
-        self._cmd_disp += self.commands.world[:, :2] * cfg.policy_dt
-        self.episode_length_buf += 1
-        self.total_env_steps += self.num_envs
-        self._push()
-        st = self._state()
+            self.commands.advance(self.trot.control_dt)
+        return ctrl, ok
+
+    def _terminations(self, st: LocomotionState, ok: NDArray[np.bool_]) -> Terminations:
+        """The labels' rules (``vamos_sim.data.labels``) with ``cfg.terminations``, plus body
+        contact (``min_base_height_m``); the fall's speed test waits ``fall_vz_grace_s``."""
+        cfg, rules = self.cfg, self.cfg.terminations
+        vz = self.states[:, self._lay.qvel][:, 2]
+        early = self.episode_length_buf.numpy() * cfg.policy_dt < cfg.fall_vz_grace_s
+        roll, pitch = roll_pitch(st.projected_gravity).T
+        ground = self.terrain.height_at(st.base_pos[:, :2] - np.asarray(self.origin))
+        down = fell(np.where(early, np.inf, vz), roll, pitch, rules)
+        down |= st.base_pos[:, 2] - ground < cfg.min_base_height_m
+        wc = self.commands.world[:, :2]
+        world_v = self.states[:, self._lay.qvel][:, :2]
+        stall = stalled(
+            along_command(world_v, wc),
+            self.commands.since_onset,
+            rules,
+            command_speed=np.linalg.norm(wc, axis=1),
+        )
+        xy = st.base_pos[:, :2] - np.asarray(self.origin)
+        left = off_map(xy, map_bounds(self.terrain.size, rules))
+        time_out = (self.episode_length_buf.numpy() >= self.max_episode_length) | left | ~ok
+        return Terminations(
+            fell=(down | stall) & ok, stalled=stall, off_map=left, time_out=time_out
+        )
+
+    def _rewards(
+        self,
+        st: LocomotionState,
+        ctrl: NDArray[np.float64],
+        a: NDArray[np.float64],
+        fell: NDArray[np.bool_],
+    ) -> tuple[NDArray[np.float64], dict[str, NDArray[np.float64]]]:
+        """(N,) reward of the step and its scaled terms (``rewards.total_reward``)."""
+        cfg = self.cfg
         yaw = base_yaw(st)
-        cmd = self.commands.body_command(yaw)
         qd = st.joint_vel
         tau = np.clip(
             self._kp * (ctrl[:, self._act] - st.joint_pos) - self._kv * qd,
             -self._tau_max,
             self._tau_max,
         )
-        rp = roll_pitch(st.projected_gravity)
-        ground = self.terrain.height_at(st.base_pos[:, :2] - np.asarray(self.origin))
-        vz = self.states[:, self._lay.qvel][:, 2]
-        early = self.episode_length_buf.numpy() * cfg.policy_dt < 0.3
-        fell = (
-            (np.abs(rp).max(axis=1) > cfg.fall_tilt_rad)
-            | ((vz < cfg.fall_vz) & ~early)
-            | (st.base_pos[:, 2] - ground < cfg.min_base_height_m)
-        )
         world_v = self.states[:, self._lay.qvel][:, :3]
-        wc = self.commands.world
-        speed_cmd = np.linalg.norm(wc, axis=1)
-        along = np.sum(world_v[:, :2] * wc, axis=1) / np.maximum(speed_cmd, 1e-9)
-        stalled = (
-            (speed_cmd > 0.5)
-            & (self.commands.since_onset >= cfg.wall_grace_s)
-            & (along < cfg.wall_speed)
-        )
-        fell = (fell | stalled) & ok
-        sx, sy = self.terrain.size
-        xy = st.base_pos[:, :2] - np.asarray(self.origin)
-        off_grid = (
-            (xy[:, 0] < 0.5) | (xy[:, 1] < 0.5) | (xy[:, 0] > sx - 0.5) | (xy[:, 1] > sy - 0.5)
-        )
-        time_out = (self.episode_length_buf.numpy() >= self.max_episode_length) | off_grid | ~ok
         c, s = np.cos(yaw), np.sin(yaw)
         heading_v = np.column_stack(
             [
@@ -205,7 +272,7 @@ class SpotVecEnv(VecEnv):
             ]
         )
         inputs = RewardInputs(
-            command=cmd,
+            command=self.commands.body_command(yaw),
             lin_vel=heading_v,
             ang_vel=st.ang_vel_body,
             projected_gravity=st.projected_gravity,
@@ -216,42 +283,20 @@ class SpotVecEnv(VecEnv):
             fell=fell,
         )
         terms = reward_terms(inputs, cfg.rewards.tracking_sigma, cfg.rewards.progress_cap_mps)
-        reward, scaled = total_reward(terms, cfg.rewards, cfg.policy_dt)
-        reward = np.where(ok, reward, 0.0)
-        self.last_actions = a.copy()
-        self._last_qd = qd.copy()
-        done = fell | time_out
-        rows = np.flatnonzero(done)
-        log_info: dict[str, float] = {
-            f"Episode_Reward/{k}": float(v.mean()) for k, v in scaled.items()
-        }
-        if len(rows):
-            walked = np.linalg.norm(xy[rows] - self._start_xy[rows], axis=1)
-            self.curriculum.update(
-                rows,
-                walked,
-                np.linalg.norm(self._cmd_disp[rows], axis=1),
-                fell[rows],
-                self.commands.steered[rows],
-            )
-            self._reset_rows(rows)
+        return total_reward(terms, cfg.rewards, cfg.policy_dt)
+
+    def _log(self, scaled: dict[str, NDArray[np.float64]], term: Terminations) -> dict[str, float]:
+        """The step's scalars for rsl-rl's logger (rewards, levels, fall and stall rates)."""
+        log_info = {f"Episode_Reward/{k}": float(v.mean()) for k, v in scaled.items()}
         log_info["Curriculum/mean_level"] = float(self.curriculum.levels.mean())
-        log_info["Episode/fall_rate"] = float(fell.mean())
-        log_info["Episode/stall_rate"] = float(stalled.mean())
+        log_info["Episode/fall_rate"] = float(term.fell.mean())
+        log_info["Episode/stall_rate"] = float(term.stalled.mean())
         kinds = self.curriculum.kinds
         for name in dict.fromkeys(self.grid.kinds):  # a kind may fill several columns
             mine = np.isin(kinds, [k for k, n in enumerate(self.grid.kinds) if n == name])
             log_info[f"Curriculum/level_{name}"] = float(self.curriculum.levels[mine].mean())
-            log_info[f"Episode/fall_rate_{name}"] = float(fell[mine].mean())
-        st = self._state()
-        self._obs = self._observe(st)
-        extras = {"time_outs": torch.as_tensor(time_out & ~fell), "log": log_info}
-        return (
-            self._obs,
-            torch.as_tensor(reward, dtype=torch.float32),
-            torch.as_tensor(done),
-            extras,
-        )
+            log_info[f"Episode/fall_rate_{name}"] = float(term.fell[mine].mean())
+        return log_info
 
     def close(self) -> None:
         """Shut the physics threads down."""
