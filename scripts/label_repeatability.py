@@ -19,14 +19,14 @@ affordance model can predict from the terrain alone: a label that flips when the
 from __future__ import annotations
 
 import argparse
-import contextlib
+import dataclasses
 from functools import partial
 from pathlib import Path
 
 import numpy as np
 
 from vamos_sim.data import Dataset, label_rollouts, load_dataset
-from vamos_sim.robots._registry import use_controller
+from vamos_sim.robots import RobotSpec, get_robot
 from vamos_sim.robots.learned import make_policy_controller
 
 LABELS = ("timeout", "wall", "fall")
@@ -45,16 +45,14 @@ def main() -> None:
     robot = ds.robot
     if args.policy is not None and robot != "spot":
         raise SystemExit(f"--policy runs a Spot policy; {args.data} holds {robot}'s rollouts.")
-    swap = (
-        contextlib.nullcontext()
-        if args.policy is None
-        else use_controller(robot, partial(make_policy_controller, directory=args.policy))
-    )
-    with swap:
-        _repeat(ds, robot, args)
+    spec = get_robot(robot)
+    if args.policy is not None:
+        factory = partial(make_policy_controller, directory=args.policy)
+        spec = dataclasses.replace(spec, make_controller=factory)
+    _repeat(ds, spec, args)
 
 
-def _repeat(ds: Dataset, robot: str, args: argparse.Namespace) -> None:
+def _repeat(ds: Dataset, spec: RobotSpec, args: argparse.Namespace) -> None:
     c = ds.columns
     rng = np.random.default_rng(0)
     picked = rng.choice(np.unique(c["terrain_index"]), args.terrains, replace=False)
@@ -68,14 +66,14 @@ def _repeat(ds: Dataset, robot: str, args: argparse.Namespace) -> None:
         angle = rng.uniform(0.0, 2.0 * np.pi, len(rows))
         xy = np.column_stack([c["x"][rows], c["y"][rows]])
         xy = xy + args.shift_m * np.column_stack([np.cos(angle), np.sin(angle)])
-        lab = label_rollouts(robot, terrain, xy, c["heading"][rows], seed=0)
+        lab = label_rollouts(spec, terrain, xy, c["heading"][rows], seed=0)
         kept = np.isin(lab.cause, LABELS)
         agree = (lab.success == c["success"][rows])[kept]
         same.setdefault(str(terrain.kind), []).extend(agree.tolist())
     every = [a for v in same.values() for a in v]
     kinds = "  ".join(f"{k} {np.mean(v):.3f} ({len(v)})" for k, v in sorted(same.items()))
     print(
-        f"{robot}: starts moved {args.shift_m} m: same label in {np.mean(every):.3f} of "
+        f"{spec.name}: starts moved {args.shift_m} m: same label in {np.mean(every):.3f} of "
         f"{len(every)} rows; {kinds}"
     )
 

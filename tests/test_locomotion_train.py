@@ -24,7 +24,7 @@ from vamos_sim.locomotion.config import (
 )
 from vamos_sim.locomotion.policy import export_policy
 from vamos_sim.locomotion.train import Trainer, load_checkpoint, write_checkpoint
-from vamos_sim.robots import SpotController
+from vamos_sim.robots import SpotController, get_robot
 from vamos_sim.robots.learned import (
     load_policy,
     make_policy_controller,
@@ -229,15 +229,14 @@ SHIPPED = policy_dir() / "manifest.json"
 @pytest.mark.skipif(not SHIPPED.is_file(), reason="no policy shipped in policies/spot_proxy yet")
 def test_shipped_policy_loads_matches_layout_and_walks_2m_on_flat() -> None:
     from vamos_sim.data import label_rollouts
-    from vamos_sim.robots._registry import use_controller
 
     man = read_policy_manifest(policy_dir())
     assert man["obs_layout"] == layout_manifest() and man["obs_dim"] == OBS_DIM
     for key in ("iterations", "env_steps", "wall_time_s", "seed", "training_command"):
         assert key in man
     starts = np.array([[2.0, 5.0], [2.0, 4.0], [2.0, 6.0], [2.5, 5.0]])
-    with use_controller("spot", make_policy_controller):
-        lab = label_rollouts("spot", _flat_terrain(), starts, np.zeros(4), seed=0)
+    spot = replace(get_robot("spot"), make_controller=make_policy_controller)
+    lab = label_rollouts(spot, _flat_terrain(), starts, np.zeros(4), seed=0)
     assert lab.success.all(), lab.cause
     assert np.all(lab.distance_m >= 2.0), lab.distance_m
 

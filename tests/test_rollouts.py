@@ -244,6 +244,11 @@ def test_spot_with_the_default_pose_pd_stands_and_is_labelled_wall_at_the_first_
     steps = round(0.5 / lab.control_dt)
     assert lab.returns == pytest.approx([-(0.99 ** (steps - 1))] * 2)
     assert (lab.distance_m < 0.1).all()
+    # label_rollouts takes the spec itself (no registry swap): the same standing robot, and
+    # the registry's Spot left as it was.
+    again = label_rollouts(spec, ter, [[2.0, 1.0], [2.0, 3.0]], h, seed=0)
+    assert (again.cause == "wall").all() and again.robot == "spot"
+    assert get_robot("spot").make_controller is not spec.make_controller
 
 
 # --- bad input --------------------------------------------------------------------------------

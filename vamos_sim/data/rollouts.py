@@ -142,16 +142,25 @@ def _settings(
     return cfg, settle
 
 
+def _spec(robot: str | RobotSpec) -> RobotSpec:
+    """The spec of a registry name, or ``robot`` itself: another controller of a registered
+    robot is ``dataclasses.replace(get_robot(name), make_controller=...)``."""
+    if isinstance(robot, RobotSpec):
+        return robot
+    if robot not in robots():
+        raise ValueError(f"unknown robot {robot!r}; valid robots: {', '.join(robots())}.")
+    return get_robot(robot)
+
+
 def _validate(
-    robot: str,
+    robot: str | RobotSpec,
     terrain: Terrain,
     starts: ArrayLike,
     headings: ArrayLike,
     backend: str,
     num_threads: int | None,
 ) -> tuple[RobotSpec, NDArray[np.float64], NDArray[np.float64]]:
-    if robot not in robots():
-        raise ValueError(f"unknown robot {robot!r}; valid robots: {', '.join(robots())}.")
+    spec = _spec(robot)
     if backend not in BACKENDS:
         raise ValueError(f"unknown backend {backend!r}; valid backends: {', '.join(BACKENDS)}.")
     check_num_threads(num_threads)
@@ -172,11 +181,11 @@ def _validate(
     if not np.all(np.isfinite(h)):
         i = int(np.flatnonzero(~np.isfinite(h))[0])
         raise ValueError(f"headings[{i}] = {h[i]} is not finite; give a finite angle in radians.")
-    return get_robot(robot), s, h
+    return spec, s, h
 
 
 def label_rollouts(
-    robot: str,
+    robot: str | RobotSpec,
     terrain: Terrain,
     starts: ArrayLike,
     headings: ArrayLike,
@@ -192,7 +201,9 @@ def label_rollouts(
 ) -> RolloutLabels:
     """Roll ``robot`` out from every start along its heading on ``terrain`` and label it.
 
-    robot: "spot" or "hound". starts: (N, 2) metres, terrain frame, inside the terrain.
+    robot: a registered robot's name ("spot", "hound"), or a ``RobotSpec`` (e.g. another
+    controller: ``dataclasses.replace(get_robot("spot"), make_controller=make_trot_controller)``).
+    starts: (N, 2) metres, terrain frame, inside the terrain.
     headings: (N,) radians, direction of travel (0 = +x). seed: drives the yaw jitter (the only
     randomness). horizon_s: rollout length after the settle phase, seconds (default
     ``config.horizon_s``, 3 s). backend: "native" (CPU threads) or "mjx". num_threads: native
@@ -228,7 +239,7 @@ def label_rollouts(
 
 
 def label_rollouts_batch(
-    robot: str,
+    robot: str | RobotSpec,
     terrains: Sequence[Terrain],
     starts: Sequence[ArrayLike],
     headings: Sequence[ArrayLike],

@@ -1,9 +1,10 @@
 """Acceptance scenes for Spot controllers, measured through ``label_rollouts`` (issue [policy]).
 
 Each scene is a 10 m x 10 m terrain (0.05 m cells) with a start region and a heading rule;
-every rollout is ``label_rollouts("spot", ...)`` (settle phase, 1 m/s, 3 s, the paper's
-terminations) with the controller under test swapped in by ``vamos_sim.robots._registry.
-use_controller``, so the learned policy and the trot go through the same code in the same run.
+every rollout is ``label_rollouts(spec, ...)`` (settle phase, 1 m/s, 3 s, the paper's
+terminations) with the Spot spec's controller replaced by the one under test
+(``dataclasses.replace(spec, make_controller=...)``), so the learned policy and the trot go
+through the same code in the same run.
 
 Reported per scene: ``success`` (the label: no fall, no wall termination, horizon reached; over
 the labelled rollouts, i.e. without ``off_map`` and ``invalid`` ones),
@@ -14,6 +15,7 @@ over the rollouts that reached the horizon.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
@@ -25,6 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vamos_sim.locomotion.tiles import rolling_tile
+from vamos_sim.robots import get_robot
 from vamos_sim.terrain import Terrain, generate
 
 log = logging.getLogger(__name__)
@@ -136,32 +139,32 @@ def evaluate_scene(
     """Figures of one scene: ``episodes`` rollouts over ``terrains`` seeds of its terrain
     (``policy``: the learned policy's folder, default the shipped one)."""
     from vamos_sim.data import label_rollouts
-    from vamos_sim.robots._registry import use_controller
 
     rng = np.random.default_rng(seed)
     per = np.diff(np.linspace(0, episodes, terrains + 1).round().astype(int))
     causes: dict[str, int] = {}
     ok, ok_eval, err = 0, 0, []
     t0, physics = time.perf_counter(), 0
-    with use_controller("spot", controller_factory(controller, policy)):
-        for t, k in enumerate(per):
-            if k == 0:
-                continue
-            terrain = scene.terrain(seed * 100 + t)
-            xy, heading = _starts(scene, int(k), rng)
-            lab = label_rollouts("spot", terrain, xy, heading, seed=seed)
-            physics += lab.env_steps
-            for c in lab.cause:
-                causes[str(c)] = causes.get(str(c), 0) + 1
-            rows = np.arange(len(lab))
-            last = lab.path[rows, lab.path_len - 1]
-            disp = last - lab.path[:, 0]
-            along = np.sum(disp * np.column_stack([np.cos(heading), np.sin(heading)]), axis=1)
-            reached = lab.success
-            ok += int(reached.sum())
-            ok_eval += int((reached & (along >= 0.5 * lab.horizon_s * 1.0)).sum())
-            vel = disp[reached] / lab.horizon_s
-            err += np.linalg.norm(vel - lab.commands[reached], axis=1).tolist()
+    spot = get_robot("spot")
+    spec = dataclasses.replace(spot, make_controller=controller_factory(controller, policy))
+    for t, k in enumerate(per):
+        if k == 0:
+            continue
+        terrain = scene.terrain(seed * 100 + t)
+        xy, heading = _starts(scene, int(k), rng)
+        lab = label_rollouts(spec, terrain, xy, heading, seed=seed)
+        physics += lab.env_steps
+        for c in lab.cause:
+            causes[str(c)] = causes.get(str(c), 0) + 1
+        rows = np.arange(len(lab))
+        last = lab.path[rows, lab.path_len - 1]
+        disp = last - lab.path[:, 0]
+        along = np.sum(disp * np.column_stack([np.cos(heading), np.sin(heading)]), axis=1)
+        reached = lab.success
+        ok += int(reached.sum())
+        ok_eval += int((reached & (along >= 0.5 * lab.horizon_s * 1.0)).sum())
+        vel = disp[reached] / lab.horizon_s
+        err += np.linalg.norm(vel - lab.commands[reached], axis=1).tolist()
     n = int(per.sum())
     labelled = n - causes.get("off_map", 0) - causes.get("invalid", 0)
     return {

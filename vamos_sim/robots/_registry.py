@@ -10,11 +10,7 @@ and the part), and ``vamos-sim robots list`` shows it.
 
 from __future__ import annotations
 
-import contextlib
-import dataclasses
 import math
-from collections.abc import Callable, Iterator
-from typing import Any
 
 from vamos_sim._resources import resource
 from vamos_sim.errors import UserError
@@ -42,7 +38,7 @@ _BUILTIN_ROBOTS: dict[str, RobotSpec] = {
         command_speed=1.0,
         rest_height=0.518,
         # The learned PPO policy (policies/spot_proxy, a residual on the perceptive trot); the
-        # trot itself is make_trot_controller (use_controller("spot", make_trot_controller)).
+        # trot itself is make_trot_controller (dataclasses.replace(spec, make_controller=...)).
         # make_spot_controller(model, DefaultPosePD()) gives a robot that only stands.
         make_controller=make_policy_controller,
         default_joint_pos=SPOT_REST_POSE,
@@ -166,17 +162,3 @@ def check_robot(name: str, *, flag: str = "--robot") -> str:
     except UserError as e:
         raise UserError(f"{flag}: {e}") from None
     return name
-
-
-@contextlib.contextmanager
-def use_controller(name: str, make_controller: Callable[[Any], Any]) -> Iterator[RobotSpec]:
-    """Within the block, robot ``name`` is built with ``make_controller`` (a ``RobotSpec.
-    make_controller`` factory) by everything that looks it up (``label_rollouts``, ``collect``):
-    how a controller that is not the default (the trot, ``make_trot_controller``, or a policy
-    under evaluation) is measured through the same code. Restored on exit; not thread-safe."""
-    old = get_robot(name)
-    _ROBOTS[name] = dataclasses.replace(old, make_controller=make_controller)
-    try:
-        yield _ROBOTS[name]
-    finally:
-        _ROBOTS[name] = old
