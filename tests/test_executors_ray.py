@@ -77,7 +77,9 @@ def test_ray_collect_and_terrains_equal_the_local_executor(
     assert _files(tmp_path / "ray") == _files(tmp_path / "local")
     ml, mr = (json.loads((tmp_path / d / "manifest.json").read_text()) for d in ("local", "ray"))
     assert mr["shards"] == ml["shards"] and mr["complete"]
-    assert mr["collection"]["executor"] == "ray"
+    assert (
+        json.loads((tmp_path / "ray" / "run.json").read_text())["collection"]["executor"] == "ray"
+    )
     assert len(load_dataset(tmp_path / "ray")) == 20
     # Terrain sets too (the shards' bytes are built in the task, written here).
     kw = dict(count=6, seed=5, cell_size=0.1, shard_size=2, progress=False)

@@ -13,13 +13,15 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import json
+import os
+import socket
 import typing
 from pathlib import Path
 
 import pytest
 
-from vamos_sim import cli
-from vamos_sim.outputs import write_manifest
+from vamos_sim import _lock, cli
+from vamos_sim.outputs import LOCK_NAME, write_manifest
 from vamos_sim.planner.vlm_data import FORMAT as VLM_FORMAT
 from vamos_sim.planner.vlm_data import VlmDataConfig
 from vamos_sim.planner.vlm_data import run as vlm_run
@@ -165,3 +167,36 @@ def test_every_out_force_command_refuses_foreign_outputs(
         err = capsys.readouterr().err
         assert code == 2 and "Traceback" not in err, (kind, err)
         assert _snapshot(path) == before, f"{command} --force changed {kind}"
+
+
+@pytest.mark.parametrize("command", ["terrains generate", "vlm-data"])
+def test_force_into_an_output_being_written_removes_nothing(
+    command: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The writer lock comes before ``--force`` removes anything: an output a live writer holds
+    (here this process, by its lock file) is refused in one line naming that writer's command,
+    every byte left as it was."""
+    out = tmp_path / "out"
+    if command == "vlm-data":
+        vlm_run(VlmDataConfig(out=out, source="unicycle", terrains=1, images=False, seed=3))
+        argv = ["vlm-data", "--out", str(out), "--source", "unicycle", "--terrains", "1"]
+        argv += ["--no-images"]
+    else:
+        argv = ["terrains", "generate", "--out", str(out), *COMMANDS[command]]
+        assert cli.main(argv) == 0
+    holder = {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "started": "now",
+        "proc_start": _lock._proc_start(os.getpid()),
+        "command": f"vamos-sim {command}",
+    }
+    (out / LOCK_NAME).write_text(json.dumps(holder))
+    before = _snapshot(out)
+    capsys.readouterr()
+    code = cli.main([*argv, "--seed", "9", "--force"])
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if "error:" in ln]
+    assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert f"being written by another `vamos-sim {command}` (pid {os.getpid()}" in lines[0]
+    assert _snapshot(out) == before

@@ -65,10 +65,12 @@ def test_terrain_set_to_a_url_is_the_local_set_resumes_and_loads(
     assert rep.out == f"{url}/set" and (rep.shards_built, rep.shards_reused) == (3, 0)
     m_local, m_url = read_manifest(local), read_manifest(f"{url}/set")
     assert m_url["complete"] and m_url["shards"] == m_local["shards"]
-    for name in [*_shard_names(m_local)]:
+    for name in ["manifest.json", *_shard_names(m_local)]:  # the manifest names no path
         assert _bytes(f"{url}/set", name) == _bytes(local, name)
-    # No temporary objects were left: every name is the manifest or a shard.
-    assert _urls.names(f"{url}/set") == sorted(["manifest.json", *_shard_names(m_local)])
+    # No temporary objects were left: every name is the manifest, the run record or a shard.
+    assert _urls.names(f"{url}/set") == sorted(
+        ["manifest.json", "run.json", *_shard_names(m_local)]
+    )
 
     # Resume: every shard checked and kept; a damaged one is rebuilt, identical again.
     rep = generate_set(_set_cfg(f"{url}/set"))
@@ -90,7 +92,12 @@ def test_terrain_set_to_a_url_is_the_local_set_resumes_and_loads(
     with pytest.raises(OutputError, match="other settings"):
         generate_set(_set_cfg(f"{url}/set", seed=4))
     generate_set(_set_cfg(f"{url}/set", seed=4, count=2, force=True))
-    assert _urls.names(f"{url}/set") == ["manifest.json", "notes.txt", "shard_00000.npz"]
+    assert _urls.names(f"{url}/set") == [
+        "manifest.json",
+        "notes.txt",
+        "run.json",
+        "shard_00000.npz",
+    ]
     assert read_manifest(f"{url}/set")["settings"]["seed"] == 4
 
 
@@ -104,11 +111,13 @@ def test_collect_to_a_url_is_the_local_data_set_resumes_and_loads(url: str, tmp_
     assert (rep.rows, rep.shards_built, rep.shards_reused) == (10, 3, 0)
     local = load_dataset(tmp_path / "data")
     names = [s["file"] for s in local.manifest["shards"]]
-    for name in names:
+    for name in ["manifest.json", *names]:  # the manifest names no path
         assert _bytes(f"{url}/data", name) == _bytes(tmp_path / "data", name)
 
-    ds = load_dataset(f"{url}/data")  # the terrain set from the URL its manifest records
-    assert ds.manifest["terrain_set"]["path"] == f"{url}/set"
+    ds = load_dataset(f"{url}/data")  # the terrain set from the URL its run.json records
+    assert (
+        ds.run["terrain_set"]["path"] == f"{url}/set" and "path" not in ds.manifest["terrain_set"]
+    )
     assert ds.manifest["shards"] == local.manifest["shards"]
     for k, col in local.columns.items():
         np.testing.assert_array_equal(ds.columns[k], col)

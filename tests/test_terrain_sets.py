@@ -18,11 +18,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from vamos_sim import cli
+from vamos_sim import _lock, cli
 from vamos_sim.terrain import (
     TerrainSetBusy,
     TerrainSetConfig,
-    _lock,
     _registry,
     _sets,
     generate,

@@ -211,18 +211,20 @@ def test_dataset_heat_map(collected: tuple[Path, Path, str], tmp_path: Path) -> 
     kinds, rates = figures.success_by_kind_heading(dict(load_dataset(data).columns))
     assert kinds == ["ramp", "stairs"] and rates.shape == (2, 8)
     assert np.all(np.isnan(rates) | ((rates >= 0) & (rates <= 1)))
-    # The data set owns its figure: a resumed collect keeps it, --force (new settings) removes
-    # it with the rows (on a copy: the module's data set stays as it is).
+    # The figure is written by `figures dataset`, not by collect: a resumed collect keeps it,
+    # and so does --force (new settings), which removes only collect's own files and says the
+    # figure is stale (on a copy: the module's data set stays as it is).
     import shutil
 
     copy = tmp_path / "copy"
     shutil.copytree(data, copy)
-    man = json.loads((data / "manifest.json").read_text())
-    argv = ["collect", "--robot", "hound", "--terrains", man["terrain_set"]["path"], "--out"]
+    run = json.loads((data / "run.json").read_text())
+    argv = ["collect", "--robot", "hound", "--terrains", run["terrain_set"]["path"], "--out"]
     argv += [str(copy), "--workers", "1", "--no-progress", "--quiet"]
-    assert cli.main([*argv, "--per-terrain", "8"]) == 0 and (copy / figures.DATASET_PNG).is_file()
+    figure = (copy / figures.DATASET_PNG).read_bytes()
+    assert cli.main([*argv, "--per-terrain", "8"]) == 0
     assert cli.main([*argv, "--per-terrain", "2", "--force"]) == 0
-    assert not (copy / figures.DATASET_PNG).exists()
+    assert (copy / figures.DATASET_PNG).read_bytes() == figure
 
 
 def test_bench_table_and_path_choice_bars(bench_report: tuple[Path, Path]) -> None:

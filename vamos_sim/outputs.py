@@ -18,6 +18,14 @@ A command of kind ``K`` prepares its output directory with :func:`prepare_output
 - kind ``K`` made by another job: refused unless ``force``; with ``force`` only the files
   matching ``owned`` (the globs of the files ``K`` writes) are removed, never anything else.
 
+A command that writes a long, resumable output (shards) opens it with :func:`open_output`
+instead: the writer lock (``vamos_sim/_lock.py``) first, then :func:`prepare_output`, so a
+second writer is refused before anything of the first one is removed.
+
+The manifest is the output's identity: the same inputs give the same manifest, byte for byte.
+What a run did on which machine (wall time, workers, paths as the user gave them) goes beside
+it, in ``run.json`` (:func:`write_run`), which no identity covers.
+
 Files are written with :func:`atomic_write` / :func:`atomic_path` (temporary sibling, fsync,
 ``os.replace``): a reader never sees half a file, and every output file gets the same mode,
 :func:`file_mode` (what a plain ``open`` gives under the process umask: 0644 under umask 022).
@@ -59,6 +67,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vamos_sim import _urls
+from vamos_sim._lock import LEGACY_LOCK_NAMES, writer_lock
+from vamos_sim._lock import LOCK_NAME as LOCK_NAME  # re-exported: the lock's name in an output
+from vamos_sim._lock import OutputBusy as OutputBusy  # re-exported: raised by open_output
 from vamos_sim._urls import is_url, location
 from vamos_sim.errors import UserError
 
@@ -66,6 +77,11 @@ log = logging.getLogger(__name__)
 
 MANIFEST = "manifest.json"
 """The manifest's file name in every output directory."""
+RUN = "run.json"
+"""The run record beside a manifest (:func:`write_run`): what the last run did, not what the
+output is."""
+RUN_FORMAT = "vamos-sim run record"
+"""The ``format`` of a run record."""
 
 _TMP_SUFFIX = ".tmp"
 
@@ -199,28 +215,22 @@ def prepare_output(
         and only these are removed (files, never directories).
     changes: given the manifest found, None if it is the same job (resume), else a short
         description of what differs (``"seed: 1 -> 2"``). None: an output is never resumed.
-    ignore: globs of names that do not count as content (lock files, stale temporary files).
+    ignore: globs of names that do not count as content (stale temporary files; the writer
+        lock never does).
     option: the option that named ``path``, for messages.
 
     Raises :class:`OutputError` (one line) for a file, a directory of another kind or unknown
     content (whatever ``force`` says), or the same kind made by another job without ``force``.
     """
     p = location(path, option=option)
-    found = identify(p, ignore=ignore)
+    found = check_output(p, kind, ignore=ignore, option=option)
     where = f"{option} {str(p)!r}"
-    if found.state == "file":
-        raise OutputError(f"{where} is a file, not a directory; give a directory")
     if found.state in ("missing", "empty"):
         if isinstance(p, str):
             _urls.makedirs(p)
         else:
             p.mkdir(parents=True, exist_ok=True)
         return Prepared(p, "new", None)
-    if found.state == "foreign" or found.format != kind:
-        raise OutputError(
-            f"{where} holds {found.describe()}, not a {kind}; --force replaces only a {kind}, "
-            f"so choose another {option} (or move that directory away yourself)"
-        )
     assert found.manifest is not None
     diff = "it cannot be resumed" if changes is None else changes(found.manifest)
     if diff is None:
@@ -235,6 +245,92 @@ def prepare_output(
         "--force: replacing the %s in %s (%s; removed %d files)", kind, p, diff, len(removed)
     )
     return Prepared(p, "replaced", found.manifest, removed)
+
+
+def check_output(
+    path: str | os.PathLike[str], kind: str, *, ignore: Sequence[str] = (), option: str = "--out"
+) -> Contents:
+    """What ``path`` holds, if a command of kind ``kind`` may write there; touches nothing.
+
+    Raises the one-line :class:`OutputError` :func:`prepare_output` raises whatever ``force``
+    says: for a file, a directory of another kind, or files with no vamos-sim manifest. A
+    writer lock (``vamos_sim/_lock.py``) never counts as content.
+    """
+    p = location(path, option=option)
+    found = identify(p, ignore=[*ignore, LOCK_NAME, *LEGACY_LOCK_NAMES])
+    where = f"{option} {str(p)!r}"
+    if found.state == "file":
+        raise OutputError(f"{where} is a file, not a directory; give a directory")
+    if found.state == "foreign" or (found.state == "kind" and found.format != kind):
+        raise OutputError(
+            f"{where} holds {found.describe()}, not a {kind}; --force replaces only a {kind}, "
+            f"so choose another {option} (or move that directory away yourself)"
+        )
+    return found
+
+
+@contextlib.contextmanager
+def open_output(
+    path: str | os.PathLike[str],
+    kind: str,
+    *,
+    command: str,
+    force: bool,
+    owned: Sequence[str],
+    changes: Callable[[dict[str, Any]], str | None] | None = None,
+    ignore: Sequence[str] = (),
+    option: str = "--out",
+) -> Iterator[Prepared]:
+    """:func:`prepare_output` of ``path`` under its writer lock, held for the ``with`` block.
+
+    In this order, so that no writer ever removes what another is writing: refuse what
+    ``path`` must not be (:func:`check_output`: nothing is created in a directory of another
+    kind), create it, take the lock (``vamos_sim/_lock.py``; :class:`OutputBusy`, one line
+    naming the command that holds it, if a live writer does), then prepare it (``--force``
+    removes the ``owned`` files only now) and remove the stale temporary files of ``owned``.
+    command: the command writing (``"vamos-sim collect"``), recorded in the lock. A URL: no
+    lock (a warning says so).
+    """
+    p = location(path, option=option)
+    check_output(p, kind, ignore=ignore, option=option)
+    if isinstance(p, Path):
+        p.mkdir(parents=True, exist_ok=True)
+    with writer_lock(p, command=command):
+        prep = prepare_output(
+            p, kind, force=force, owned=owned, changes=changes, ignore=ignore, option=option
+        )
+        remove_stale_temps(p, [*owned, MANIFEST])
+        yield prep
+
+
+def write_run(path: str | os.PathLike[str], command: str, /, **fields: Any) -> dict[str, Any]:
+    """Write ``path/run.json`` atomically: ``{"format": RUN_FORMAT, "format_version": 1,
+    "command": command, **fields}`` (JSON-ready), the record of the run that wrote ``path``:
+    its wall time, workers, machine and the paths it was given, as given. Outside every
+    identity (an output is its manifest): two runs of the same inputs give the same manifest
+    and differ here. Returns what was written."""
+    doc = {"format": RUN_FORMAT, "format_version": 1, "command": command, **fields}
+    write_json(join(path, RUN), doc)
+    return doc
+
+
+def read_run(path: str | os.PathLike[str]) -> dict[str, Any] | None:
+    """The run record (:func:`write_run`) of output directory ``path``, if it has a readable
+    one."""
+    try:
+        data = read_bytes(join(path, RUN))
+        doc = json.loads(data.decode("utf-8"))
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) and doc.get("format") == RUN_FORMAT else None
+
+
+def relative_to(target: str | os.PathLike[str], start: str | os.PathLike[str]) -> str | None:
+    """Local ``target`` as a path relative to directory ``start`` (``../terrains``), or None if
+    either is a URL: how to find one output from another after both moved together."""
+    if is_url(target) or is_url(start):
+        return None
+    return os.path.relpath(Path(target).resolve(), Path(start).resolve())
 
 
 def remove_owned(path: Location, owned: Sequence[str]) -> tuple[Location, ...]:

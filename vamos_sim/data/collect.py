@@ -17,7 +17,20 @@ written byte-reproducibly, so the same settings give the same data set, bit for 
 manifest is written first and rewritten after every shard; a run that is interrupted (Ctrl-C,
 SIGKILL) is finished by running the same command again, which checks every recorded shard's
 sha256 and rolls out only what is missing or damaged. An ``--out`` holding a data set of
-another robot, controller, terrain set or settings is refused unless ``--force``.
+another robot, controller, terrain set or settings is refused unless ``--force``, which removes
+only what ``collect`` writes (its shards, ``manifest.json`` and ``run.json``; not the figure
+``vamos-sim figures dataset`` drew there). One writer at a time: ``OUT/.writer.lock`` is taken
+before anything in ``OUT`` is removed (``vamos_sim.outputs.open_output``), so a second
+``collect`` into an ``--out`` another one is writing is refused, ``--force`` or not, with
+nothing removed.
+
+**Manifest and run record.** The manifest is what the data set is (robot, controller,
+terrain set by content hash, settings, shards, counts): the same settings give the same
+manifest, byte for byte, wherever and whenever they run. How the last run that rolled out
+shards went is in ``run.json`` (``vamos_sim.outputs.write_run``): ``out`` and
+``terrain_set.path`` as given, ``terrain_set.from_out`` (the terrain set's path relative to the
+data set, for ``load_dataset``), and ``collection``: ``executor``, ``workers``, ``machine``,
+``last_run_env_steps`` and ``last_run_seconds``.
 
 **Parallelism.** Each shard is one job of an executor (``vamos_sim.executors``): with
 ``--executor local`` (the default) ``workers`` processes on this machine, with ``--executor ray``
@@ -45,7 +58,6 @@ import platform
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -66,21 +78,29 @@ from vamos_sim.errors import UserError
 from vamos_sim.executors import EXECUTORS, Executor, make_executor
 from vamos_sim.logs import progress
 from vamos_sim.outputs import (
+    MANIFEST,
+    RUN,
     Location,
+    check_output,
+    exists,
     file_sha256,
     is_file,
-    is_url,
     join,
     location,
-    prepare_output,
+    open_output,
+    relative_to,
     write_manifest,
+    write_run,
 )
 from vamos_sim.robots import RobotSpec, get_robot, robots
 from vamos_sim.sim.engine import BACKENDS, available_cpus
 from vamos_sim.terrain import TerrainSet, load_set
-from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
 
 log = logging.getLogger(__name__)
+
+COMMAND = "vamos-sim collect"
+#: What ``collect`` writes in ``--out`` (``--force`` removes these and nothing else).
+OWNED = ("shard_*.npz", MANIFEST, RUN)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -113,8 +133,8 @@ class CollectConfig:
     shard_terrains: int = 20
     """Terrains per shard file (>= 1): the unit of work, of writing and of resuming."""
     force: bool = False
-    """Replace a data set in ``out`` made with other settings (only its shards and manifest
-    are removed); anything else in ``out`` is refused whatever ``force`` says."""
+    """Replace a data set in ``out`` made with other settings (only its shards, manifest and
+    run.json are removed); anything else in ``out`` is refused whatever ``force`` says."""
     progress: bool = True
     """Show a progress bar on a terminal (plain log lines otherwise)."""
 
@@ -260,6 +280,7 @@ def collect(cfg: CollectConfig) -> CollectReport:
     spec = _validate(cfg)
     out = location(cfg.out)
     tset = load_set(location(cfg.terrains, option="--terrains"))
+    check_output(out, FORMAT, ignore=[".*.tmp"])  # refused before any worker starts
     # Opened first, so that a cluster that cannot be used fails before --out is touched.
     with make_executor(cfg.executor, workers=cfg.workers, address=cfg.address) as ex:
         return _collect(cfg, out, spec, tset, ex, t0)
@@ -271,16 +292,22 @@ def _collect(
     """``collect`` into ``out`` (``cfg.out`` normalised) once its executor is open."""
     settings = _settings(cfg, spec, dict(tset.manifest))
     n_terrains = len(tset)
-    owned = ["shard_*.npz", "manifest.json", FIGURE_PNG]
-    prep = prepare_output(
+    with open_output(
         out,
         FORMAT,
+        command=COMMAND,
         force=cfg.force,
-        owned=owned,
+        owned=OWNED,
         changes=_changes(settings),
-        ignore=[LOCK_NAME, ".*.tmp"],
-    )
-    with writer_lock(out, command="vamos-sim collect"):
+        ignore=[".*.tmp"],
+    ) as prep:
+        if prep.state == "replaced" and exists(join(out, FIGURE_PNG)):
+            log.warning(
+                "--force: kept %s (written by `vamos-sim figures dataset`, not by collect); it "
+                "shows the replaced data set until `vamos-sim figures dataset %s` draws it again",
+                join(out, FIGURE_PNG),
+                out,
+            )
         done: dict[str, dict[str, Any]] = {}
         if prep.state == "resume" and prep.manifest is not None:
             for rec in prep.manifest.get("shards", []):
@@ -323,16 +350,23 @@ def _collect(
                 complete=complete,
                 robot=spec.name,
                 controller=settings["controller"],
-                terrain_set={
-                    "path": str(tset.root) if is_url(tset.root) else str(Path(tset.root).resolve()),
-                    "hash": settings["terrain_set_hash"],
-                    "count": n_terrains,
-                },
+                terrain_set={"hash": settings["terrain_set_hash"], "count": n_terrains},
                 settings=settings,
                 rows_planned=planned,
                 rows_done=sum(r["rows"] for r in shards),
                 counts=counts,
                 shards=shards,
+            )
+
+        def run_record() -> None:
+            write_run(
+                out,
+                COMMAND,
+                out=str(cfg.out),
+                terrain_set={
+                    "path": str(cfg.terrains),
+                    "from_out": relative_to(tset.root, out),
+                },
                 collection={
                     "executor": cfg.executor,
                     "workers": workers,
@@ -344,6 +378,8 @@ def _collect(
             )
 
         manifest(complete=not jobs)
+        if not jobs and not exists(join(out, RUN)):  # e.g. a set finished by an older vamos-sim
+            run_record()
         bar = progress(
             len(jobs) + reused, desc="collect", unit="shard", initial=reused, enabled=cfg.progress
         )
@@ -353,6 +389,7 @@ def _collect(
                 done[rec["file"]] = rec
                 stats["env_steps"] += res["env_steps"]
                 stats["seconds"] = time.perf_counter() - t0
+                run_record()
                 manifest(complete=len(done) == reused + len(jobs))
                 bar.update(1)
         except KeyboardInterrupt:

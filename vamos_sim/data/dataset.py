@@ -3,8 +3,16 @@
 A data set is a directory::
 
     DIR/manifest.json          format "vamos-sim data set", robot, controller (name + hash),
-                               terrain set (path + content hash), settings, shards, counts
+                               terrain set (content hash + count), settings, shards, counts
+    DIR/run.json               the last run that rolled out shards: the paths it was given
+                               (terrain_set.path, terrain_set.from_out), executor, workers,
+                               machine, last_run_env_steps, last_run_seconds
     DIR/shard_00000.npz        the rows of a run of consecutive terrains (one row per rollout)
+
+The manifest is what the data set is, and nothing of where or how it was made: the same
+settings give the same manifest, byte for byte (``run.json`` differs). Manifests written before
+``run.json`` existed hold the terrain set's absolute ``path`` in ``terrain_set`` and the run in
+``collection``; they load as before, and ``Dataset.run`` gives the same record for both.
 
 **Why ``.npz`` shards.** The rows are small (a few dozen bytes each; the default sets are a few
 MB in all) and are read whole for training, so a chunked array store (zarr, HDF5) would add a
@@ -42,6 +50,7 @@ import hashlib
 import io
 import json
 import logging
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from os import PathLike
@@ -54,9 +63,11 @@ from numpy.typing import NDArray
 from vamos_sim.data.labels import CAUSES, LABEL_CAUSES
 from vamos_sim.outputs import (
     MANIFEST,
+    RUN,
     Location,
     OutputError,
     check_manifest,
+    exists,
     file_sha256,
     is_dir,
     is_file,
@@ -65,6 +76,7 @@ from vamos_sim.outputs import (
     location,
     npz_source,
     read_bytes,
+    read_run,
     write_npz,
 )
 from vamos_sim.terrain import Terrain, TerrainSet, load_set
@@ -146,6 +158,10 @@ class Dataset:
     """Column name -> (N,) array; the columns of the module docstring plus ``kind``."""
     terrains: TerrainSet = field(repr=False)
     """The terrain set the rows refer to (lazy; ``terrain(i)`` reads one terrain)."""
+    run: Mapping[str, Any] = field(default_factory=dict, repr=False)
+    """The run record (``run_record``): ``terrain_set`` (``path``, ``from_out``) and
+    ``collection`` (``executor``, ``workers``, ``machine``, ``last_run_env_steps``,
+    ``last_run_seconds``); {} if there is none."""
 
     def __len__(self) -> int:
         return len(self.columns["terrain_index"])
@@ -188,6 +204,53 @@ def read_manifest(path: str | PathLike[str]) -> dict[str, Any]:
     return m
 
 
+def run_record(path: str | PathLike[str], manifest: Mapping[str, Any]) -> dict[str, Any]:
+    """The run record of the data set in ``path`` whose manifest is ``manifest``: its
+    ``run.json``, or for a manifest written before there was one, the same fields read from the
+    manifest (``terrain_set.path``, ``collection``); {} if neither says anything."""
+    rec = read_run(path)
+    if rec is not None:
+        return rec
+    legacy: dict[str, Any] = {}
+    if isinstance(manifest.get("terrain_set"), Mapping) and "path" in manifest["terrain_set"]:
+        legacy["terrain_set"] = {"path": manifest["terrain_set"]["path"]}
+    if isinstance(manifest.get("collection"), Mapping):
+        legacy["collection"] = dict(manifest["collection"])
+    return legacy
+
+
+def _terrain_location(root: Location, m: Mapping[str, Any], run: Mapping[str, Any]) -> Location:
+    """Where the terrain set of data set ``root`` is, by what its manifest (an older one names
+    the path) or its run record say."""
+    legacy = m["terrain_set"].get("path")
+    if legacy is not None:  # a manifest written before run.json: the path it recorded
+        if is_url(legacy):
+            return str(legacy)
+        where = Path(legacy)
+        return where if where.is_absolute() else join(root, str(where))
+    ts = run.get("terrain_set") or {}
+    candidates: list[Location] = []
+    if ts.get("from_out") and not is_url(root):  # relative to the resolved data set directory
+        candidates.append(Path(os.path.normpath(Path(root).resolve() / str(ts["from_out"]))))
+    given = ts.get("path")
+    if given:
+        candidates.append(str(given) if is_url(given) else Path(given))
+    for c in candidates:
+        if exists(join(c, MANIFEST)):
+            return c
+    what = f"its terrain set (content hash {m['terrain_set']['hash'][:12]})"
+    if not given:
+        raise OutputError(
+            f"data set {str(root)!r} has no {RUN} saying where {what} is: pass its directory "
+            "with terrains=..."
+        )
+    raise OutputError(
+        f"data set {str(root)!r}: {what} is not at {str(given)!r}, where its {RUN} says it "
+        "was: pass its directory with terrains=..., or make it again there with the same "
+        "`vamos-sim terrains generate`"
+    )
+
+
 def load_dataset(
     path: str | PathLike[str],
     *,
@@ -199,8 +262,10 @@ def load_dataset(
     checked against the manifest's).
 
     terrains: where the terrain set is (a directory or a URL), if it moved (relative to the
-    working directory; default: the path the manifest records, a relative one taken from the
-    data set's directory). Raises a one-line ``OutputError``
+    working directory; default: where ``run.json`` says, its path relative to the data set's
+    directory first, then the path ``collect`` was given; for an older data set the path its
+    manifest records, a relative one taken from the data set's directory). Raises a one-line
+    ``OutputError``
     naming the file for an incomplete set, a missing, truncated or corrupted shard, or a terrain
     set other than the one the rows were collected on.
     """
@@ -238,16 +303,13 @@ def load_dataset(
             )
         parts.append(cols)
     columns = {k: np.concatenate([p[k] for p in parts]) for k in COLUMNS}
+    run = run_record(root, m)
     where: Location
     if terrains is not None:
         # the caller's path: relative to the working directory
         where = location(terrains, option="terrains=")
-    elif is_url(m["terrain_set"]["path"]):
-        where = m["terrain_set"]["path"]
     else:
-        where = Path(m["terrain_set"]["path"])
-        if not where.is_absolute():
-            where = join(root, str(where))
+        where = _terrain_location(root, m, run)
     tset = load_set(where)
     got = terrain_set_hash(tset.manifest)
     if got != m["terrain_set"]["hash"]:
@@ -258,7 +320,7 @@ def load_dataset(
         )
     kinds = np.asarray([t["kind"] for t in tset.manifest["terrains"]])
     columns["kind"] = kinds[columns["terrain_index"]]
-    return Dataset(root=root, manifest=m, columns=columns, terrains=tset)
+    return Dataset(root=root, manifest=m, columns=columns, terrains=tset, run=run)
 
 
 def _sha256(src: Location | io.BytesIO) -> str:

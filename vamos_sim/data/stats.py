@@ -2,7 +2,8 @@
 
 Success rate per terrain kind and per heading bin (over labelled rows: cause timeout, wall or
 fall), counts of every cause, the class balance, what class balancing for training will need,
-and the collection's throughput as its manifest recorded it.
+and the collection's throughput as its run record (``run.json``; an older data set: its
+manifest) recorded it.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ def dataset_stats(ds: Dataset) -> dict[str, Any]:
         for b in range(HEADING_BINS)
     }
     minority = min(n_pos, n_neg)
-    coll = ds.manifest.get("collection", {})
+    coll = dict(getattr(ds, "run", {}).get("collection") or {})  # run.json (older: manifest)
     steps, secs = coll.get("last_run_env_steps"), coll.get("last_run_seconds")
     return {
         "robot": ds.robot,

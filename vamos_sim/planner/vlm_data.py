@@ -31,11 +31,14 @@ exist are reused (the simulation and rendering are the costly parts), the rest i
 result is byte-identical to an uninterrupted run (every terrain has its own random stream,
 ``default_rng([seed, index])``). An ``OUT`` made with other settings, or holding files that are
 not a vlm-data set, is refused unless ``--force``, which deletes only this command's own files
-there before starting again.
+there before starting again. One writer at a time: ``OUT/.writer.lock`` is taken before anything
+in ``OUT`` is removed (``vamos_sim.outputs.open_output``), so a second ``vlm-data`` into an
+``OUT`` another one is writing is refused with nothing removed.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import itertools
@@ -44,6 +47,7 @@ import logging
 import math
 import zipfile
 from collections import Counter
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -54,8 +58,7 @@ from vamos_sim.errors import UserError
 from vamos_sim.logs import progress
 from vamos_sim.outputs import (
     atomic_write,
-    prepare_output,
-    remove_stale_temps,
+    open_output,
     write_json,
     write_manifest,
 )
@@ -271,10 +274,12 @@ def _load_shard(path: Path, terrain: Terrain, index: int) -> list[Trajectory]:
     ]
 
 
-def _prepare_out(cfg: VlmDataConfig) -> None:
-    """Refuse an ``out`` holding anything but a vlm-data set (another set too, unless
-    ``force``: then only this command's files are removed), and write ``settings.json`` and a
-    first manifest (``complete: false``) for a new set."""
+@contextlib.contextmanager
+def _open_out(cfg: VlmDataConfig) -> Iterator[None]:
+    """Hold ``out``'s writer lock for the block, having refused an ``out`` holding anything but
+    a vlm-data set (another set too, unless ``force``: then only this command's files are
+    removed, under the lock), and written ``settings.json`` and a first manifest
+    (``complete: false``) for a new set."""
     settings = cfg.settings()
 
     def changes(old: dict[str, Any]) -> str | None:
@@ -288,15 +293,21 @@ def _prepare_out(cfg: VlmDataConfig) -> None:
         )
         return f"differ: {', '.join(diff)}"
 
-    prep = prepare_output(
-        cfg.out, FORMAT, force=cfg.force, owned=OWNED, changes=changes, ignore=(".*.tmp",)
-    )
-    for sub in (_TRAJ_DIR, _IMAGE_DIR):
-        (cfg.out / sub).mkdir(parents=True, exist_ok=True)
-    remove_stale_temps(cfg.out, OWNED)  # left by a run killed mid-write
-    if prep.state != "resume":
-        write_json(cfg.out / "settings.json", settings, indent=2)
-        write_manifest(cfg.out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)
+    with open_output(
+        cfg.out,
+        FORMAT,
+        command="vamos-sim vlm-data",
+        force=cfg.force,
+        owned=OWNED,
+        changes=changes,
+        ignore=(".*.tmp",),
+    ) as prep:
+        for sub in (_TRAJ_DIR, _IMAGE_DIR):
+            (cfg.out / sub).mkdir(parents=True, exist_ok=True)
+        if prep.state != "resume":
+            write_json(cfg.out / "settings.json", settings, indent=2)
+            write_manifest(cfg.out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)
+        yield
 
 
 def _image_name(lab: PathLabel, terrain: int) -> str:
@@ -313,7 +324,12 @@ def run(cfg: VlmDataConfig) -> int:
     Raises :class:`EmptyResult` (after writing the manifest, which says why) when no record
     survives the filters: an empty set is not a success.
     """
-    _prepare_out(cfg)
+    with _open_out(cfg):
+        return _run(cfg)
+
+
+def _run(cfg: VlmDataConfig) -> int:
+    """``run`` once ``cfg.out`` is prepared and its writer lock held."""
     rig = cfg.rig()
     terrains: list[Terrain] = []
     trajectories: list[Trajectory] = []

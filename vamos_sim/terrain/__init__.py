@@ -16,7 +16,7 @@ Public API::
     regenerate, TerrainSetConfig at a time: TerrainSetBusy)
 """
 
-from vamos_sim.terrain._lock import TerrainSetBusy
+from vamos_sim._lock import TerrainSetBusy
 from vamos_sim.terrain._mesh import export_mesh, to_mesh
 from vamos_sim.terrain._mujoco import add_hfield, heights_from_model, hfield_layout, to_mjspec
 from vamos_sim.terrain._preview import save_contact_sheet, save_preview

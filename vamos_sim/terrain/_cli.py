@@ -17,8 +17,8 @@ from typing import Annotated, Any, Literal, TypeVar
 import tyro
 
 from vamos_sim._cli_types import PathOrURL
+from vamos_sim._lock import TerrainSetBusy
 from vamos_sim.outputs import is_url
-from vamos_sim.terrain._lock import TerrainSetBusy
 from vamos_sim.terrain._mesh import export_mesh
 from vamos_sim.terrain._preview import save_contact_sheet, save_preview
 from vamos_sim.terrain._set_load import TerrainSet, load_set

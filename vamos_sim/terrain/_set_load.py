@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 from collections import OrderedDict
 from collections.abc import Iterator, Mapping, Sequence
@@ -12,7 +14,16 @@ from typing import Any, overload
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.outputs import Location, is_dir, is_file, is_url, join, location, read_bytes
+from vamos_sim.outputs import (
+    Location,
+    OutputError,
+    is_dir,
+    is_file,
+    is_url,
+    join,
+    location,
+    read_bytes,
+)
 from vamos_sim.terrain import _shards
 from vamos_sim.terrain._registry import generate
 from vamos_sim.terrain._sets import MANIFEST, MANIFEST_FORMAT, MANIFEST_VERSION
@@ -61,10 +72,14 @@ class TerrainSet(Sequence[Terrain]):
 
     ``len(s)``, ``s[i]`` (negative ``i`` counts from the end), ``s[a:b]`` (a list) and iteration.
     The ``cache`` most recently used shards are kept in memory, so iterating in order reads each
-    shard once. ``shard_reads`` counts the shard files read so far.
+    shard once. ``shard_reads`` counts the shard files read so far. Each shard is checked
+    against the sha256 the manifest recorded when it is read (``verify``): a damaged one is a
+    one-line :class:`~vamos_sim.outputs.OutputError` naming it and the command that rebuilds it.
     """
 
-    def __init__(self, root: Location, manifest: Mapping[str, Any], *, cache: int = 2) -> None:
+    def __init__(
+        self, root: Location, manifest: Mapping[str, Any], *, cache: int = 2, verify: bool = True
+    ) -> None:
         if not manifest.get("complete"):
             raise ValueError(
                 f"the terrain set in {str(root)!r} is incomplete (its generation was interrupted); "
@@ -75,6 +90,8 @@ class TerrainSet(Sequence[Terrain]):
         self._records: list[dict[str, Any]] = list(manifest["terrains"])
         self._cache: OrderedDict[str, dict[int, NDArray[np.float32]]] = OrderedDict()
         self._cache_size = max(1, int(cache))
+        self._sha256 = {str(s["file"]): s.get("sha256") for s in manifest.get("shards", [])}
+        self._verify = verify
         self.shard_reads = 0
 
     def __len__(self) -> int:
@@ -100,11 +117,34 @@ class TerrainSet(Sequence[Terrain]):
         if name in self._cache:
             self._cache.move_to_end(name)
             return self._cache[name]
-        _, arrays = _shards.read_shard(join(self.root, name))
+        arrays = self._read(name)
         self.shard_reads += 1
         self._cache[name] = arrays
         while len(self._cache) > self._cache_size:
             self._cache.popitem(last=False)
+        return arrays
+
+    def _read(self, name: str) -> dict[int, NDArray[np.float32]]:
+        """The height grids of shard ``name``, read once (its bytes hashed, then decoded)."""
+        path = join(self.root, name)
+        fix = (
+            f"re-run the `vamos-sim terrains generate --out {self.root!s}` that made the set "
+            "(same settings): it rebuilds only the damaged shards"
+        )
+        where = f"terrain set {str(self.root)!r}: shard {str(path)!r}"
+        try:
+            data = read_bytes(path)
+        except (FileNotFoundError, NotADirectoryError):
+            raise OutputError(f"{where} is missing; {fix}") from None
+        want = self._sha256.get(name)
+        if self._verify and want and hashlib.sha256(data).hexdigest() != want:
+            raise OutputError(
+                f"{where} is corrupted or truncated (its sha256 differs from the manifest's); {fix}"
+            )
+        try:
+            _, arrays = _shards.read_shard(io.BytesIO(data))
+        except Exception as e:  # a file whose hash matched (or none was recorded) but is bad
+            raise OutputError(f"{where} is unreadable ({type(e).__name__}); {fix}") from None
         return arrays
 
     @overload
@@ -128,13 +168,16 @@ class TerrainSet(Sequence[Terrain]):
         return f"TerrainSet({str(self.root)!r}, {len(self)} terrains, kinds={list(self.kinds)})"
 
 
-def load_set(path: str | PathLike[str], *, cache: int = 2) -> TerrainSet:
+def load_set(path: str | PathLike[str], *, cache: int = 2, verify: bool = True) -> TerrainSet:
     """The terrain set in directory (or fsspec URL) ``path`` as a lazy sequence of ``Terrain``.
 
     Only the manifest is read now; each shard is read when one of its terrains is first asked
-    for. cache: how many shards to keep in memory.
+    for (and checked against the manifest's sha256 when ``verify``). cache: how many shards to
+    keep in memory.
     """
-    return TerrainSet(location(path, option="terrain set"), read_manifest(path), cache=cache)
+    return TerrainSet(
+        location(path, option="terrain set"), read_manifest(path), cache=cache, verify=verify
+    )
 
 
 def regenerate(manifest: Mapping[str, Any] | str | PathLike[str], index: int) -> Terrain:

@@ -12,14 +12,22 @@ Reading back is ``load_set`` (``_set_load.py``). ``out`` may be an fsspec URL
 (``s3://bucket/sets/paper``): the same manifest, ``--force`` and resume rules, the shards already
 there checked by this process (the workers may not see the URL), each shard put whole
 (``vamos_sim/_urls.py``), the manifest written first and last; no writer lock (a warning says so).
+One writer at a time: ``DIR/.writer.lock`` is taken before anything in ``DIR`` is removed
+(``vamos_sim.outputs.open_output``).
 
 Manifest fields: ``format``, ``format_version``, ``package_version``, ``complete``, ``settings``
 (what defines the set: count, seed, kinds, cell_size, difficulty, shard_size, package_version
 and ``generators``, a fingerprint of what the generators make, see ``generator_fingerprint``),
-``config`` (the whole ``TerrainSetConfig``), ``kinds``, ``count``, ``cell_size`` (metres, shared by
-every terrain; null if they differ), ``overrides`` (the generator overrides every terrain got),
-``shards`` (``[{file, start, stop, sha256}]``) and ``terrains`` (``[{index, kind, seed, shard,
-shape, cell_size, params}]``; params, shape and sha256 are filled in when the set completes).
+``config`` (the ``TerrainSetConfig`` fields that define the set, ``SET_FIELDS``), ``kinds``,
+``count``, ``cell_size`` (metres, shared by every terrain; null if they differ), ``overrides``
+(the generator overrides every terrain got), ``shards`` (``[{file, start, stop, sha256}]``) and
+``terrains`` (``[{index, kind, seed, shard, shape, cell_size, params}]``; params, shape and
+sha256 are filled in when the set completes). Nothing of where or how it was run: the same
+settings give the same manifest, byte for byte, in any directory on any machine.
+
+``run.json`` (``vamos_sim.outputs.write_run``, rewritten by every run) records the run: ``out``
+(as given), ``executor``, ``workers``, ``address``, ``shards_built``, ``shards_reused`` and
+``seconds``.
 """
 
 from __future__ import annotations
@@ -29,7 +37,7 @@ import hashlib
 import json
 import logging
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,19 +48,20 @@ from vamos_sim._resources import resource
 from vamos_sim.executors import EXECUTORS, Executor, make_executor
 from vamos_sim.logs import progress
 from vamos_sim.outputs import (
+    LOCK_NAME,
+    RUN,
     Location,
     atomic_write,
+    check_output,
     exists,
-    identify,
     is_url,
     join,
     location,
-    prepare_output,
-    remove_stale_temps,
+    open_output,
+    write_run,
 )
 from vamos_sim.terrain import _shards
 from vamos_sim.terrain._checks import check_difficulty
-from vamos_sim.terrain._lock import LOCK_NAME, writer_lock
 from vamos_sim.terrain._registry import generate, make_config
 from vamos_sim.terrain._registry import kinds as registered_kinds
 
@@ -63,6 +72,10 @@ MANIFEST_FORMAT = "vamos-sim terrain set"
 MANIFEST_VERSION = 1
 #: Keys a preset file may set (the set's definition; execution options come from the caller).
 PRESET_KEYS = ("count", "seed", "kinds", "cell_size", "difficulty", "kind_overrides", "shard_size")
+#: The ``TerrainSetConfig`` fields a manifest's ``config`` records: what the set is, not where
+#: or how it was made (``out``, ``workers``, ``executor``, ``address``: ``run.json``).
+SET_FIELDS = PRESET_KEYS
+COMMAND = "vamos-sim terrains generate"
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -258,7 +271,7 @@ def _manifest(
         "package_version": __version__,
         "complete": complete,
         "settings": settings,
-        "config": _shards.json_safe(dataclasses.asdict(cfg)),
+        "config": _shards.json_safe({k: getattr(cfg, k) for k in SET_FIELDS}),
         "kinds": list(kinds),
         "count": cfg.count,
         "cell_size": sizes.pop() if len(sizes) == 1 else cfg.cell_size,
@@ -271,23 +284,13 @@ def _manifest(
 
 
 #: What a terrain set writes in its directory (``--force`` removes these and nothing else).
-OWNED = ("shard_*.npz", MANIFEST)
+OWNED = ("shard_*.npz", MANIFEST, RUN)
 #: Names that do not make a directory non-empty: the writer lock, temporary files of a killed run.
 _IGNORED = (LOCK_NAME, ".shard_*.npz.*", f".{MANIFEST}.*")
 
 
-def _prepare_out(
-    cfg: TerrainSetConfig, out: Location, settings: dict[str, Any]
-) -> list[dict[str, Any]]:
-    """Refuse an ``out`` that holds anything but this set (another set too, unless ``force``);
-    clear this kind's files for a new set (``vamos_sim.outputs.prepare_output``).
-
-    Returns the shard entries (with sha256) an earlier run of the same set recorded.
-    """
-    if isinstance(out, Path):
-        for stale in [*out.glob(".shard_*.npz.tmp-*"), *out.glob(f".{MANIFEST}.tmp-*")]:
-            stale.unlink()  # temporary names of vamos-sim <= 0.1.0 writers
-    remove_stale_temps(out, OWNED)  # left by an interrupted run; never renamed into the set
+def _changes(settings: dict[str, Any]) -> Callable[[dict[str, Any]], str | None]:
+    """What differs between the set found in ``out`` and ``settings`` (None: the same set)."""
 
     def changes(old: dict[str, Any]) -> str | None:
         if old.get("format_version") != MANIFEST_VERSION:
@@ -307,12 +310,7 @@ def _prepare_out(
             diff += f"; the {', '.join(changed)} generator(s) changed since the set was made"
         return diff
 
-    prep = prepare_output(
-        out, MANIFEST_FORMAT, force=cfg.force, owned=OWNED, changes=changes, ignore=_IGNORED
-    )
-    if prep.state == "resume" and prep.manifest is not None:
-        return list(prep.manifest.get("shards", []))
-    return []
+    return changes
 
 
 def _check_existing(job: dict[str, Any]) -> dict[str, Any] | None:
@@ -385,23 +383,34 @@ def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
     recorded) and kept; missing or broken ones are built, in ``cfg.workers`` processes. The
     manifest is written first (``complete: false``) and again, complete, at the end. One writer
     at a time: a second ``generate_set`` into the same ``out`` while the first runs raises
-    :class:`TerrainSetBusy` (see ``_lock.py``).
+    :class:`TerrainSetBusy` (``vamos_sim/_lock.py``) before it removes anything.
     """
     t0 = time.perf_counter()
     kinds = validate_config(cfg)
     out = location(cfg.out)
     settings = _settings(cfg, kinds)
-    # Refuse anything that is not a terrain set before the lock file is made in it.
-    found = identify(out, ignore=_IGNORED)
-    if found.state in ("file", "foreign") or found.format not in (None, MANIFEST_FORMAT):
-        prepare_output(out, MANIFEST_FORMAT, force=False, owned=OWNED)  # raises, one line
+    # Refuse anything that is not a terrain set before the executor starts (open_output checks
+    # again, before its lock file is made in it).
+    check_output(out, MANIFEST_FORMAT, ignore=_IGNORED)
     # Opened before the lock and the first write, so that a cluster that cannot be used fails
     # with --out untouched.
-    with make_executor(cfg.executor, workers=cfg.workers, address=cfg.address) as ex:
+    with (
+        make_executor(cfg.executor, workers=cfg.workers, address=cfg.address) as ex,
+        open_output(
+            out,
+            MANIFEST_FORMAT,
+            command=COMMAND,
+            force=cfg.force,
+            owned=OWNED,
+            changes=_changes(settings),
+            ignore=_IGNORED,
+        ) as prep,
+    ):
         if isinstance(out, Path):
-            out.mkdir(parents=True, exist_ok=True)
-        with writer_lock(out):
-            return _generate_locked(cfg, out, kinds, settings, t0, ex)
+            for stale in [*out.glob(".shard_*.npz.tmp-*"), *out.glob(f".{MANIFEST}.tmp-*")]:
+                stale.unlink()  # temporary names of vamos-sim <= 0.1.0 writers
+        known = list((prep.manifest or {}).get("shards", [])) if prep.state == "resume" else []
+        return _generate_locked(cfg, out, kinds, settings, known, t0, ex)
 
 
 def _generate_locked(
@@ -409,11 +418,13 @@ def _generate_locked(
     out: Location,
     kinds: tuple[str, ...],
     settings: dict[str, Any],
+    known: list[dict[str, Any]],
     t0: float,
     ex: Executor,
 ) -> GenerateReport:
-    """``generate_set`` into ``out`` (``cfg.out`` normalised) once its writer lock is held."""
-    known = _prepare_out(cfg, out, settings)
+    """``generate_set`` into ``out`` (``cfg.out`` normalised) once its writer lock is held and
+    ``out`` prepared; ``known``: the shard entries (with sha256) an earlier run of the same set
+    recorded."""
     plan = _plan(cfg, kinds)
     manifest_path = join(out, MANIFEST)
     # Keep the digests an earlier run recorded, so a second interruption still checks against them.
@@ -468,6 +479,17 @@ def _generate_locked(
         manifest_path, _manifest(cfg, kinds, settings, terrains, shards, complete=True)
     )
     seconds = time.perf_counter() - t0
+    write_run(
+        out,
+        COMMAND,
+        out=str(cfg.out),
+        executor=cfg.executor,
+        workers=cfg.workers,
+        address=cfg.address,
+        shards_built=built,
+        shards_reused=len(files) - built,
+        seconds=round(seconds, 3),
+    )
     log.info(
         "terrain set %s: %d terrains, %d shards built, %d reused, %.1f s",
         out,

@@ -1,12 +1,15 @@
-"""One writer per terrain-set directory: an exclusive lock file with the writer's pid.
+"""One writer per output directory: an exclusive lock file with the writer's pid and command.
 
-``generate_set`` holds ``DIR/.generate.lock`` while it writes ``DIR``. The file is created with
-``O_CREAT | O_EXCL`` (atomic on local file systems), holds JSON ``{pid, host, started, proc_start}``
-and is removed when the writer finishes, fails or is interrupted. A lock left behind by a writer
-that was killed (``SIGKILL``, power loss) is *stale*: its pid no longer runs on this host (or runs
-but is another process, by its start time in ``/proc``), and the next writer removes it with a
+A command that writes an output directory (``terrains generate``, ``collect``, ``vlm-data``)
+holds ``DIR/.writer.lock`` while it writes ``DIR``, taken before anything in ``DIR`` is removed
+or written (``vamos_sim.outputs.open_output``). The file is created with ``O_CREAT | O_EXCL``
+(atomic on local file systems), holds JSON ``{pid, host, started, proc_start, command}`` and is
+removed when the writer finishes, fails or is interrupted. A lock left behind by a writer that
+was killed (``SIGKILL``, power loss) is *stale*: its pid no longer runs on this host (or runs but
+is another process, by its start time in ``/proc``), and the next writer removes it with a
 warning. A lock held by a live writer, or one written on another host (whose pid cannot be
-checked from here), is refused with :class:`TerrainSetBusy`.
+checked from here), is refused with :class:`OutputBusy`, a one-line user error naming the
+command that holds it.
 
 An fsspec URL output (``s3://...``) has no lock: object stores offer no atomic create that fsspec
 exposes, and a lock object left by a writer killed on another machine could never be told stale.
@@ -27,14 +30,23 @@ from pathlib import Path
 from typing import Any
 
 from vamos_sim import _urls
+from vamos_sim.errors import UserError
 
 log = logging.getLogger(__name__)
 
-LOCK_NAME = ".generate.lock"
+LOCK_NAME = ".writer.lock"
+"""The lock file's name in the directory it guards."""
+LEGACY_LOCK_NAMES = (".generate.lock",)
+"""Names of the lock in vamos-sim before every writer took it (ignored like the lock itself, so
+one left by a killed older run does not make a directory look like someone's files)."""
 
 
-class TerrainSetBusy(RuntimeError):
-    """Another live process is writing the same terrain-set directory."""
+class OutputBusy(UserError):
+    """Another live process is writing the same output directory."""
+
+
+TerrainSetBusy = OutputBusy
+"""The name of :class:`OutputBusy` when only ``terrains generate`` took the lock."""
 
 
 def _proc_start(pid: int) -> str | None:
@@ -86,9 +98,11 @@ def writer_lock(
 ) -> Iterator[Path | None]:
     """Hold the writer lock of directory ``out`` (which must exist) for the ``with`` block.
 
-    Raises :class:`TerrainSetBusy` naming the holder when a live process holds it; removes a
-    stale lock (its writer is gone) with a warning and takes it. A URL ``out``: no lock (the
-    module docstring), a warning naming ``command``; yields None.
+    command: the command taking it (``vamos-sim collect``), recorded in the lock and named in
+    a second writer's error. Raises :class:`OutputBusy` naming the holder's command, pid and
+    host when a live process holds it; removes a stale lock (its writer is gone) with a warning
+    and takes it. A URL ``out``: no lock (the module docstring), a warning naming ``command``;
+    yields None.
     """
     if _urls.is_url(out):
         _urls.no_lock_warning(str(out), command)
@@ -100,6 +114,7 @@ def writer_lock(
         "host": socket.gethostname(),
         "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "proc_start": _proc_start(os.getpid()),
+        "command": command,
     }
     for _ in range(3):
         try:
@@ -110,11 +125,12 @@ def writer_lock(
                 time.sleep(0.05)
                 info = _read(path)
             if info is not None and not _holder_is_gone(info):
-                raise TerrainSetBusy(
-                    f"--out {str(out)!r} is being written by another `vamos-sim terrains "
-                    f"generate` (pid {info.get('pid')} on {info.get('host')}, since "
-                    f"{info.get('started')}); wait for it to finish or choose another --out. "
-                    f"If that process is no longer running, delete {str(path)!r}."
+                holder = info.get("command") or command
+                raise OutputBusy(
+                    f"--out {str(out)!r} is being written by another `{holder}` (pid "
+                    f"{info.get('pid')} on {info.get('host')}, since {info.get('started')}); "
+                    f"wait for it to finish or choose another --out. If that process is no "
+                    f"longer running, delete {str(path)!r}."
                 ) from None
             log.warning("removing a stale lock %s left by %s", path, info or "(unreadable)")
             path.unlink(missing_ok=True)
@@ -123,7 +139,7 @@ def writer_lock(
             json.dump(me, f)
         break
     else:
-        raise TerrainSetBusy(f"could not take the lock {str(path)!r}; another writer keeps it")
+        raise OutputBusy(f"could not take the lock {str(path)!r}; another writer keeps it")
     try:
         yield path
     finally:
