@@ -56,6 +56,9 @@ def test_groups_and_unknown_commands(capsys: pytest.CaptureFixture[str]) -> None
     assert cli.main([]) == 0 and "vlm-data" in capsys.readouterr().out
 
 
+TRAIN = ["--robot", "hound", "--data", "D", "--out", "OUT"]
+
+
 @pytest.mark.parametrize(
     ("args", "fragments"),
     [
@@ -83,6 +86,38 @@ def test_groups_and_unknown_commands(capsys: pytest.CaptureFixture[str]) -> None
         (["vlm-data", "--out", "OUT", "--robot", "spot"], ["pursuit", "rollouts"]),
         (["vlm-data", "--out", "SET"], ["terrain set", "--out"]),
         (["demo", "--out", "FILE"], ["FILE"]),
+        # A config's own checks name the option typed and its valid range, not the field.
+        (
+            ["vlm-data", "--out", "OUT", "--trajectories-per-terrain", "0"],
+            ["--trajectories-per-terrain must be a whole number >= 1, got 0"],
+        ),
+        (["vlm-data", "--out", "OUT", "--labels.k", "1"], ["--labels.k must be", ">= 2"]),
+        (
+            ["bench", "--scenario", "cross-embodiment", "--timeout-s", "-1"],
+            ["--timeout-s must be a number > 0 (seconds), got -1.0"],
+        ),
+        (
+            ["train-affordance", *TRAIN, "--max-epochs", "0"],
+            ["--max-epochs must be an integer >= 1, got 0"],
+        ),
+        (
+            ["train-affordance", *TRAIN, "--batch-size", "0"],
+            ["--batch-size must be an integer >= 2"],
+        ),
+        (
+            ["train-affordance", *TRAIN, "--val-fraction", "1.5"],
+            ["--val-fraction must be a share in [0, 1), got 1.5"],
+        ),
+        (
+            ["train-affordance", *TRAIN, "--val-fraction", "0.5", "--test-fraction", "0.5"],
+            ["--val-fraction + --test-fraction must be < 1"],
+        ),
+        (["train-affordance", *TRAIN, "--lr", "-1"], ["--lr must be a number > 0, got -1.0"]),
+        (["train-affordance", *TRAIN, "--teachers", "-1"], ["--teachers must be an integer >= 0"]),
+        (
+            ["train-affordance", *TRAIN, "--known-min", "0.95"],
+            ["--known-min", "--known-full (0.9)"],
+        ),
     ],
 )
 def test_bad_values_are_one_line(
@@ -100,6 +135,7 @@ def test_bad_values_are_one_line(
     code, err = _run(capsys, *[subst.get(a, a) for a in args])
     _assert_one_line(code, err, "error:", *[subst.get(f, f) for f in fragments])
     assert not (tmp_path / "OUT").exists()  # refused before anything was written
+    assert "Config(" not in err and len(err) < 300, err  # no dump of a config
 
 
 def test_internal_errors_and_debug(

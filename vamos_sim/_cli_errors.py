@@ -4,8 +4,9 @@
 (present or future) only raises: :class:`vamos_sim.errors.UserError` or any error in
 :data:`vamos_sim.errors.USER_ERRORS` becomes ``vamos-sim CMD: error: MESSAGE`` (exit 2); tyro's
 boxed parse errors are condensed to the same one line; anything else is a bug and prints one
-``internal error`` line (exit 1). ``VAMOS_SIM_DEBUG=1`` lets every exception through with its
-traceback.
+``internal error`` line (exit 1). A :class:`vamos_sim.errors.ConfigError` (a config's own check,
+while tyro builds the config or later) names the option instead of the field: the one the user
+typed (``--max-epochs``). ``VAMOS_SIM_DEBUG=1`` lets every exception through with its traceback.
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ import itertools
 import os
 import re
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TypeVar
 
-from vamos_sim.errors import USER_ERRORS
+from vamos_sim.errors import USER_ERRORS, ConfigError
 
 T = TypeVar("T")
 
@@ -98,15 +99,45 @@ def parse(cfg_type: type[T], args: list[str], *, prog: str, description: str) ->
         if code == 0:
             sys.stderr.write(text)
             raise CommandFailed("", 0) from None
+        bad = _config_error(e)  # tyro catches a config's ValueError and exits from its handler
+        if bad is not None:
+            raise CommandFailed(with_options(bad, args), 2) from e
         raise CommandFailed(condense_tyro(text, prog) if text.strip() else "bad options", 2) from e
     sys.stderr.write(err.getvalue())  # tyro's warnings, if any
     return cfg
 
 
-def guarded(prog: str, fn: Callable[[], Any]) -> int:
+def with_options(e: ConfigError, args: Sequence[str]) -> str:
+    """The message of ``e`` with each of its fields written as the option that sets it: the
+    option as the user typed it in ``args`` (``--max-epochs``, ``--train.max_epochs``), else
+    ``--`` and the field's name with dashes."""
+    message = str(e)
+    typed = [a.split("=", 1)[0] for a in args if a.startswith("--")]
+    for name in e.fields:
+        dashed = name.replace("_", "-")
+        match = [
+            a for a in typed if a[2:] in (name, dashed) or a.endswith((f".{name}", f".{dashed}"))
+        ]
+        option = match[0] if match else f"--{dashed}"
+        message = re.sub(rf"(?<![\w.-]){re.escape(name)}(?![\w-])", option, message)
+    return message
+
+
+def _config_error(e: BaseException) -> ConfigError | None:
+    """The :class:`ConfigError` that ``e`` was raised while handling, if any."""
+    seen: BaseException | None = e
+    while seen is not None:
+        if isinstance(seen, ConfigError):
+            return seen
+        seen = seen.__cause__ or seen.__context__
+    return None
+
+
+def guarded(prog: str, fn: Callable[[], Any], *, args: Sequence[str] = ()) -> int:
     """Run ``fn()`` (a command) and return its exit status, with the error rule applied:
     a user error prints ``PROG: error: MESSAGE`` (one line) and gives 2, an interrupt 130,
-    any other exception one ``internal error`` line and 1 (``VAMOS_SIM_DEBUG=1``: re-raised)."""
+    any other exception one ``internal error`` line and 1 (``VAMOS_SIM_DEBUG=1``: re-raised).
+    args: the command's options, to name the option of a :class:`ConfigError`'s field."""
     try:
         result = fn()
     except CommandFailed as e:
@@ -126,7 +157,8 @@ def guarded(prog: str, fn: Callable[[], Any]) -> int:
     except _USER_ERRORS as e:
         if debug():
             raise
-        print(f"{prog}: error: {one_line(_message(e))}", file=sys.stderr)
+        message = with_options(e, args) if isinstance(e, ConfigError) else _message(e)
+        print(f"{prog}: error: {one_line(message)}", file=sys.stderr)
         return 2
     except Exception as e:
         if debug():

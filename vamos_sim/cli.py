@@ -156,8 +156,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     # Longest match first, so "terrains generate" wins over a hypothetical "terrains".
     for name in sorted(COMMANDS, key=lambda k: -len(k.split())):
         if args[: len(name.split())] == name.split():
+            options = args[len(name.split()) :]
             return guarded(
-                f"vamos-sim {name}", functools.partial(_run, name, args[len(name.split()) :])
+                f"vamos-sim {name}", functools.partial(_run, name, options), args=options
             )
     # "vamos-sim terrains" alone (or with --help) lists the terrains commands, as "vamos-sim" does.
     words = list(itertools.takewhile(lambda a: not a.startswith("-"), args))

@@ -45,6 +45,8 @@ import torch
 import torch.nn.functional as F
 from numpy.typing import ArrayLike, NDArray
 
+from vamos_sim.errors import check_field
+
 
 @dataclass(frozen=True)
 class CropConfig:
@@ -78,23 +80,23 @@ class CropConfig:
     Hound's labels it lowered held-out ROC-AUC (irregular stairs 0.79 -> 0.66 at 0.2 m)."""
 
     def __post_init__(self) -> None:
-        ok = {
-            "resolution_m": math.isfinite(self.resolution_m) and self.resolution_m > 0,
-            "lateral_resolution_m": math.isfinite(self.lateral_resolution_m)
-            and self.lateral_resolution_m > 0,
-            "forward_max_m": self.forward_max_m > self.forward_min_m,
-            "lateral_half_m": self.lateral_half_m >= 0,
-            "footprint_radius_m": self.footprint_radius_m >= 0,
-            "known_min/known_full": 0 <= self.known_min < self.known_full <= 1,
-            "height_scale_m": self.height_scale_m > 0,
-        }
-        bad = [k for k, v in ok.items() if not v]
-        if bad:
-            raise ValueError(
-                f"CropConfig: invalid {', '.join(bad)} in {self}; need resolution > 0, "
-                "forward_max > forward_min, lateral_half >= 0, 0 <= known_min < known_full <= 1, "
-                "height_scale > 0."
-            )
+        finite = math.isfinite
+        rules = (  # (field, valid, the valid range)
+            ("resolution_m", finite(self.resolution_m) and self.resolution_m > 0,
+             "a number of metres > 0"),
+            ("lateral_resolution_m", finite(self.lateral_resolution_m)
+             and self.lateral_resolution_m > 0, "a number of metres > 0"),
+            ("forward_max_m", self.forward_max_m > self.forward_min_m,
+             f"> forward_min_m ({self.forward_min_m})", "forward_min_m"),
+            ("lateral_half_m", self.lateral_half_m >= 0, "a number of metres >= 0"),
+            ("footprint_radius_m", self.footprint_radius_m >= 0, "a number of metres >= 0"),
+            ("known_min", 0 <= self.known_min < self.known_full,
+             f"a share in [0, known_full ({self.known_full}))", "known_full"),
+            ("known_full", self.known_full <= 1, "a share in (known_min, 1]", "known_min"),
+            ("height_scale_m", self.height_scale_m > 0, "a number of metres > 0"),
+        )  # fmt: skip
+        for name, ok, rule, *others in rules:  # others: the fields the rule names
+            check_field(ok, name, rule, getattr(self, name), *others)
 
     @property
     def n_forward(self) -> int:

@@ -31,6 +31,7 @@ The input is the data set's rollout columns plus a terrain accessor (``ds.column
 from __future__ import annotations
 
 import copy
+import json
 import logging
 import math
 import time
@@ -49,6 +50,7 @@ from vamos_sim.affordance._features import _DiffNet
 from vamos_sim.affordance._model import AffordanceModel
 from vamos_sim.affordance._net import AffordanceNet
 from vamos_sim.affordance.metrics import report
+from vamos_sim.errors import ConfigError, check_field
 from vamos_sim.logs import progress
 from vamos_sim.terrain import Terrain
 
@@ -115,28 +117,39 @@ class TrainConfig:
     """torch threads while training (the CI machine has 2 cores, shared)."""
 
     def __post_init__(self) -> None:
-        checks = {
-            "objective": self.objective in ("classification", "regression"),
-            "hidden": len(self.hidden) >= 1 and all(h >= 1 for h in self.hidden),
-            "val_fraction/test_fraction": 0 <= self.val_fraction
-            and 0 <= self.test_fraction
-            and self.val_fraction + self.test_fraction < 1,
-            "start_fall": self.start_fall in ("exclude", "negative"),
-            "batch_size": self.batch_size >= 2,
-            "lr": math.isfinite(self.lr) and self.lr > 0,
-            "max_epochs/patience": self.max_epochs >= 1 and self.patience >= 1,
-            "unknown_prob": 0 <= self.unknown_prob <= 1,
-            "threads": self.threads >= 1,
-            "teachers": self.teachers >= 0,
-        }
-        bad = [k for k, ok in checks.items() if not ok]
-        if bad:
-            raise ValueError(f"TrainConfig: invalid {', '.join(bad)} in {self}.")
+        finite = math.isfinite
+        rules = (  # (field, valid, the valid range)
+            ("objective", self.objective in ("classification", "regression"),
+             "'classification' or 'regression'"),
+            ("start_fall", self.start_fall in ("exclude", "negative"), "'exclude' or 'negative'"),
+            ("hidden", len(self.hidden) >= 1 and min(self.hidden) >= 1,
+             "one or more layer widths, each >= 1"),
+            ("val_fraction", 0 <= self.val_fraction < 1, "a share in [0, 1)"),
+            ("test_fraction", 0 <= self.test_fraction < 1, "a share in [0, 1)"),
+            # A balanced batch holds a success and a failure.
+            ("batch_size", self.batch_size >= 2, "an integer >= 2"),
+            ("lr", finite(self.lr) and self.lr > 0, "a number > 0"),
+            ("weight_decay", finite(self.weight_decay) and self.weight_decay >= 0,
+             "a number >= 0"),
+            ("max_epochs", self.max_epochs >= 1, "an integer >= 1"),
+            ("patience", self.patience >= 1, "an integer >= 1"),
+            ("unknown_prob", 0 <= self.unknown_prob <= 1, "a share in [0, 1]"),
+            ("teachers", self.teachers >= 0, "an integer >= 0"),
+            ("threads", self.threads >= 1, "an integer >= 1"),
+        )  # fmt: skip
+        for name, ok, rule in rules:
+            check_field(ok, name, rule, getattr(self, name))
+        if self.val_fraction + self.test_fraction >= 1:
+            raise ConfigError(
+                f"val_fraction + test_fraction must be < 1 (the rest of each kind's terrains "
+                f"trains), got {self.val_fraction} + {self.test_fraction}",
+                "val_fraction",
+                "test_fraction",
+            )
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready fields."""
-        d = asdict(self)
-        d["hidden"] = list(self.hidden)
+        """JSON-ready fields (tuples as lists: what a manifest reads back)."""
+        d: dict[str, Any] = json.loads(json.dumps(asdict(self)))
         return d
 
 

@@ -69,6 +69,9 @@ class BenchConfig:
     timeout_s: float = 180.0
     """Time-out of a run, seconds (the paper's 3 minutes)."""
 
+    def __post_init__(self) -> None:
+        RunConfig(runs=self.runs, seed=self.seed, timeout_s=self.timeout_s)  # the runs' checks
+
 
 def _check(cfg: BenchConfig) -> None:
     if isinstance(cfg.runs, bool) or int(cfg.runs) != cfg.runs or cfg.runs < 1:

@@ -37,6 +37,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.errors import check_field
 from vamos_sim.logs import progress
 from vamos_sim.nav.drivers import make_driver
 from vamos_sim.nav.proposer import PlannerView, Proposer
@@ -87,18 +88,25 @@ class RunConfig:
     """Native backend threads (None: one per CPU)."""
 
     def __post_init__(self) -> None:
-        if int(self.runs) != self.runs or self.runs < 1:
-            raise ValueError(f"runs must be an integer >= 1, got {self.runs!r}.")
-        if not self.modes or any(m not in MODES for m in self.modes):
-            raise ValueError(f"modes must be a non-empty subset of {MODES}, got {self.modes!r}.")
+        check_field(
+            int(self.runs) == self.runs and self.runs >= 1, "runs", "an integer >= 1", self.runs
+        )
+        check_field(
+            bool(self.modes) and all(m in MODES for m in self.modes),
+            "modes",
+            f"a non-empty subset of {MODES}",
+            self.modes,
+        )
         for name in ("timeout_s", "stuck_window_s", "stuck_m", "replan_s"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number, got {v!r}.")
-        if int(self.max_interventions) != self.max_interventions or self.max_interventions < 0:
-            raise ValueError(
-                f"max_interventions must be an integer >= 0, got {self.max_interventions!r}."
-            )
+            unit = "metres" if name == "stuck_m" else "seconds"
+            check_field(math.isfinite(v) and v > 0, name, f"a number > 0 ({unit})", v)
+        check_field(
+            int(self.max_interventions) == self.max_interventions and self.max_interventions >= 0,
+            "max_interventions",
+            "an integer >= 0",
+            self.max_interventions,
+        )
 
 
 @dataclass(kw_only=True, eq=False)

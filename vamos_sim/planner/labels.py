@@ -40,6 +40,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vamos_sim.errors import check_field
 from vamos_sim.outputs import atomic_path
 from vamos_sim.planner.camera import CameraRig, RobotPose, pose_on_terrain
 from vamos_sim.planner.tokens import encode_path, goal_prompt, to_normalised
@@ -76,21 +77,23 @@ class HindsightConfig:
     (paper: the original trajectory subsampled at 10 Hz), Hz."""
 
     def __post_init__(self) -> None:
-        if self.k < 2:
-            raise ValueError(f"k must be >= 2 points, got {self.k!r}.")
+        check_field(self.k >= 2, "k", "an integer >= 2 (points)", self.k)
         for name in ("short_horizon_s", "long_horizon_s", "stride_s", "dense_hz"):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                unit = "Hz" if name == "dense_hz" else "seconds"
-                raise ValueError(f"{name} must be a positive number ({unit}), got {v!r}.")
-        if not 0.0 <= self.drop_top_fraction < 1.0:
-            raise ValueError(
-                f"drop_top_fraction must be in [0, 1), got {self.drop_top_fraction!r}."
-            )
-        if self.keep_top_n is not None and self.keep_top_n < 2:
-            raise ValueError(
-                f"keep_top_n must be >= 2 (half short, half long) or None, got {self.keep_top_n!r}."
-            )
+            unit = "Hz" if name == "dense_hz" else "seconds"
+            check_field(math.isfinite(v) and v > 0, name, f"a number > 0 ({unit})", v)
+        check_field(
+            0.0 <= self.drop_top_fraction < 1.0,
+            "drop_top_fraction",
+            "a share in [0, 1)",
+            self.drop_top_fraction,
+        )
+        check_field(
+            self.keep_top_n is None or self.keep_top_n >= 2,
+            "keep_top_n",
+            "an integer >= 2 (half short, half long) or None",
+            self.keep_top_n,
+        )
 
     def horizon_s(self, which: Horizon) -> float:
         """The horizon length of ``"short"`` or ``"long"``, seconds."""

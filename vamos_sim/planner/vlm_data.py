@@ -54,7 +54,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from vamos_sim.errors import UserError
+from vamos_sim.errors import ConfigError, UserError, check_field
 from vamos_sim.logs import progress
 from vamos_sim.outputs import (
     atomic_write,
@@ -151,30 +151,39 @@ class VlmDataConfig:
     """Unicycle yaw rates are drawn from U(-max, max), rad/s."""
 
     def __post_init__(self) -> None:
-        for name in ("terrains", "trajectories_per_terrain", "image_width", "image_height"):
+        for name, least in (
+            ("terrains", 1),
+            ("trajectories_per_terrain", 1),
+            ("image_width", 1),
+            ("image_height", 1),
+            ("seed", 0),
+        ):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name} must be a whole number >= 1, got {v!r}.")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"seed must be a whole number >= 0, got {self.seed!r}.")
+            whole = isinstance(v, int) and not isinstance(v, bool)
+            check_field(whole and v >= least, name, f"a whole number >= {least}", v)
         unknown = sorted(set(self.terrain_kinds) - set(kinds()))
         if unknown:
-            raise ValueError(f"unknown terrain kinds {unknown}; known: {', '.join(kinds())}.")
+            raise ConfigError(
+                f"terrain_kinds holds unknown kinds {unknown}; known: {', '.join(kinds())}",
+                "terrain_kinds",
+            )
         if self.source == "pursuit" and self.robot != "hound":
-            raise ValueError(
-                f"source='pursuit' drives Hound's pure-pursuit controller, got robot="
-                f"{self.robot!r}; use --source rollouts for {self.robot} (straight lines)."
+            raise ConfigError(
+                f"source 'pursuit' drives Hound's pure-pursuit controller, not robot "
+                f"{self.robot!r}; give --source rollouts for {self.robot} (straight lines)",
+                "source",
+                "robot",
             )
-        if not (math.isfinite(self.extra_horizon_s) and self.extra_horizon_s >= 0):
-            raise ValueError(f"extra_horizon_s must be >= 0 s, got {self.extra_horizon_s!r}.")
-        if not (math.isfinite(self.pursuit_max_curvature) and self.pursuit_max_curvature >= 0):
-            raise ValueError(
-                f"pursuit_max_curvature must be >= 0 (1/m), got {self.pursuit_max_curvature!r}."
-            )
-        for name in ("unicycle_speed_mps", "unicycle_max_yaw_rate", "fovy_deg"):
+        for name, unit in (("extra_horizon_s", "seconds"), ("pursuit_max_curvature", "1/m")):
             v = getattr(self, name)
-            if not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a positive number, got {v!r}.")
+            check_field(math.isfinite(v) and v >= 0, name, f"a number >= 0 ({unit})", v)
+        for name, unit in (
+            ("unicycle_speed_mps", "m/s"),
+            ("unicycle_max_yaw_rate", "rad/s"),
+            ("fovy_deg", "degrees"),
+        ):
+            v = getattr(self, name)
+            check_field(math.isfinite(v) and v > 0, name, f"a number > 0 ({unit})", v)
 
     def rig(self) -> CameraRig:
         """The camera rig these options describe."""
