@@ -228,8 +228,8 @@ def test_train_command_writes_a_loadable_model(
     model = load(out, robot="hound")
     assert model.score(np.zeros((50, 50), np.float32), 0.1, [[2.0, 2.0]], [0.0]).shape == (1,)
     capsys.readouterr()
-    assert cli.main(argv) == 2  # an existing model is not replaced without --force
-    assert "--force" in capsys.readouterr().err
+    assert cli.main([*argv, "--seed", "1"]) == 2  # another model is not replaced without --force
+    assert "train.seed: 0 -> 1" in (err := capsys.readouterr().err) and "--force" in err
     code = cli.main(
         ["train-affordance", "--robot", "spot", "--data", "D", "--out", str(tmp_path / "x")]
     )
@@ -294,3 +294,76 @@ def test_backshift_hand_worked() -> None:
         (4.5, False, 1.5), (4.5, False, 2.5), (4.5, True, 3.5),
     ]  # fmt: skip
     assert (out.row == -1).all() and np.all(out.heading == 0.0)
+
+
+def _tiny_dataset(per_kind: int) -> FakeDataset:
+    """``per_kind`` stairs and ramp terrains, 40 geometric labels each (seconds to train)."""
+    terrains = [generate(k, seed=i) for i, k in enumerate(("stairs", "ramp") * per_kind)]
+    cols, terrain = geometric_columns(terrains, 40, seed=0)
+    return FakeDataset(cols, terrain, "hound")
+
+
+def _train_argv(out: Path, *extra: str, epochs: int = 2) -> list[str]:
+    return ["train-affordance", "--robot", "hound", "--data", "D", "--out", str(out),
+            "--max-epochs", str(epochs), "--hidden", "8", "--no-compare", *extra]  # fmt: skip
+
+
+def test_a_same_settings_rerun_has_nothing_to_do_and_other_settings_are_named(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setattr(train_cli, "_load", lambda path: _tiny_dataset(3))
+    out = tmp_path / "model"
+    assert cli.main(_train_argv(out)) == 0
+    weights = (out / "weights.npz").stat().st_mtime_ns
+    capsys.readouterr()
+    assert cli.main(_train_argv(out)) == 0  # the same settings: finished, nothing to do
+    said = capsys.readouterr()
+    assert "already holds this model" in said.out and "nothing to do" in said.out, said
+    assert (out / "weights.npz").stat().st_mtime_ns == weights
+    assert cli.main(_train_argv(out, epochs=3)) == 2
+    err = capsys.readouterr().err
+    assert "train.max_epochs: 2 -> 3" in err and "cannot be resumed" not in err, err
+    assert cli.main(_train_argv(out, "--force")) == 0  # --force trains it again, same settings
+    assert (out / "weights.npz").stat().st_mtime_ns != weights
+
+
+def test_the_training_curve_is_the_models_own_and_force_replaces_it(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(train_cli, "_load", lambda path: _tiny_dataset(3))
+    out = tmp_path / "model"
+    assert cli.main(_train_argv(out)) == 0
+    assert (out / "training_curve.png").read_bytes()[:4] == b"\x89PNG"  # the command draws it
+    (out / "training_curve.png").write_bytes(b"the replaced model's curve")
+    (out / "notes.txt").write_text("mine")
+    assert cli.main(_train_argv(out, "--force", epochs=3)) == 0
+    assert (out / "training_curve.png").read_bytes()[:4] == b"\x89PNG"  # not the old one
+    assert (out / "notes.txt").read_text() == "mine"  # not a file train-affordance writes
+    assert json.loads((out / "manifest.json").read_text())["settings"]["train"]["max_epochs"] == 3
+    # The library's writer draws no curve, and --force leaves no stale one behind either.
+    (out / "training_curve.png").write_bytes(b"stale")
+    one_epoch = dataclasses.replace(FAST, max_epochs=1)
+    kw: dict[str, Any] = {"robot": "hound", "data": "D", "command": "test", "compare": False}
+    train_cli.write_model(out, _tiny_dataset(3), one_epoch, force=True, **kw)
+    assert not (out / "training_curve.png").exists()
+
+
+def test_a_data_set_too_small_to_split_warns_once_naming_the_sizes(
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    monkeypatch.setattr(train_cli, "_load", lambda path: _tiny_dataset(2))
+    out = tmp_path / "model"
+    argv = [a for a in _train_argv(out) if a != "--no-compare"]  # both objectives: one warning
+    assert cli.main(argv) == 0
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 1, warnings
+    sizes = "train 4 terrains (160 rows), val 0 terrains (0 rows), test 0 terrains (0 rows)"
+    assert warnings[0].startswith(f"too few terrains to split: {sizes}"), warnings
+    assert "early stopping watches the training rows" in warnings[0]
+    assert "no test metrics" in warnings[0] and "(here 2 ramp, 2 stairs)" in warnings[0]
+    assert "no test terrains" in capsys.readouterr().out
+    metrics = json.loads((out / "metrics.json").read_text())["metrics"]
+    assert metrics["stopped_on"] == "train" and "val" not in metrics and "test" not in metrics

@@ -201,3 +201,34 @@ def test_report_writes_tables_and_figures_and_refuses_other_outputs(
         assert cli.main(["bench", "--all", "--out", str(target), "--force"]) == 2
         assert "Traceback" not in capsys.readouterr().err
     assert (other / "mine.txt").read_text() == "x" and afile.read_text() == "y"
+
+
+def test_bench_all_reuses_what_is_done_and_names_what_changed(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from vamos_sim.nav import report
+
+    pairs = (("cross-embodiment", "hound"), ("obstacle-filter", "hound"))
+    monkeypatch.setattr(report, "ALL", pairs)
+    real, ran, interrupt = report.bench_one, [], True
+
+    def counted(scenario: str, robot: str, **kw: object) -> object:
+        assert (scenario, robot) in pairs
+        ran.append(scenario)
+        if len(ran) == 2 and interrupt:
+            raise KeyboardInterrupt  # Ctrl-C during the second pair
+        return real(scenario, robot, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(report, "bench_one", counted)
+    out = tmp_path / "rep"
+    argv = ["bench", "--all", "--out", str(out), "--runs", "1", "--timeout-s", "5"]
+    assert cli.main(argv) == 130 and ran == ["cross-embodiment", "obstacle-filter"]
+    interrupt, ran[:] = False, []
+    assert cli.main(argv) == 0 and ran == ["obstacle-filter"]  # the first pair is reused
+    text = (out / "report.md").read_text()
+    assert cli.main(argv) == 0 and ran == ["obstacle-filter"]  # finished: nothing runs again
+    assert (out / "report.md").read_text() == text
+    capsys.readouterr()
+    assert cli.main([*argv, "--runs", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "(runs: 1 -> 2)" in err and "--force" in err, err

@@ -85,10 +85,11 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "success and velocity tracking of a Spot policy per terrain: --episodes N [--json]",
     ),
     "train-affordance": (
-        "vamos_sim.affordance._cli",
+        "vamos_sim.viz._cli_train",
         "TrainAffordanceConfig",
-        "run",
-        "train a robot's affordance model from a data set: --robot R --data DIR --out DIR",
+        "run_train_affordance",
+        "train a robot's affordance model from a data set (and its training curve PNG): "
+        "--robot R --data DIR --out DIR",
     ),
     "affordance-map": (
         "vamos_sim.affordance.maps",

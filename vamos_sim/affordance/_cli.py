@@ -4,7 +4,14 @@ Writes ``--out DIR`` (an output of format ``"vamos-sim affordance model"``): ``w
 ``manifest.json`` (robot, crop, architecture, training command, seed, the data set manifest's
 hash, the controller, test metrics, and with ``--compare`` the other objective's test metrics
 on the same split), ``metrics.json`` (validation and test reports, per kind, the split and the
-per-epoch history), ``model.onnx`` and ``deploy_21x21.onnx`` (``export``).
+per-epoch history), ``model.onnx`` and ``deploy_21x21.onnx`` (``export``); the command line
+adds ``training_curve.png`` (``vamos_sim/viz/_cli_train.py``).
+
+A re-run into a finished model of the same robot, data set and settings has nothing to do and
+says so (exit 0); an unfinished one is trained again from the start (training keeps no
+checkpoint). Other settings are refused, naming what changed (``train.max_epochs: 80 -> 2``),
+unless ``--force``, which removes the files above (``OWNED``) and trains again (with the same
+settings too).
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ from typing import Annotated, Any
 
 import tyro
 
+from vamos_sim._changes import describe_changes
 from vamos_sim.affordance._model import FORMAT, FORMAT_VERSION, WEIGHTS
 from vamos_sim.affordance.export import export_deploy_onnx, export_query_onnx
 from vamos_sim.affordance.metrics import json_ready
@@ -32,13 +40,14 @@ from vamos_sim.affordance.train import (
     train_on_examples,
 )
 from vamos_sim.errors import UserError
-from vamos_sim.outputs import prepare_output, write_json, write_manifest
+from vamos_sim.outputs import prepare_output, remove_owned, write_json, write_manifest
 from vamos_sim.robots import check_robot
 
 log = logging.getLogger(__name__)
 
-OWNED = (WEIGHTS, "metrics.json", "model.onnx", "deploy_21x21.onnx")
-"""Files a model directory holds besides its manifest."""
+OWNED = (WEIGHTS, "metrics.json", "model.onnx", "deploy_21x21.onnx", "training_curve.png")
+"""Files a model directory holds besides its manifest (the last: the curve drawn from
+``metrics.json``, by the command, ``vamos_sim/viz/_cli_train.py``, and ``figures training``)."""
 
 
 @dataclass(frozen=True)
@@ -57,7 +66,8 @@ class TrainAffordanceConfig:
     compare: bool = True
     """Also train the other objective on the same split and record its test metrics."""
     force: bool = False
-    """Replace an affordance model already at ``--out``."""
+    """Replace an affordance model made with other settings at ``--out`` (or train the same
+    model again); its files only (module doc)."""
 
 
 def manifest_hash(manifest: dict[str, Any]) -> str:
@@ -116,9 +126,10 @@ def write_model(
     command: str,
     compare: bool = True,
     force: bool = False,
-) -> TrainResult:
+) -> TrainResult | None:
     """Train on a data set (anything with ``columns``, ``terrain(i)`` and ``manifest``), then
-    write the model directory ``out`` (module doc). Returns the training result."""
+    write the model directory ``out`` (module doc). Returns the training result, or None when
+    ``out`` already holds this model, finished (nothing to do)."""
     manifest = dict(getattr(ds, "manifest", {}) or {})
     if manifest.get("robot") not in (None, robot):
         raise UserError(
@@ -131,7 +142,23 @@ def write_model(
         "data_manifest_sha256": manifest_hash(manifest),
         "train": train.to_dict(),
     }
-    prepare_output(out, FORMAT, force=force, owned=list(OWNED))
+
+    def changes(found: dict[str, Any]) -> str | None:
+        diff = describe_changes(found.get("settings"), settings)
+        if diff is None and force and found.get("complete"):
+            return "the same settings; --force trains it again"
+        return diff
+
+    prep = prepare_output(out, FORMAT, force=force, owned=list(OWNED), changes=changes)
+    if prep.state == "resume" and (prep.manifest or {}).get("complete"):
+        print(
+            f"{out} already holds this model, finished (same robot, data set and settings): "
+            "nothing to do (--force trains it again)"
+        )
+        return None
+    if prep.state == "resume":
+        log.info("%s: an unfinished model of these settings; training it again from the start", out)
+        remove_owned(out, list(OWNED))
     write_manifest(out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)
 
     t0 = time.perf_counter()
@@ -142,7 +169,11 @@ def write_model(
     comparison = None
     if compare:
         other = train_on_examples(
-            ex, replace(train, objective=_other(train.objective)), robot=robot, terrain=ds.terrain
+            ex,
+            replace(train, objective=_other(train.objective)),
+            robot=robot,
+            terrain=ds.terrain,
+            warn_split=False,  # the same split: said once, above
         )
         comparison = {"objective": other.model.objective, "test": _test_summary(other)}
 
@@ -175,6 +206,7 @@ def write_model(
             }
         ),
     )
-    auc = (result.metrics.get("test", {}).get("all") or {}).get("roc_auc")
-    print(f"wrote {out}: {robot} {train.objective}, test ROC-AUC {auc}")
+    test = result.metrics.get("test")
+    said = f"test ROC-AUC {test['all']['roc_auc']}" if test else "no test terrains, no test metrics"
+    print(f"wrote {out}: {robot} {train.objective}, {said}")
     return result

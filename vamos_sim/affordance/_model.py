@@ -33,6 +33,7 @@ from vamos_sim.outputs import (
     OutputError,
     atomic_path,
     check_manifest,
+    file_sha256,
     read_manifest,
     write_manifest,
 )
@@ -196,6 +197,16 @@ def resolve(name_or_path: str | os.PathLike[str]) -> Path:
     return Path(s)
 
 
+def weights_sha256(name_or_path: str | os.PathLike[str]) -> str | None:
+    """sha256 of the weights :func:`load` would read for ``name_or_path`` (what identifies a
+    result computed with that model), or None where there is no model."""
+    try:
+        weights = resolve(name_or_path) / WEIGHTS
+    except FileNotFoundError:  # a robot that ships no model
+        return None
+    return file_sha256(weights) if weights.is_file() else None
+
+
 def load(name_or_path: str | os.PathLike[str], *, robot: str | None = None) -> AffordanceModel:
     """Load a model: a registered robot's name (the model it ships, ``RobotSpec.
     affordance_model``: ``"hound"``'s in ``policies/``) or a model directory. robot: if given,
@@ -205,7 +216,9 @@ def load(name_or_path: str | os.PathLike[str], *, robot: str | None = None) -> A
     if not path.is_dir():
         if os.fspath(name_or_path) in robots():  # a robot whose shipped model is not there
             cmd = f"vamos-sim train-affordance --robot {name_or_path} --data DIR --out DIR"
-            raise FileNotFoundError(f"no affordance model at {str(path)!r}; train one with `{cmd}`.")
+            raise FileNotFoundError(
+                f"no affordance model at {str(path)!r}; train one with `{cmd}`."
+            )
         what = "is a file, not a model directory" if path.exists() else "does not exist"
         cmd = f"vamos-sim train-affordance --robot {robot or 'R'} --data DIR --out DIR"
         raise FileNotFoundError(

@@ -13,6 +13,9 @@ The input is the data set's rollout columns plus a terrain accessor (``ds.column
 - **Inputs.** Each row's crop (``_crop``) on its terrain, heading-frame, at the start position.
 - **Split by terrain**, never by row, stratified by terrain kind: ``val_fraction`` and
   ``test_fraction`` of each kind's terrains (at least one each where a kind has three or more).
+  A data set too small to hold out any terrain (fewer than three of every kind) still trains, for
+  a smoke test, with a one-line warning naming the split's sizes: early stopping then watches the
+  training rows (``metrics["stopped_on"] == "train"``) and there are no test metrics.
 - **Objective.** ``classification``: binary cross-entropy on class-balanced batches (half
   successes, half failures, drawn with replacement). ``regression``: the paper's alternative,
   squared error of ``sigmoid(logit)`` against ``1 + return`` (returns are in [-1, 0]: 0 for a
@@ -281,6 +284,34 @@ def split_terrains(
     return {k: np.sort(np.asarray(v, dtype=np.int64)) for k, v in out.items()}
 
 
+def split_warning(
+    split: Mapping[str, NDArray[np.int64]], ex: Examples, cfg: TrainConfig
+) -> str | None:
+    """One line naming the sizes of a ``split_terrains`` split that holds no validation or no
+    test terrains, and what follows from it; None when both hold some."""
+    if len(split["val"]) and len(split["test"]):
+        return None
+    sizes = ", ".join(
+        f"{k} {len(v)} terrains ({int(np.isin(ex.terrain, v).sum())} rows)"
+        for k, v in split.items()
+    )
+    follows = []
+    if not len(split["val"]):
+        follows.append("early stopping watches the training rows")
+    if not len(split["test"]):
+        follows.append("there are no test metrics")
+    kinds, counts = np.unique(
+        [str(ex.kind[ex.terrain == t][0]) for t in np.unique(ex.terrain)], return_counts=True
+    )
+    per_kind = ", ".join(f"{n} {k}" for k, n in zip(kinds, counts, strict=True))
+    why = (
+        f"each kind needs 3 or more terrains to hold one out (here {per_kind})"
+        if counts.min() < 3
+        else f"val_fraction {cfg.val_fraction}, test_fraction {cfg.test_fraction}"
+    )
+    return f"too few terrains to split: {sizes}; {' and '.join(follows)}; {why}"
+
+
 def augment(
     x: torch.Tensor, crop: CropConfig, cfg: TrainConfig, gen: torch.Generator
 ) -> torch.Tensor:
@@ -347,7 +378,9 @@ class TrainResult:
     model: AffordanceModel
     """The model (best validation epoch)."""
     metrics: dict[str, Any]
-    """``{"val": report, "test": report}`` (``metrics.report``), plus row counts."""
+    """``{"val": report, "test": report}`` (``metrics.report``; a split without rows has none),
+    row counts, epochs, and ``stopped_on``: the rows early stopping watched (``"val"``, or
+    ``"train"`` when there were no validation terrains)."""
     split: dict[str, list[int]]
     """Terrain indices of each split."""
     history: list[dict[str, float]]
@@ -362,12 +395,17 @@ def train_on_examples(
     *,
     robot: str,
     terrain: Callable[[int], Terrain] | None = None,
+    warn_split: bool = True,
 ) -> TrainResult:
     """Split ``ex`` by terrain, train with early stopping, evaluate (module doc). terrain: the
     accessor, for the back-shift augmentation of the training rows (``_backshift``); without it
-    there is none."""
+    there is none. warn_split: log the warning of a split without validation or test terrains
+    (``split_warning``)."""
     t0 = time.perf_counter()
     split = split_terrains(ex.terrain, ex.kind, cfg)
+    warning = split_warning(split, ex, cfg)
+    if warning and warn_split:
+        log.warning("%s", warning)
     parts = {k: ex.take(np.isin(ex.terrain, v)) for k, v in split.items()}
     tr, va = parts["train"], parts["val"]
     if len(tr.success) == 0:
@@ -378,16 +416,19 @@ def train_on_examples(
         extra = backshift(tr, terrain, cfg, robot=robot)
         log.info("back-shift: %d extra training rows from %d", len(extra.success), len(tr.success))
         tr = tr.concat(extra)
-    if len(va.success) == 0:
+    stopped_on = "val" if len(va.success) else "train"
+    if stopped_on == "train":
         va = tr  # a tiny set (fewer than 3 terrains of every kind): early-stop on training rows
     threads = torch.get_num_threads()
     torch.set_num_threads(cfg.threads)
     teachers: list[AffordanceNet] = []
     try:
         for k in range(cfg.teachers):
-            teachers.append(_fit(tr, va, replace(cfg, seed=cfg.seed + 1 + k))[0])
+            seed = cfg.seed + 1 + k
+            teachers.append(_fit(tr, va, replace(cfg, seed=seed), val_name=stopped_on)[0])
             log.info("teacher %d of %d trained", k + 1, cfg.teachers)
-        net, history = _fit(tr, va, cfg, _Mean(teachers) if teachers else None)
+        teacher = _Mean(teachers) if teachers else None
+        net, history = _fit(tr, va, cfg, teacher, val_name=stopped_on)
     finally:
         torch.set_num_threads(threads)
     metrics: dict[str, Any] = {}
@@ -410,6 +451,7 @@ def train_on_examples(
             metrics[name] = report(part.success, scores(net, part), part.kind)
     metrics["rows"] = {k: len(v.success) for k, v in parts.items()}
     metrics["epochs"] = len(history)
+    metrics["stopped_on"] = stopped_on
     model = AffordanceModel(net, cfg.crop, robot=robot, objective=cfg.objective)
     return TrainResult(
         model=model,
@@ -418,6 +460,10 @@ def train_on_examples(
         history=history,
         wall_s=time.perf_counter() - t0,
     )
+
+
+_WATCHED = {"val": "val", "train": "val = train rows"}
+"""How the epoch log lines name the rows early stopping watches."""
 
 
 class _Mean(nn.Module):
@@ -432,10 +478,16 @@ class _Mean(nn.Module):
 
 
 def _fit(
-    tr: Examples, va: Examples, cfg: TrainConfig, teacher: nn.Module | None = None
+    tr: Examples,
+    va: Examples,
+    cfg: TrainConfig,
+    teacher: nn.Module | None = None,
+    *,
+    val_name: str = "val",
 ) -> tuple[AffordanceNet, list[dict[str, float]]]:
     """Adam on balanced batches with augmentation; early stopping on the validation loss. With
-    a ``teacher``, the targets of each batch are its probabilities on the augmented batch."""
+    a ``teacher``, the targets of each batch are its probabilities on the augmented batch.
+    val_name: what ``va`` is, in the log lines (``"train"``: the training rows themselves)."""
     gen = torch.Generator().manual_seed(cfg.seed)
     torch.manual_seed(cfg.seed)
     net: nn.Module = (
@@ -470,7 +522,7 @@ def _fit(
         net.eval()
         val = balanced_loss(net, va, cfg.objective)
         history.append({"epoch": epoch, "train_loss": total / steps, "val_loss": val})
-        log.info("epoch %d: train %.4f  val %.4f", epoch, total / steps, val)
+        log.info("epoch %d: train %.4f  %s %.4f", epoch, total / steps, _WATCHED[val_name], val)
         bar.update()
         if val < best - 1e-5:
             best, best_state, since = val, copy.deepcopy(net.state_dict()), 0

@@ -5,10 +5,17 @@ summary), ``report.md`` (the paper-style tables: success, interventions on succe
 time-outs, path choices, with and without modulation) and one ``paths_<scenario>_<robot>.png``
 per row (the runs' paths over the scene, both modes). A robot whose affordance model is missing
 is reported as such, not run.
+
+The settings are the runs, seed, time-out, the (scenario, robot) pairs and the sha256 of each
+robot's model weights. A re-run with the same settings reuses every pair already done
+(``results.json`` is written after each pair, so an interrupted report resumes where it
+stopped; a finished one is only written out again); other settings are refused, naming what
+changed (``runs: 1 -> 2``), unless ``--force``.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 from pathlib import Path
@@ -16,10 +23,18 @@ from typing import Any
 
 import numpy as np
 
+from vamos_sim._changes import describe_changes
 from vamos_sim.nav.bench import ALL, FORMAT, FORMAT_VERSION, bench_one
 from vamos_sim.nav.runner import RunResult
 from vamos_sim.nav.scenarios import get_scenario
-from vamos_sim.outputs import atomic_path, atomic_write, prepare_output, write_json, write_manifest
+from vamos_sim.outputs import (
+    atomic_path,
+    atomic_write,
+    prepare_output,
+    read_bytes,
+    write_json,
+    write_manifest,
+)
 
 log = logging.getLogger(__name__)
 
@@ -75,24 +90,30 @@ def write_report(
     seed: int,
     force: bool,
     timeout_s: float = 180.0,
-    which: tuple[tuple[str, str], ...] = ALL,
+    which: tuple[tuple[str, str], ...] | None = None,
     affordances: dict[str, str] | None = None,
 ) -> dict[str, Any]:
-    """Run ``which`` ((scenario, robot) pairs) and write the report (module docstring).
-    affordances: robot -> model directory (default: the shipped models)."""
+    """Run ``which`` ((scenario, robot) pairs; default ``ALL``) and write the report (module
+    docstring). affordances: robot -> model directory (default: the shipped models)."""
+    from vamos_sim import affordance as aff
+
+    which = ALL if which is None else which
+    models = {r: (affordances or {}).get(r, r) for r in sorted({r for _, r in which})}
     settings = {
         "runs": runs,
         "seed": seed,
         "timeout_s": timeout_s,
         "which": [list(w) for w in which],
+        "models": {r: aff.weights_sha256(m) for r, m in models.items()},
     }
-    prepare_output(
+    prep = prepare_output(
         out,
         FORMAT,
         force=force,
         owned=list(OWNED),
-        changes=lambda m: None if m.get("settings") == settings else "other settings",
+        changes=lambda m: describe_changes(m.get("settings"), settings),
     )
+    done = _results_so_far(out) if prep.state == "resume" else {}
     write_manifest(out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)
     results: dict[str, Any] = {}
     lines = [
@@ -106,30 +127,63 @@ def write_report(
         "time-outs | path choice |",
         "|---|---|---|---|---|---|---|",
     ]
+    reused = 0
     for scenario, robot in which:
         key = f"{scenario}/{robot}"
-        t0 = time.perf_counter()
-        try:
-            res, summ = bench_one(
-                scenario,
-                robot,
-                runs=runs,
-                seed=seed,
-                timeout_s=timeout_s,
+        paths_png = out / f"paths_{scenario}_{robot}.png"
+        if key in done and ("error" in done[key] or paths_png.is_file()):
+            results[key] = done[key]
+            reused += 1
+        else:
+            results[key] = _bench_pair(
+                scenario, robot, paths_png, runs=runs, seed=seed, timeout_s=timeout_s,
                 affordance=(affordances or {}).get(robot),
-            )
-        except FileNotFoundError as e:
-            results[key] = {"error": str(e)}
-            lines.append(f"| {scenario} | {robot} | - | not run: {e} | | | |")
+            )  # fmt: skip
+            write_json(out / "results.json", {**done, **results})  # what a re-run reuses
+        summ = results[key]
+        if "error" in summ:
+            lines.append(f"| {scenario} | {robot} | - | not run: {summ['error']} | | | |")
             continue
-        summ["wall_s"] = round(time.perf_counter() - t0, 1)
-        results[key] = summ
         for mode, s in summ.items():
             if isinstance(s, dict):
                 lines.append(_row(scenario, robot, mode.split("_")[0], s))
-        plot_paths(out / f"paths_{scenario}_{robot}.png", scenario, seed, res)
+    if reused:
+        log.info("%s: %d of %d results reused (the same settings)", out, reused, len(which))
     lines += ["", "Paths: `paths_<scenario>_<robot>.png`."]
     write_json(out / "results.json", results)
     atomic_write(out / "report.md", "\n".join(lines) + "\n")
     write_manifest(out, FORMAT, FORMAT_VERSION, complete=True, settings=settings)
     return results
+
+
+def _bench_pair(
+    scenario: str,
+    robot: str,
+    paths_png: Path,
+    *,
+    runs: int,
+    seed: int,
+    timeout_s: float,
+    affordance: str | None,
+) -> dict[str, Any]:
+    """One (scenario, robot) pair of the report: its summary by mode (and wall time) with its
+    path figure, or ``{"error": why}`` for a robot without an affordance model."""
+    t0 = time.perf_counter()
+    try:
+        res, summ = bench_one(
+            scenario, robot, runs=runs, seed=seed, timeout_s=timeout_s, affordance=affordance
+        )
+    except FileNotFoundError as e:
+        return {"error": str(e)}
+    summ["wall_s"] = round(time.perf_counter() - t0, 1)
+    plot_paths(paths_png, scenario, seed, res)
+    return summ
+
+
+def _results_so_far(out: Path) -> dict[str, Any]:
+    """The pairs an earlier run of the same settings finished (its ``results.json``)."""
+    try:
+        doc = json.loads(read_bytes(out / "results.json"))
+    except (FileNotFoundError, ValueError):
+        return {}
+    return doc if isinstance(doc, dict) else {}

@@ -260,7 +260,9 @@ def training_figure(run: str | Path, *, out: Path | None = None) -> Path:
         ep = [h["epoch"] for h in hist]
         fig, axes = plt.subplots(1, 2, figsize=FIGURE_SIZES[TRAINING_PNG], constrained_layout=True)
         axes[0].plot(ep, [h["train_loss"] for h in hist], label="train (balanced batches)")
-        axes[0].plot(ep, [h["val_loss"] for h in hist], label="validation (class-balanced)")
+        no_val = doc.get("metrics", {}).get("stopped_on") == "train"
+        watched = "training rows: no validation terrains" if no_val else "validation"
+        axes[0].plot(ep, [h["val_loss"] for h in hist], label=f"{watched} (class-balanced)")
         best = int(np.argmin([h["val_loss"] for h in hist]))
         axes[0].axvline(ep[best], color="0.5", ls="--", lw=1, label=f"kept: epoch {ep[best]}")
         axes[0].set_xlabel("epoch")
@@ -274,7 +276,7 @@ def training_figure(run: str | Path, *, out: Path | None = None) -> Path:
         axes[1].barh(kinds, auc, color="tab:green")
         axes[1].set_xlim(0.5, 1.0)
         axes[1].set_xlabel("validation ROC-AUC (kept model)")
-        axes[1].set_title("per terrain kind")
+        axes[1].set_title("no validation terrains" if no_val else "per terrain kind")
         return _save(fig, dest)
     if (d / "train.log").is_file():
         h = policy_history((d / "train.log").read_text(encoding="utf-8", errors="replace"))
