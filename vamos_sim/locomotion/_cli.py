@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import json
 import logging
 import math
@@ -69,8 +71,6 @@ RUN_FILES = ("checkpoint.pt", "progress.json", "train.log")
 
 def run_train(cfg: TrainPolicyConfig) -> int:
     """Train; returns an exit code (2 for a user error, one line on stderr)."""
-    from vamos_sim.locomotion.train import Trainer
-
     if cfg.iterations < 0 or cfg.num_envs < 1:
         raise UserError(
             f"--iterations must be >= 0 and --num-envs >= 1, got {cfg.iterations} and "
@@ -94,6 +94,56 @@ def run_train(cfg: TrainPolicyConfig) -> int:
     handler = logging.FileHandler(out / "train.log")
     handler.setFormatter(logging.Formatter("%(asctime)s %(message)s"))
     logging.getLogger("vamos_sim").addHandler(handler)
+    # rsl-rl prints its configuration (observation sets, actor, critic: ~30 lines) to stdout:
+    # those lines go to train.log alone, so the command's stdout holds only what it prints.
+    library = logging.getLogger(RSL_RL_LOGGER)
+    library.propagate = False
+    library.setLevel(logging.INFO)
+    library.addHandler(handler)
+    stream = _LinesToLog(library)
+    try:
+        with contextlib.redirect_stdout(stream):
+            return _train(cfg, source)
+    finally:
+        stream.flush()
+        logging.getLogger("vamos_sim").removeHandler(handler)
+        library.removeHandler(handler)
+        handler.close()
+
+
+#: The logger rsl-rl's own prints go to (only train.log's handler is on it).
+RSL_RL_LOGGER = "vamos_sim.locomotion.rsl_rl"
+
+
+class _LinesToLog(io.TextIOBase):
+    """A text stream whose complete lines become INFO records of ``logger`` (blank ones
+    dropped): where ``print`` goes while rsl-rl runs."""
+
+    def __init__(self, logger: logging.Logger) -> None:
+        self.logger, self.pending = logger, ""
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, text: str) -> int:
+        *lines, self.pending = (self.pending + text).split("\n")
+        for line in lines:
+            if line.strip():
+                self.logger.info("rsl-rl: %s", line.rstrip())
+        return len(text)
+
+    def flush(self) -> None:
+        if self.pending.strip():
+            self.logger.info("rsl-rl: %s", self.pending.rstrip())
+        self.pending = ""
+
+
+def _train(cfg: TrainPolicyConfig, source: Path | None) -> int:
+    """The training run of :func:`run_train` (``OUT`` prepared, ``source`` the checkpoint to
+    resume or None)."""
+    from vamos_sim.locomotion.train import Trainer
+
+    out = cfg.out
     # One torch thread: on 2 shared cores, 2 OpenMP threads made a PPO update 35x slower
     # (12 s against 0.33 s; the threads spin-wait while the other engineers' jobs hold the cores).
     torch.set_num_threads(1)

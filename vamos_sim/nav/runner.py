@@ -13,7 +13,8 @@ the map, diverged physics) or when stuck (the base moved less than ``stuck_m`` i
 ``stuck_window_s`` while tracking), the robot is put back at the last waypoint it reached (or its
 start), facing the goal, and settles again; the next fall or stall after ``max_interventions``
 ends the run as failed. A run that has not reached the goal after ``timeout_s`` (3 min) is a
-time-out.
+time-out. Progress (``vamos_sim.logs.progress``) counts simulated seconds over the batch: each
+run up to its time-out, a run that ends adding the rest of its time-out at once.
 
 **Observers.** Inside ``with observe(obs):`` every ``run_batch`` tells ``obs`` (a
 :class:`RunObserver`) what it does: the batch's scene and jobs, each run's base pose every 0.5 s,
@@ -270,7 +271,11 @@ def run_batch(
     obs = _OBSERVER.get()
     if obs is not None:
         obs.start(scenario, robot, jobs)
-    bar = progress(n, desc=f"bench {scenario.name}/{robot}", unit="run")
+    # Progress in simulated seconds over the batch: each run counts up to its time-out, a run
+    # that ends counts the rest of it at once; so the bar moves (with a time left) while all the
+    # runs are still going, as they do together to the end for a slow robot.
+    budget = math.ceil(n * cfg.timeout_s)
+    bar = progress(budget, desc=f"bench {scenario.name}/{robot} ({n} runs)", unit="sim-s")
     with bar, make_backend("native", model, num_threads=cfg.num_threads, max_batch=n) as phys:
         while active.any():
             for k in np.flatnonzero(active).tolist():
@@ -381,8 +386,10 @@ def run_batch(
             settle_left[rows[settling]] -= 1
             t_run[rows[~settling]] += dt
             steps += 1
-            bar.update(n - int(active.sum()) - bar.n)
-        bar.update(n - bar.n)
+            if steps % 10 == 0:
+                done_s = np.where(active, np.minimum(t_run, cfg.timeout_s), cfg.timeout_s).sum()
+                bar.update(max(0, min(budget, int(done_s)) - bar.n))
+        bar.update(budget - bar.n)
     for k, res in enumerate(results):
         res.plans = machines[k].plans
     if obs is not None:
