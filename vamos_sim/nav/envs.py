@@ -16,11 +16,23 @@ scripted planner's candidate pixel paths, normalised the same way (unused rows 0
 ``candidate_mask`` (P,) which rows hold a candidate; ``elevation`` (64, 64) the 16 m x 16 m map
 around the robot on 0.25 m cells, metres relative to the ground under the robot (unknown: 0);
 ``elevation_known`` (64, 64) 1 where known. Row = y, column = x of the world, the robot at the
-centre. Action: ``Discrete(P)``, the candidate to follow (a row without one means row 0);
-:meth:`NavEnv.step_path` gives a pixel path of one's own instead. The robot (its default
-controller, physics) then tracks the path's first m waypoints, re-plans after 20 s, rotates
-while the goal is out of view, until the next decision. Reward 1 on reaching the goal, -1 on a
-fall or a stall (no interventions here), else 0; ``truncated`` at the time-out.
+centre.
+
+``candidate_mask`` (P,) int8: 1 for each row holding a candidate, which are rows 0..n-1 (n >= 1
+at a decision: the scripted planner's samples whose pixel path reaches the ground ahead, in its
+order, at most P); 0 for the empty rows after them, and everywhere once the episode has ended
+(no decision pending). Nothing else filters it: every candidate the planner proposed and that
+can be walked onto the ground is offered, whatever an affordance model would score it.
+
+Action: ``Discrete(P)``, the row of the candidate to follow. An action outside the space
+(``99``, ``-1``, ``1.5``) or on a row whose mask entry is 0 raises ``ValueError`` naming the
+valid rows (nothing is stepped); with an all-zero mask (the episode has ended) the action is not
+used. ``env.action_space.sample()`` draws among the current candidates (the mask of the last
+observation); ``sample(mask=...)`` as in gymnasium. :meth:`NavEnv.step_path` gives a pixel path
+of one's own instead. The robot (its default controller, physics) then tracks the path's first m
+waypoints, re-plans after 20 s, rotates while the goal is out of view, until the next decision.
+Reward 1 on reaching the goal, -1 on a fall or a stall (no interventions here), else 0;
+``truncated`` at the time-out.
 """
 
 from __future__ import annotations
@@ -54,6 +66,22 @@ MAX_CANDIDATES = 8
 """Rows of the ``candidates`` observation."""
 MAP_CELLS = 64
 """Cells per side of the ``elevation`` observation (16 m / 0.25 m)."""
+
+
+class CandidateSpace(spaces.Discrete):
+    """``Discrete(P)`` whose ``sample()`` (no mask given) draws among the rows of the last
+    observation's ``candidate_mask`` (``current_mask``: every row until the first one)."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__(n)
+        self.current_mask = np.ones(n, np.int8)
+
+    def sample(
+        self, mask: NDArray[np.int8] | None = None, probability: NDArray[np.int8] | None = None
+    ) -> np.int64:
+        if mask is None and probability is None and self.current_mask.any():
+            mask = self.current_mask
+        return super().sample(mask=mask, probability=probability)
 
 
 class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
@@ -94,7 +122,8 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
                 "elevation_known": spaces.MultiBinary([MAP_CELLS, MAP_CELLS]),
             }
         )
-        self.action_space = spaces.Discrete(p)  # type: ignore[assignment]
+        self._actions = CandidateSpace(p)
+        self.action_space = self._actions  # type: ignore[assignment]
         self._world: list[NDArray[np.float64]] = []
         self._labels: list[str] = []
         self._pixels: list[NDArray[np.float64]] = []
@@ -128,12 +157,22 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
     def step(
         self, action: int
     ) -> tuple[dict[str, NDArray[Any]], float, bool, bool, dict[str, Any]]:
+        p = MAX_CANDIDATES
+        if isinstance(action, bool | np.bool_) or not self.action_space.contains(action):
+            raise ValueError(
+                f"action {action!r} is outside the action space Discrete({p}): give the row "
+                f"0..{p - 1} of a candidate whose candidate_mask entry is 1"
+            )
         a = int(action)
-        if not self._world:
-            outcome = self._advance()
-        else:
-            self.sm.set_plan(self.t, self._world[a if a < len(self._world) else 0])
-            outcome = self._advance()
+        if self._world:
+            if a >= len(self._world):
+                rows = f"0..{len(self._world) - 1}" if len(self._world) > 1 else "0"
+                raise ValueError(
+                    f"action {a} is masked out: candidate_mask[{a}] is 0 (rows {rows} hold this "
+                    "decision's candidates); give one of those, e.g. env.action_space.sample()"
+                )
+            self.sm.set_plan(self.t, self._world[a])
+        outcome = self._advance()
         reward = {"goal": 1.0, "fall": -1.0, "stuck": -1.0}.get(outcome, 0.0)
         terminated = outcome in ("goal", "fall", "stuck")
         truncated = outcome == "timeout"
@@ -151,8 +190,13 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         """Follow a (k, 2) pixel path of one's own (pixels of the current image)."""
         view = self._view()
         world, _ = _candidates_world(view, [np.asarray(pixel_path, dtype=np.float64)])
-        if world:
-            self._world, self._labels, self._pixels = world, ["given"], [np.asarray(pixel_path)]
+        if not world:
+            raise ValueError(
+                "step_path: the pixel path does not reach the ground ahead of the robot (fewer "
+                "than 2 of its points land on the terrain, leading away); give pixels of the "
+                "ground in the current image"
+            )
+        self._world, self._labels, self._pixels = world, ["given"], [np.asarray(pixel_path)]
         return self.step(0)
 
     def close(self) -> None:
@@ -202,6 +246,7 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
             yaw, pitch, roll = euler(q)
             act = self.sm.update(self.t, xy, yaw, lambda: self._goal_uv()[1])
             if act.mode == "done":
+                self._world = []  # no decision pending: the mask is all 0
                 return "goal"
             if act.mode == "plan":
                 view = self._view()
@@ -253,6 +298,7 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
             for i, p in enumerate(self._pixels):
                 cands[i, : len(p)] = np.clip(p / size, 0.0, 1.0)
                 mask[i] = 1
+        self._actions.current_mask = mask.copy()  # what sample() draws among
         t = self.scenario.terrain
         here = self.q[:2]
         h, _ = elevation_map(t, here, SensingConfig())
