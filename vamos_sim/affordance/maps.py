@@ -86,12 +86,33 @@ SCENES: dict[str, Callable[[], Terrain]] = {
 
 
 def resolve_terrain(terrain: str, *, seed: int = 0, index: int = 0) -> Terrain:
-    """A scene name, a generator kind or a terrain-set directory -> the terrain (module doc)."""
+    """A scene name, a generator kind or a terrain-set directory -> the terrain (module doc).
+    A ``seed`` other than 0 is for a kind alone, an ``index`` other than 0 for a set alone:
+    given with another ``terrain`` it would do nothing, so it is a ``ValueError``."""
+    p = Path(terrain)
+    what = (
+        "a scene"
+        if terrain in SCENES
+        else "a generator kind"
+        if terrain in kinds()
+        else "a terrain-set directory"
+        if p.is_dir()
+        else None
+    )
+    if seed != 0 and what not in (None, "a generator kind"):
+        raise ValueError(
+            f"--seed {seed} is for a generator kind, and --terrain {terrain!r} is {what}; "
+            "drop --seed" + (" (give --index I for a terrain of the set)" if p.is_dir() else "")
+        )
+    if index != 0 and what not in (None, "a terrain-set directory"):
+        raise ValueError(
+            f"--index {index} is for a terrain-set directory, and --terrain {terrain!r} is "
+            f"{what}; drop --index" + (" (give --seed S instead)" if terrain in kinds() else "")
+        )
     if terrain in SCENES:
         return SCENES[terrain]()
     if terrain in kinds():
         return generate(terrain, seed=seed)
-    p = Path(terrain)
     if p.is_dir():
         ts = load_set(p)
         if not 0 <= index < len(ts):

@@ -50,6 +50,11 @@ def run_terrain_show(args: TerrainShowArgs) -> int:
 
     if args.out is None and not args.rerun and args.rerun_save is None:
         raise UserError("give --out x.png, --rerun or --rerun-save FILE.rrd (or several)")
+    if args.affordance is not None and not args.rerun and args.rerun_save is None:
+        raise UserError(
+            f"--affordance {args.affordance} draws its layers into the rerun recording only (the "
+            "PNG has none): add --rerun or --rerun-save FILE.rrd, or drop --affordance"
+        )
     check_save_path(args.rerun_save)
     if args.out is not None:
         code = run_show(ShowArgs(dir=args.dir, out=args.out, index=args.index))

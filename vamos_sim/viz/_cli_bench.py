@@ -24,11 +24,47 @@ class BenchVizConfig(BenchConfig):
     """Runs per mode whose camera view is ray-cast into the recording (>= 0)."""
 
 
+def check_options(cfg: BenchVizConfig) -> None:
+    """An option that would do nothing with the others given is a one-line error: ``--out`` and
+    ``--force`` belong to ``--all``; ``--all`` runs both built-in robots with their shipped
+    models and writes a report (no ``--robot``, ``--affordance``, ``--json``);
+    ``--rerun-camera-runs`` belongs to ``--rerun`` / ``--rerun-save``."""
+    defaults = BenchVizConfig()
+    if not cfg.all:
+        for flag, given in (("--out", cfg.out is not None), ("--force", cfg.force)):
+            if given:
+                raise UserError(
+                    f"{flag} belongs to --all (the report directory); give --all --out DIR, "
+                    f"or drop {flag} (--scenario prints its table; --json adds a JSON line)."
+                )
+    else:
+        ignored = [
+            (f"--robot {cfg.robot}", cfg.robot != defaults.robot),
+            (f"--affordance {cfg.affordance}", cfg.affordance is not None),
+            ("--json", cfg.json),
+        ]
+        for flag, given in ignored:
+            if given:
+                raise UserError(
+                    f"{flag} does nothing with --all (it runs both built-in robots with their "
+                    f"shipped models and writes a report); drop it, or give --scenario NAME "
+                    "instead of --all."
+                )
+    if cfg.rerun_camera_runs != defaults.rerun_camera_runs and not (
+        cfg.rerun or cfg.rerun_save is not None
+    ):
+        raise UserError(
+            f"--rerun-camera-runs {cfg.rerun_camera_runs} does nothing without --rerun or "
+            "--rerun-save FILE.rrd; give one, or drop it."
+        )
+
+
 def run_bench(cfg: BenchVizConfig) -> int:
     """``vamos-sim bench`` with ``--rerun`` / ``--rerun-save``; ``--all`` also writes figures."""
     check_save_path(cfg.rerun_save)
     if cfg.rerun_camera_runs < 0:
         raise UserError(f"--rerun-camera-runs must be >= 0, got {cfg.rerun_camera_runs}")
+    check_options(cfg)
     rec = None
     if cfg.rerun or cfg.rerun_save is not None:
         from vamos_sim.nav.scenarios import expand

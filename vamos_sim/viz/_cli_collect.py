@@ -10,17 +10,23 @@ from vamos_sim.data.collect import run as run_collect_only
 from vamos_sim.errors import UserError
 from vamos_sim.viz._session import check_save_path, open_recording
 
+#: ``--rerun-terrains``' default.
+RERUN_TERRAINS = 4
+
 
 @dataclass(frozen=True, kw_only=True)
 class CollectVizConfig(CollectConfig):
     """``vamos-sim collect``: a robot's labelled data set over a terrain set."""
 
+    # Redeclared for its help text alone (CollectConfig's names a command that does not exist).
+    robot: str
+    """A registered robot's name: spot, hound or a plugin's (``vamos-sim robots list``)."""
     rerun: bool = False
     """After collecting, spawn the rerun viewer with the rollouts of the first --rerun-terrains
     terrains (rolled out again from the rows: a data set keeps no paths)."""
     rerun_save: Path | None = None
     """Write that recording to this .rrd file instead of (or as well as) spawning a viewer."""
-    rerun_terrains: int = 4
+    rerun_terrains: int = RERUN_TERRAINS
     """Terrains (the first N of the set) to record with --rerun/--rerun-save (>= 1)."""
 
 
@@ -29,6 +35,11 @@ def run_collect(cfg: CollectVizConfig) -> int:
     check_save_path(cfg.rerun_save)
     if cfg.rerun_terrains < 1:
         raise UserError(f"--rerun-terrains must be >= 1, got {cfg.rerun_terrains}")
+    if cfg.rerun_terrains != RERUN_TERRAINS and not (cfg.rerun or cfg.rerun_save is not None):
+        raise UserError(
+            f"--rerun-terrains {cfg.rerun_terrains} does nothing without --rerun or --rerun-save "
+            "FILE.rrd; give one, or drop it"
+        )
     code = run_collect_only(cfg)
     if code or not (cfg.rerun or cfg.rerun_save is not None):
         return code

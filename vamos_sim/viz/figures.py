@@ -124,6 +124,12 @@ def dataset_figure(data: str | Path, *, out: Path | None = None) -> Path:
 
 def _results(report: str | Path) -> dict[str, Any]:
     path = Path(report) / "results.json"
+    if not Path(report).is_dir():
+        what = "is a file, not a directory" if Path(report).exists() else "does not exist"
+        raise UserError(
+            f"no benchmark report at {str(report)!r}: it {what}; give the directory of a "
+            "`vamos-sim bench --all --out DIR` report"
+        )
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
@@ -250,6 +256,12 @@ def training_figure(run: str | Path, *, out: Path | None = None) -> Path:
     """The training curve of a trained model (module docstring): an affordance model directory
     (its ``metrics.json`` ``history``) or a ``train-policy`` run directory (its ``train.log``)."""
     d = Path(run)
+    if not d.is_dir():
+        what = "is a file, not a directory" if d.exists() else "does not exist"
+        raise UserError(
+            f"no model or run at {str(d)!r}: it {what}; give a `vamos-sim train-affordance "
+            "--out DIR` model or a `vamos-sim train-policy --out DIR` run directory"
+        )
     dest = Path(out) if out is not None else d / TRAINING_PNG
     plt = _plt()
     if (d / "metrics.json").is_file():
@@ -349,9 +361,8 @@ def affordance_figure(
         try:
             model = aff.load(m)
         except (FileNotFoundError, ValueError) as e:
-            missing[m] = str(e)
+            missing[m] = str(e)  # said once, by the caller (the CLI prints each), or the error
             maps[m] = None
-            log.warning("affordance figure: %s: %s", m, e)
             continue
         maps[m] = model.dense(scene.heights, scene.cell_size)
     if len(missing) == len(models):
