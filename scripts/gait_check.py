@@ -32,7 +32,7 @@ import numpy as np
 from vamos_sim.data.labels import LabelConfig
 from vamos_sim.data.rollouts import RolloutLabels, label_states
 from vamos_sim.robots import DefaultPosePD, get_robot
-from vamos_sim.robots._frames import rotate_inverse
+from vamos_sim.robots.frames import rotate_inverse
 from vamos_sim.robots.gait import make_blind_trot_controller, make_trot_controller, roll_pitch
 from vamos_sim.robots.spot import make_spot_controller
 from vamos_sim.sim.engine import make_initial_state, simulate

@@ -12,7 +12,7 @@ from vamos_sim.data import label_rollouts
 from vamos_sim.data.labels import LabelConfig
 from vamos_sim.data.rollouts import label_states
 from vamos_sim.robots import SPOT_REST_POSE, SPOT_STAND_POSE, get_robot
-from vamos_sim.robots._frames import rotate_inverse
+from vamos_sim.robots.frames import rotate_inverse
 from vamos_sim.robots.gait import (
     TrotGait,
     TrotGaitConfig,

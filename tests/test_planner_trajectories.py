@@ -13,11 +13,11 @@ from vamos_sim.cli import main
 from vamos_sim.planner.labels import HindsightConfig, hindsight_labels
 from vamos_sim.planner.trajectories import (
     pursuit_trajectories,
-    quat_yaw,
     random_starts,
     smooth_random_paths,
 )
 from vamos_sim.planner.vlm_data import VlmDataConfig
+from vamos_sim.robots.frames import yaw_of
 from vamos_sim.terrain import Terrain
 
 FLAT = Terrain(heights=np.zeros((200, 200), np.float32), cell_size=0.05)  # 10 m x 10 m
@@ -51,10 +51,10 @@ def test_smooth_paths_bound_curvature_and_stay_on_the_map() -> None:
     np.testing.assert_allclose(line[0], np.column_stack([1 + 0.2 * np.arange(21), np.full(21, 5)]))
 
 
-def test_quat_yaw() -> None:
+def test_yaw_of_a_quaternion() -> None:
     yaw = np.array([0.3, -2.0, 3.0])
     q = np.column_stack([np.cos(yaw / 2), 0 * yaw, 0 * yaw, np.sin(yaw / 2)])
-    np.testing.assert_allclose(quat_yaw(q), yaw, atol=1e-12)
+    np.testing.assert_allclose(yaw_of(q), yaw, atol=1e-12)
 
 
 def _distance_to_polyline(p: np.ndarray, poly: np.ndarray) -> np.ndarray:
@@ -108,7 +108,7 @@ def test_pursuit_is_the_default_source_of_the_cli(tmp_path: Path) -> None:
     assert manifest["source"] == "pursuit" and manifest["physics"] is True
     assert manifest["trajectory_note"].startswith("physics: Hound's pure-pursuit")
     assert manifest["records"] > 0 and manifest["short"] == manifest["long"]
-    with pytest.raises(ValueError, match=r"source='pursuit'.*--source rollouts"):
+    with pytest.raises(ValueError, match=r"source 'pursuit'.*--source rollouts"):
         VlmDataConfig(out=out, robot="spot")
     with pytest.raises(ValueError, match=r"pursuit_max_curvature .*-0\.1"):
         VlmDataConfig(out=out, pursuit_max_curvature=-0.1)

@@ -17,7 +17,7 @@ from vamos_sim.robots import (
     robots,
     spot_leg_ik,
 )
-from vamos_sim.robots._frames import rotate_inverse, yaw_of
+from vamos_sim.robots.frames import rotate_inverse, yaw_of
 from vamos_sim.sim import build_scene, initial_qpos
 from vamos_sim.terrain import Terrain
 

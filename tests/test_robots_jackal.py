@@ -18,7 +18,7 @@ from _robot_sim import drive
 
 from vamos_sim import cli
 from vamos_sim.robots import RobotSpec, get_robot
-from vamos_sim.robots._frames import yaw_of
+from vamos_sim.robots.frames import yaw_of
 from vamos_sim.sim import build_scene, initial_qpos
 from vamos_sim.terrain import Terrain
 

@@ -53,14 +53,13 @@ from vamos_sim.affordance._features import _DiffNet
 from vamos_sim.affordance._model import AffordanceModel
 from vamos_sim.affordance._net import AffordanceNet
 from vamos_sim.affordance.metrics import report
+from vamos_sim.data.labels import LABEL_CAUSES
 from vamos_sim.errors import ConfigError, check_field
 from vamos_sim.logs import progress
 from vamos_sim.terrain import Terrain
 
 log = logging.getLogger(__name__)
 
-LABEL_CAUSES = ("timeout", "wall", "fall")
-"""Causes that are traversability labels (success iff ``timeout``)."""
 REQUIRED_COLUMNS = ("terrain_index", "kind", "x", "y", "heading", "success", "valid", "cause")
 """Columns training reads (``returns`` too for the regression objective)."""
 

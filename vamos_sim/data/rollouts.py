@@ -46,7 +46,7 @@ from vamos_sim.data.labels import (
     roll_pitch,
 )
 from vamos_sim.robots import RobotSpec, get_robot, robots
-from vamos_sim.robots._model import free_joint_addresses
+from vamos_sim.robots.addresses import free_joint_addresses
 from vamos_sim.sim.engine import (
     BACKENDS,
     PhysicsBackend,

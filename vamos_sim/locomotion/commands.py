@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vamos_sim.locomotion.config import CommandConfig
-from vamos_sim.robots._frames import wrap_angle
+from vamos_sim.robots.frames import wrap_angle
 
 
 class Commands:

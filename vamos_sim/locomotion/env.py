@@ -34,7 +34,7 @@ from vamos_sim.locomotion.curriculum import Curriculum
 from vamos_sim.locomotion.rewards import RewardInputs, reward_terms, total_reward
 from vamos_sim.locomotion.tiles import build_grid
 from vamos_sim.robots import SPOT_JOINTS, DefaultPosePD, LocomotionState, SpotController, get_robot
-from vamos_sim.robots._model import actuator_ids
+from vamos_sim.robots.addresses import actuator_ids
 from vamos_sim.robots.gait import roll_pitch
 from vamos_sim.robots.gait_terrain import terrain_from_model
 from vamos_sim.robots.observations import (

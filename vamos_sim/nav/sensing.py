@@ -14,9 +14,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.data.labels import roll_pitch
 from vamos_sim.errors import UserError
 from vamos_sim.planner import CameraMount, CameraRig, PinholeCamera, RobotPose
 from vamos_sim.robots import get_robot
+from vamos_sim.robots.frames import yaw_of
 from vamos_sim.terrain import Terrain
 
 
@@ -95,11 +97,9 @@ def camera_rig(
 def euler(qpos: NDArray[np.float64]) -> tuple[float, float, float]:
     """(yaw, pitch, roll) radians of the base of a free-joint ``qpos`` (quaternion w x y z at
     3:7), ``Rz(yaw) Ry(pitch) Rx(roll)``: the :class:`~vamos_sim.planner.RobotPose` convention."""
-    w, x, y, z = (float(v) for v in qpos[3:7])
-    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
-    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
-    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    return yaw, pitch, roll
+    quat = np.asarray(qpos[3:7], dtype=np.float64)
+    roll, pitch = roll_pitch(quat)
+    return float(yaw_of(quat)), float(pitch), float(roll)
 
 
 def robot_pose(terrain: Terrain, qpos: NDArray[np.float64]) -> RobotPose:

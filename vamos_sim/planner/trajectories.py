@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.robots.frames import yaw_of
 from vamos_sim.terrain import Terrain
 
 
@@ -68,12 +69,6 @@ def tangent_yaw(
         last = float(yaw[i]) if moved[i] else last
         out[i] = last
     return np.unwrap(out)
-
-
-def quat_yaw(quat: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(..., 4) unit quaternions (w, x, y, z), body -> world -> (...) yaw, radians (Z-Y-X)."""
-    w, x, y, z = quat[..., 0], quat[..., 1], quat[..., 2], quat[..., 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def random_starts(
@@ -220,7 +215,7 @@ def pursuit_trajectories(
         end = rows if ok.all() else int(np.argmin(ok))
         if end < 2:
             continue
-        yaw = np.unwrap(quat_yaw(quat[:end]))
+        yaw = np.unwrap(yaw_of(quat[:end]))
         z = terrain.height_at(pos[:end, :2])  # the footprint: the ground under the base
         out.append(
             Trajectory(

@@ -15,6 +15,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from vamos_sim.robots.addresses import control_substeps
 from vamos_sim.robots.base import RobotCamera, RobotSpec
 from vamos_sim.terrain import Terrain, add_hfield
 
@@ -120,13 +121,14 @@ def _check_controller(spec: RobotSpec, model: mujoco.MjModel, q: np.ndarray) -> 
         dt = float(ctrl.control_dt)
     except Exception as e:
         raise _fail("controller", f"make_controller failed ({type(e).__name__}: {e})") from None
-    nsub = round(dt / model.opt.timestep) if math.isfinite(dt) else 0
-    if nsub < 1 or abs(nsub * model.opt.timestep - dt) > 1e-9:
+    try:
+        control_substeps(model, dt)
+    except ValueError:
         raise _fail(
             "controller",
             f"control_dt={dt!r} s is not a positive multiple of the timestep "
             f"{model.opt.timestep} s",
-        )
+        ) from None
     qvel = np.zeros((_N_CHECK, model.nv))
     cmd = np.array([[spec.command_speed, 0.0], [0.0, spec.command_speed]])
     try:

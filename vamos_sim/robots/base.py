@@ -161,8 +161,9 @@ class RobotSpec:
     make_driver: Callable[[mujoco.MjModel, RobotSpec], NavDriver] | None = None
     """Builds the closed-loop driver of one robot in a compiled scene, ``(model, spec) ->
     NavDriver`` (the spec is passed so that the driver can build on ``spec.make_controller``,
-    which may be another than the registry's: ``dataclasses.replace(spec, make_controller=...)``). Required of a registered robot; ``None`` only
-    for robots built in tests that never drive the loop."""
+    which may be another than the registry's: ``dataclasses.replace(spec, make_controller=...)``).
+    Required of a registered robot; ``None`` only for robots built in tests that never drive
+    the loop."""
     camera: RobotCamera | None = None
     """The front camera the planner sees through. Required of a registered robot."""
     affordance_model: Path | None = None

@@ -19,8 +19,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.robots._frames import wrap_angle, yaw_of
 from vamos_sim.robots.base import DriveMode, RobotSpec
+from vamos_sim.robots.frames import wrap_angle, yaw_of
 from vamos_sim.robots.hound import PurePursuitController
 from vamos_sim.robots.spot import SPOT_JOINTS, SpotController
 

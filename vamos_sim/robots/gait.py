@@ -75,7 +75,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.robots.gait_terrain import HeightMap, terrain_from_model, yaw_of_quat
+from vamos_sim.robots.frames import yaw_of
+from vamos_sim.robots.gait_terrain import HeightMap, terrain_from_model
 from vamos_sim.robots.spot import (
     HIP_POSITIONS,
     SPOT_STAND_POSE,
@@ -408,7 +409,7 @@ class TrotGait:
         self._frozen[rows] = False
         self._walk_s[rows] = 0.0
         if self.terrain is not None:
-            yaw = yaw_of_quat(state.base_quat[rows])
+            yaw = yaw_of(state.base_quat[rows])
             self._ground[rows] = self._hmap.height(state.base_pos[rows], yaw, feet[:, :, :2])
             self._z_des[rows] = state.base_pos[rows, 2] + self.config.stance_preload_m
 
@@ -437,7 +438,7 @@ class TrotGait:
         standing = np.linalg.norm(cmd[:, :2], axis=1) < cfg.stand_speed
         att_des = np.zeros((n, 2))
         if perceptive:
-            yaw = yaw_of_quat(state.base_quat)
+            yaw = yaw_of(state.base_quat)
             self._walk_s = np.where(standing, 0.0, self._walk_s + cfg.control_dt)
             blend = (
                 np.clip(self._walk_s / cfg.attitude_blend_s, 0.0, 1.0)

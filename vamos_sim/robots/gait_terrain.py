@@ -41,12 +41,6 @@ def terrain_from_model(
     return Terrain(heights.astype(np.float32), cell), (origin_x, origin_y)
 
 
-def yaw_of_quat(quat: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(N, 4) unit quaternions (w, x, y, z) -> (N,) yaw about world z, rad."""
-    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
-
-
 @dataclass(frozen=True, eq=False, kw_only=True)
 class HeightMap:
     """A terrain sampled at level-frame points (origin at a robot's base, x along its heading)."""

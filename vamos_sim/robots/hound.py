@@ -21,8 +21,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.robots._frames import yaw_of
-from vamos_sim.robots._model import actuator_ids, free_joint_addresses
+from vamos_sim.robots.addresses import actuator_ids, free_joint_addresses
+from vamos_sim.robots.frames import yaw_of
 
 #: Hound's actuators: two steering servos, then the four wheel motors.
 HOUND_STEER: tuple[str, ...] = ("fl_steer", "fr_steer")

@@ -14,7 +14,7 @@ import json
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.robots.gait_terrain import yaw_of_quat
+from vamos_sim.robots.frames import yaw_of
 from vamos_sim.robots.spot import SPOT_REST_POSE, LocomotionState
 from vamos_sim.terrain import Terrain
 
@@ -137,4 +137,4 @@ def policy_observation(
 
 def base_yaw(state: LocomotionState) -> NDArray[np.float64]:
     """(N,) base yaw, rad."""
-    return yaw_of_quat(state.base_quat)
+    return yaw_of(state.base_quat)

@@ -16,8 +16,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.robots._frames import rotate_inverse, wrap_angle, yaw_of
-from vamos_sim.robots._model import actuator_ids, free_joint_addresses, joint_addresses
+from vamos_sim.robots.addresses import actuator_ids, free_joint_addresses, joint_addresses
+from vamos_sim.robots.frames import rotate_inverse, wrap_angle, yaw_of
 
 #: Joint (and actuator) order of the Spot-proxy: front-left, front-right, hind-left, hind-right;
 #: per leg hip abduction (hx), hip flexion (hy), knee (kn).

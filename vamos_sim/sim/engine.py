@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vamos_sim.robots.addresses import control_substeps, free_joint_addresses
 from vamos_sim.robots.base import BatchController
 from vamos_sim.sim.state import MAX_ABS_STATE, StateLayout, state_layout
 
@@ -202,15 +203,8 @@ def make_backend(
 
 
 def substeps(model: mujoco.MjModel, control_dt: float) -> int:
-    """Physics steps per control interval; ``control_dt`` must be a multiple of the timestep."""
-    dt = float(model.opt.timestep)
-    nsub = round(control_dt / dt)
-    if nsub < 1 or not math.isclose(nsub * dt, control_dt, rel_tol=1e-6, abs_tol=1e-12):
-        raise ValueError(
-            f"controller control_dt={control_dt} s is not a positive multiple of the model "
-            f"timestep {dt} s; choose control_dt = k * timestep."
-        )
-    return nsub
+    """Physics steps per control interval (``robots.addresses.control_substeps``)."""
+    return control_substeps(model, control_dt)
 
 
 def simulate(
@@ -253,7 +247,7 @@ def simulate(
     control_dt = float(controller.control_dt)
     nsub = substeps(model, control_dt)
     horizon = max(1, round(horizon_s / control_dt))
-    qadr, vadr = _free_joint_addresses(model, base_body)
+    qadr, vadr = free_joint_addresses(model, base_body)
 
     pos = np.full((n, horizon + 1, 3), np.nan)
     quat = np.full((n, horizon + 1, 4), np.nan)
@@ -339,14 +333,3 @@ def simulate(
         int((~traj.valid).sum()),
     )
     return replace(traj, env_steps=env_steps)
-
-
-def _free_joint_addresses(model: mujoco.MjModel, body: str) -> tuple[int, int]:
-    """(qpos address, dof address) of the free joint of ``body``."""
-    bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
-    if bid < 0:
-        raise ValueError(f"model has no body named {body!r}; pass the robot's base_body.")
-    for j in range(model.body_jntadr[bid], model.body_jntadr[bid] + model.body_jntnum[bid]):
-        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
-            return int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
-    raise ValueError(f"body {body!r} has no free joint; the engine needs a free-floating base.")

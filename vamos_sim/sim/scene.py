@@ -23,8 +23,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from vamos_sim.robots import RobotSpec, get_robot, robots
-from vamos_sim.robots._frames import quat_from_matrix
-from vamos_sim.robots._model import free_joint_addresses
+from vamos_sim.robots.addresses import free_joint_addresses
+from vamos_sim.robots.frames import quat_from_matrix
 from vamos_sim.terrain import Terrain, add_hfield, hfield_layout
 
 #: Clearance left between the lowest contact point and the terrain at placement, metres.

@@ -25,6 +25,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.robots.frames import yaw_of
+
 #: Wheel actuators: left pair, then right pair.
 LEFT = ("front_left_motor", "rear_left_motor")
 RIGHT = ("front_right_motor", "rear_right_motor")
@@ -51,12 +53,6 @@ class UnicycleConfig:
     """Deceleration used to stop at the end of a path, m/s^2."""
     goal_tolerance: float = 0.1
     """Distance to the last waypoint under which the robot holds still, metres."""
-
-
-def _yaw(quat: NDArray[np.float64]) -> NDArray[np.float64]:
-    """(N, 4) unit quaternions (w, x, y, z) -> (N,) yaw about world z, radians."""
-    w, x, y, z = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
-    return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
 def _ids(model: mujoco.MjModel, kind: Any, names: tuple[str, ...]) -> NDArray[np.intp]:
@@ -107,7 +103,7 @@ class UnicycleController:
         if cmd.shape != (qpos.shape[0], 2) or not np.all(np.isfinite(cmd)):
             raise ValueError(f"commands must be finite, shape ({len(qpos)}, 2), got {cmd.shape}")
         speed = np.linalg.norm(cmd, axis=1)
-        yaw = _yaw(qpos[:, self._q0 + 3 : self._q0 + 7])
+        yaw = yaw_of(qpos[:, self._q0 + 3 : self._q0 + 7])
         ahead = np.stack([np.cos(yaw), np.sin(yaw)], axis=1)
         moving = speed > 0
         direction = np.where(moving[:, None], cmd / np.where(moving, speed, 1.0)[:, None], ahead)
@@ -164,7 +160,7 @@ class UnicycleController:
         cfg = self.config
         p = qpos[:, self._q0 : self._q0 + 2]
         self._advance(p)
-        yaw = _yaw(qpos[:, self._q0 + 3 : self._q0 + 7])
+        yaw = yaw_of(qpos[:, self._q0 + 3 : self._q0 + 7])
         to_t = self._point_at(self._progress + cfg.lookahead_m) - p
         alpha = (np.arctan2(to_t[:, 1], to_t[:, 0]) - yaw + np.pi) % (2 * np.pi) - np.pi
         dist = np.maximum(np.linalg.norm(to_t, axis=1), 1e-6)

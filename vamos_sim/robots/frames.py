@@ -1,4 +1,7 @@
-"""Batched rigid-body frame helpers (numpy, quaternions in MuJoCo's (w, x, y, z) order)."""
+"""Batched rigid-body frame helpers (numpy, quaternions in MuJoCo's (w, x, y, z) order).
+
+The one place for the geometry every layer needs (yaw of a quaternion, body-frame vectors,
+angle wrapping): the bottom layer, public, so no layer above writes it again."""
 
 from __future__ import annotations
 

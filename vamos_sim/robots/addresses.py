@@ -1,6 +1,9 @@
-"""Look-ups into a compiled scene that every controller needs (addresses by name)."""
+"""Look-ups into a compiled scene that every controller needs (addresses by name, the control
+sub-step count): public, the one place for them."""
 
 from __future__ import annotations
+
+import math
 
 import mujoco
 import numpy as np
@@ -8,14 +11,16 @@ from numpy.typing import NDArray
 
 
 def free_joint_addresses(model: mujoco.MjModel, body: str) -> tuple[int, int]:
-    """(qpos address, qvel address) of the free joint carried by ``body``."""
+    """(qpos address, qvel address) of the free joint carried by ``body``; a ``ValueError``
+    naming the body where there is no such body or it carries no free joint."""
     bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
     if bid < 0:
         raise ValueError(f"model has no body named {body!r}; is the robot in this scene?")
-    jid = int(model.body_jntadr[bid])
-    if jid < 0 or model.jnt_type[jid] != mujoco.mjtJoint.mjJNT_FREE:
-        raise ValueError(f"body {body!r} does not carry a free joint")
-    return int(model.jnt_qposadr[jid]), int(model.jnt_dofadr[jid])
+    first = int(model.body_jntadr[bid])
+    for j in range(first, first + int(model.body_jntnum[bid])):
+        if model.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            return int(model.jnt_qposadr[j]), int(model.jnt_dofadr[j])
+    raise ValueError(f"body {body!r} does not carry a free joint (a free-floating base)")
 
 
 def joint_addresses(
@@ -44,12 +49,13 @@ def actuator_ids(model: mujoco.MjModel, names: tuple[str, ...]) -> NDArray[np.in
 
 
 def control_substeps(model: mujoco.MjModel, control_dt: float) -> int:
-    """Number of physics steps per control period; ``control_dt`` must be a multiple of dt."""
+    """Physics steps per control interval; a ``ValueError`` where ``control_dt`` (seconds) is
+    not a positive whole multiple of the model's timestep (to 1e-6 relative)."""
     dt = float(model.opt.timestep)
-    n = round(control_dt / dt)
-    if n < 1 or abs(n * dt - control_dt) > 1e-9:
+    n = round(control_dt / dt) if math.isfinite(control_dt) else 0
+    if n < 1 or not math.isclose(n * dt, control_dt, rel_tol=1e-6, abs_tol=1e-12):
         raise ValueError(
-            f"control_dt={control_dt!r} s is not a whole multiple of the timestep {dt} s; "
-            f"use e.g. {max(n, 1) * dt:g} s."
+            f"controller control_dt={control_dt} s is not a positive multiple of the model "
+            f"timestep {dt} s; choose control_dt = k * timestep."
         )
     return n
