@@ -179,7 +179,9 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _run(name: str, args: list[str]) -> object:
     """Import command ``name``, parse ``args`` into its config and run it."""
     from vamos_sim._cli_errors import parse
+    from vamos_sim._cli_help import install
 
+    install()  # --help shows the docstrings without their reST backticks
     module_name, cfg_name, run_name, help_ = COMMANDS[name]
     module = importlib.import_module(module_name)
     description = f"{help_} ({QUIET}: no progress bar or log lines, warnings only)"
