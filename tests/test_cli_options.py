@@ -109,3 +109,19 @@ def test_paths_are_named_for_what_they_are_and_said_once(
     )
     assert line.count("no affordance model at 'robodog'") == 1
     assert "is not a registered robot (spot, hound" in line
+
+
+def test_a_terrain_sets_manifest_given_for_the_set_names_its_directory(
+    tiny_set: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    manifest = str(tiny_set / "manifest.json")
+    fix = f"{manifest!r} is a terrain set's manifest, not the set; give its directory"
+    png = str(tmp_path / "a.png")
+    for argv in (
+        ["terrains", "show", manifest, "--out", png],
+        ["terrains", "sheet", manifest, "--out", png],
+        ["collect", "--robot", "hound", "--terrains", manifest, "--out", str(tmp_path / "d")],
+    ):
+        line = _one_line(capsys, cli.main(argv), fix, repr(str(tiny_set)))
+        assert "not a directory" not in line
+    assert not list(tmp_path.iterdir())

@@ -173,11 +173,17 @@ def load_set(path: str | PathLike[str], *, cache: int = 2, verify: bool = True) 
 
     Only the manifest is read now; each shard is read when one of its terrains is first asked
     for (and checked against the manifest's sha256 when ``verify``). cache: how many shards to
-    keep in memory.
+    keep in memory. ``path`` is the directory: its ``manifest.json`` given instead is a
+    ``ValueError`` naming the directory to give.
     """
-    return TerrainSet(
-        location(path, option="terrain set"), read_manifest(path), cache=cache, verify=verify
-    )
+    loc = location(path, option="terrain set")
+    manifest = read_manifest(path)  # a missing set, another file, another kind: named there
+    if not is_dir(loc):  # the set's manifest.json itself
+        parent = str(loc).rpartition("/")[0] if is_url(loc) else str(Path(loc).parent)
+        raise ValueError(
+            f"{str(path)!r} is a terrain set's manifest, not the set; give its directory {parent!r}"
+        )
+    return TerrainSet(loc, manifest, cache=cache, verify=verify)
 
 
 def regenerate(manifest: Mapping[str, Any] | str | PathLike[str], index: int) -> Terrain:
