@@ -6,12 +6,16 @@ STAMP := $(VENV)/.installed
 
 .PHONY: install demo test lint format bench clean
 
-# Idempotent: reinstalls only when pyproject.toml changes (the stamp is older than it).
+# Idempotent: reinstalls only when pyproject.toml changes (the stamp is older than it). pip is not
+# quiet: the first install brings torch, JAX, MuJoCo, Ray (~3 GB; minutes), and says so.
 install: $(STAMP)
 $(STAMP): pyproject.toml
-	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install --quiet "torch==2.13.0" -e ".[test,mjx,vlm,ray]"
+	@test -x $(PY) || { echo "make install: creating $(VENV) with $(PYTHON)"; $(PYTHON) -m venv $(VENV); }
+	@echo "make install: installing vamos-sim and its extras (test, mjx, vlm, ray) into $(VENV):"
+	@echo "  the first time pip installs about 3 GB (torch, JAX, MuJoCo, Ray): several minutes"
+	$(PY) -m pip install --progress-bar on "torch==2.13.0" -e ".[test,mjx,vlm,ray]"
 	@touch $(STAMP)
+	@echo "make install: done ($(VENV); run again only when pyproject.toml changes)"
 
 demo: install
 	$(VENV)/bin/vamos-sim demo --out demo_out
