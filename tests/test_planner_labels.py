@@ -194,3 +194,24 @@ def test_write_jsonl_is_atomic(tmp_path) -> None:
     with pytest.raises(ValueError, match="JSON"):  # strict JSON: no NaN token in the file
         write_jsonl(dest, [{"x": math.nan}])
     assert [json.loads(s) for s in dest.read_text().splitlines()] == lines
+
+
+def test_dense_points_off_the_image_are_flagged() -> None:
+    """A path that swings far to the side between its label points: the label points are in
+    view, dense points between them are in front of the camera but far outside the image."""
+    cfg = HindsightConfig(short_horizon_s=4.0, stride_s=4.0)
+    t = np.arange(0.0, 8.0 + 1e-9, 0.02)
+    # Period 0.8 s = H / k: every label point is straight ahead; the dense ones swing 3 m.
+    poses = np.column_stack([2.0 + t, 10.0 + 3.0 * np.sin(2 * np.pi * t / 0.8), 0 * t])
+    labels, _ = hindsight_labels(t, poses, RIG, FLAT, horizon="short", config=cfg)
+    lab = labels[0]
+    assert lab.time_s == 0.0 and RIG.camera.in_image(lab.pixels).all()
+    flag, uv = lab.dense_in_image, lab.dense_pixels
+    assert flag.shape == (len(uv),) and flag.any() and not flag.all()
+    assert RIG.camera.in_image(uv[flag]).all()
+    off = ~flag & np.isfinite(uv).all(axis=1)  # in front of the camera, outside the image
+    assert off.any() and np.abs(uv[off, 0] - 112.0).max() > 224.0
+    rec = json.loads(json.dumps(lab.record(None)))
+    assert rec["dense_in_image"] == flag.tolist()
+    for p, inside in zip(rec["dense_pixels"], rec["dense_in_image"], strict=True):
+        assert inside == (p is not None and 0 <= p[0] <= 224 and 0 <= p[1] <= 224)

@@ -19,7 +19,9 @@ Filtering, as the paper describes it:
 
 Each label also keeps the dense ground truth: the footprints every ``1 / dense_hz`` seconds
 over (t, t + H] and their pixels (the paper evaluates Frechet and DTW against the original
-trajectory subsampled at 10 Hz), written to the record as ``dense_pixels`` / ``dense_ground``.
+trajectory subsampled at 10 Hz), written to the record as ``dense_pixels`` / ``dense_ground``,
+with ``dense_in_image`` (true where the pixel is inside the image: a dense point in front of the
+camera may be far outside it, ``null`` pixels are behind the camera).
 
 A label is rejected (and counted) when a point is behind the camera or outside the image
 (location tokens cover only the image), when the path barely moves (``|w^k - w^1|`` below
@@ -127,7 +129,12 @@ class PathLabel:
     the dense ground truth for the full-trajectory metrics (its last row is ``ground[-1]``)."""
     dense_pixels: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 2)))
     """(M, 2) their pixels in the anchor image; NaN behind the camera. Points in front of the
-    camera may lie outside the image (a path that leaves the view and comes back)."""
+    camera may lie outside the image, far outside near the horizon or to the side (a path that
+    leaves the view and comes back): ``dense_in_image`` says which are in it."""
+    dense_in_image: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    """(M,) whether each dense point is in front of the camera and inside the image
+    (``PinholeCamera.in_image``: ``0 <= u <= width``, ``0 <= v <= height``); the record's
+    ``dense_in_image``."""
 
     @property
     def prompt(self) -> str:
@@ -160,6 +167,7 @@ class PathLabel:
                 None if not np.isfinite(p).all() else np.round(p, 3).tolist()
                 for p in self.dense_pixels
             ],
+            "dense_in_image": [bool(b) for b in self.dense_in_image],
             "dense_ground": np.round(self.dense_ground, 4).tolist(),
         }
 
@@ -263,7 +271,7 @@ def hindsight_labels(
         td = ta + np.arange(1, max(1, round(h * config.dense_hz)) + 1) / config.dense_hz
         td[-1] = tj[-1]  # end exactly at the horizon, whatever the rounding
         dense = np.column_stack([np.interp(td, t, v) for v in (p[:, 0], p[:, 1], z)])
-        dense_uv, _ = rig.project(dense, pose)
+        dense_uv, dense_front = rig.project(dense, pose)
         labels.append(
             PathLabel(
                 trajectory=trajectory,
@@ -277,6 +285,7 @@ def hindsight_labels(
                 curvature=float(c),
                 dense_ground=dense,
                 dense_pixels=dense_uv,
+                dense_in_image=dense_front & rig.camera.in_image(dense_uv),
             )
         )
     return labels, rejected
