@@ -41,8 +41,7 @@ from vamos_sim.data.rows import terrain_rows
 from vamos_sim.robots import get_robot
 from vamos_sim.sim import build_scene, initial_qpos, make_initial_state, simulate
 from vamos_sim.sim.engine import substeps
-from vamos_sim.terrain import load_set
-from vamos_sim.terrain._sets import generate_set, preset_config
+from vamos_sim.terrain import generate_set, load_set, preset_config
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_engine import Recording, machine

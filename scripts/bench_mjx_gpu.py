@@ -50,8 +50,7 @@ from vamos_sim.data import LabelConfig, RolloutLabels, label_rollouts
 from vamos_sim.data.rows import terrain_starts
 from vamos_sim.data.sampling import heading_of_bin
 from vamos_sim.sim.engine import available_cpus
-from vamos_sim.terrain import load_set
-from vamos_sim.terrain._sets import generate_set, preset_config
+from vamos_sim.terrain import generate_set, load_set, preset_config
 
 #: The tolerances of the module docstring.
 CAUSE_AGREEMENT = 0.90

@@ -35,7 +35,7 @@ from pathlib import Path
 from vamos_sim.data.collect import CollectConfig, collect
 from vamos_sim.executors import make_executor
 from vamos_sim.sim.engine import available_cpus
-from vamos_sim.terrain._sets import generate_set, preset_config
+from vamos_sim.terrain import generate_set, preset_config
 
 sys.path.insert(0, str(Path(__file__).parent))
 from bench_engine import machine

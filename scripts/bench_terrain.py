@@ -25,8 +25,7 @@ import numpy as np
 import tyro
 
 import vamos_sim
-from vamos_sim.terrain import generate, generate_set, kinds
-from vamos_sim.terrain._sets import preset_config
+from vamos_sim.terrain import generate, generate_set, kinds, preset_config
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -10,7 +10,7 @@ there yet. The terrains are ``vamos_sim.terrain.generate(kind, seed=terrain_seed
 robot's own controller through ``label_rollouts``, random starts 1 m clear of the edges, the 8
 heading bins). ``--labels-cache`` keeps the labels (an ``.npz`` of the columns) so a second run
 skips the physics; a cache made with other settings is refused. Training and the model
-directory are those of ``vamos-sim train-affordance`` (``_cli.write_model``); the manifest's
+directory are those of ``vamos-sim train-affordance`` (``model_dir.write_model``); the manifest's
 ``data_manifest`` says what the data is, with the sha256 of its columns.
 """
 
@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from vamos_sim.affordance._cli import write_model
 from vamos_sim.affordance.devdata import rollout_columns
+from vamos_sim.affordance.model_dir import summary, write_model
 from vamos_sim.affordance.train import TrainConfig
 from vamos_sim.data.rows import controller_identity
 from vamos_sim.robots import get_robot
@@ -105,15 +105,17 @@ def main() -> None:
         "columns_sha256": columns_sha256(columns),
     }
     command = ".venv/bin/python scripts/train_affordance_dev.py " + shlex.join(sys.argv[1:])
-    write_model(
+    train = TrainConfig(seed=args.train_seed)
+    result = write_model(
         args.out,
         DevDataset(columns, terrains, manifest),
-        TrainConfig(seed=args.train_seed),
+        train,
         robot=args.robot,
         data="development data set (see data_manifest)",
         command=command,
         force=args.force,
     )
+    print(summary(args.out, args.robot, train, result))
 
 
 if __name__ == "__main__":

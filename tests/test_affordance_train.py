@@ -17,8 +17,7 @@ import pytest
 import torch
 
 from vamos_sim import cli
-from vamos_sim.affordance import _cli as train_cli
-from vamos_sim.affordance import load
+from vamos_sim.affordance import load, model_dir
 from vamos_sim.affordance.devdata import geometric_columns, geometric_success
 from vamos_sim.affordance.metrics import brier, calibration_error, report, roc_auc, summary
 from vamos_sim.affordance.train import (
@@ -196,7 +195,7 @@ def test_train_command_writes_a_loadable_model(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
     cols, terrain, _ = learned
-    monkeypatch.setattr(train_cli, "_load", lambda path: FakeDataset(cols, terrain, "hound"))
+    monkeypatch.setattr(model_dir, "_load", lambda path: FakeDataset(cols, terrain, "hound"))
     out = tmp_path / "model"
     argv = [
         "train-affordance",
@@ -311,7 +310,7 @@ def _train_argv(out: Path, *extra: str, epochs: int = 2) -> list[str]:
 def test_a_same_settings_rerun_has_nothing_to_do_and_other_settings_are_named(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    monkeypatch.setattr(train_cli, "_load", lambda path: _tiny_dataset(3))
+    monkeypatch.setattr(model_dir, "_load", lambda path: _tiny_dataset(3))
     out = tmp_path / "model"
     assert cli.main(_train_argv(out)) == 0
     weights = (out / "weights.npz").stat().st_mtime_ns
@@ -330,7 +329,7 @@ def test_a_same_settings_rerun_has_nothing_to_do_and_other_settings_are_named(
 def test_the_training_curve_is_the_models_own_and_force_replaces_it(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    monkeypatch.setattr(train_cli, "_load", lambda path: _tiny_dataset(3))
+    monkeypatch.setattr(model_dir, "_load", lambda path: _tiny_dataset(3))
     out = tmp_path / "model"
     assert cli.main(_train_argv(out)) == 0
     assert (out / "training_curve.png").read_bytes()[:4] == b"\x89PNG"  # the command draws it
@@ -344,7 +343,7 @@ def test_the_training_curve_is_the_models_own_and_force_replaces_it(
     (out / "training_curve.png").write_bytes(b"stale")
     one_epoch = dataclasses.replace(FAST, max_epochs=1)
     kw: dict[str, Any] = {"robot": "hound", "data": "D", "command": "test", "compare": False}
-    train_cli.write_model(out, _tiny_dataset(3), one_epoch, force=True, **kw)
+    model_dir.write_model(out, _tiny_dataset(3), one_epoch, force=True, **kw)
     assert not (out / "training_curve.png").exists()
 
 
@@ -354,7 +353,7 @@ def test_a_data_set_too_small_to_split_warns_once_naming_the_sizes(
     capsys: pytest.CaptureFixture[str],
     caplog: pytest.LogCaptureFixture,
 ) -> None:
-    monkeypatch.setattr(train_cli, "_load", lambda path: _tiny_dataset(2))
+    monkeypatch.setattr(model_dir, "_load", lambda path: _tiny_dataset(2))
     out = tmp_path / "model"
     argv = [a for a in _train_argv(out) if a != "--no-compare"]  # both objectives: one warning
     assert cli.main(argv) == 0

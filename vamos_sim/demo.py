@@ -54,8 +54,7 @@ Stage = Callable[[DemoConfig, dict[str, Any]], None]
 
 def stage_terrains(cfg: DemoConfig, ctx: dict[str, Any]) -> None:
     """Generate the terrain set into ``out/terrains``; ``ctx["terrains"]`` = the loaded set."""
-    from vamos_sim.terrain import generate_set, load_set
-    from vamos_sim.terrain._sets import preset_config
+    from vamos_sim.terrain import generate_set, load_set, preset_config
 
     given = {k: v for k, v in (("count", cfg.count), ("seed", cfg.seed)) if v is not None}
     set_cfg = preset_config(

@@ -1,9 +1,9 @@
 """``SpotVecEnv``: rsl-rl-lib 5.x ``VecEnv`` of the Spot-proxy on the curriculum grid.
 
 A persistent batch of ``num_envs`` environments on the native batched engine
-(``vamos_sim.sim._native.NativeBackend``, full-physics states plus solver warm starts carried
-between steps). One policy step (50 Hz) is two steps of the perceptive trot (100 Hz, 2 physics
-steps of 5 ms each); the action, a residual on the trot's command and joint targets
+(``vamos_sim.sim.make_backend("native", ...)``, full-physics states plus solver warm starts
+carried between steps). One policy step (50 Hz) is two steps of the perceptive trot (100 Hz,
+2 physics steps of 5 ms each); the action, a residual on the trot's command and joint targets
 (``vamos_sim.robots.residual.split_action``), is held over both.
 Environments that fall, leave the grid, diverge or time out are reset individually, anywhere
 on a tile of their curriculum level (``curriculum.Curriculum``). Friction and payload differ
@@ -50,8 +50,7 @@ from vamos_sim.robots.residual import (
     offset_command,
     split_action,
 )
-from vamos_sim.sim import build_scene, initial_qpos, make_initial_state
-from vamos_sim.sim._native import NativeBackend
+from vamos_sim.sim import build_scene, initial_qpos, make_backend, make_initial_state
 from vamos_sim.sim.engine import state_layout
 
 log = logging.getLogger(__name__)
@@ -127,7 +126,7 @@ class SpotVecEnv(VecEnv):
         self._bucket_rows = np.array_split(np.arange(self.num_envs), k)
         self._models = [copy.deepcopy(self.model) for _ in range(k)]
         self._backends = [
-            NativeBackend(m, num_threads=self.cfg.num_threads, max_batch=max(1, len(r)))
+            make_backend("native", m, num_threads=self.cfg.num_threads, max_batch=max(1, len(r)))
             for m, r in zip(self._models, self._bucket_rows, strict=True)
         ]
         self._base_id = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, "base")

@@ -14,6 +14,7 @@ Public API::
     save_contact_sheet
     generate_set, load_set,      terrain sets on disk (sharded, resumable, lazy, one writer
     regenerate, TerrainSetConfig at a time: TerrainSetBusy)
+    preset_config(name, out=...) a TerrainSetConfig from a preset (terrains/*.json)
 """
 
 from vamos_sim._lock import TerrainSetBusy
@@ -29,7 +30,7 @@ from vamos_sim.terrain._registry import (
     register,
 )
 from vamos_sim.terrain._set_load import TerrainSet, load_set, read_manifest, regenerate
-from vamos_sim.terrain._sets import TerrainSetConfig, generate_set, terrain_seed
+from vamos_sim.terrain._sets import TerrainSetConfig, generate_set, preset_config, terrain_seed
 from vamos_sim.terrain._terrain import Terrain
 
 # The generator modules register their kinds on import, so this order is the order of kinds():
@@ -62,6 +63,7 @@ __all__ = [
     "kinds",
     "load_set",
     "make_config",
+    "preset_config",
     "read_manifest",
     "regenerate",
     "register",

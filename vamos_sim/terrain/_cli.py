@@ -1,7 +1,8 @@
 """``vamos-sim terrains ...`` commands: one config dataclass and one ``run_*`` function each.
 
-These are the command-line face of the terrain package (``vamos_sim/cli.py`` dispatches to them);
-they print, the library logs. Bad input (unknown kind, mismatched ``--out``, an ``--out`` another
+These are the command-line face of the terrain package (``vamos_sim/cli.py`` dispatches to them;
+``terrains show``, which also records to rerun, is ``vamos_sim/viz/_cli.py``'s); they print, the
+library logs. Bad input (unknown kind, mismatched ``--out``, an ``--out`` another
 ``generate`` is writing, index out of range) prints one ``error:`` line and returns exit status 2
 instead of a traceback.
 """
@@ -20,7 +21,7 @@ from vamos_sim._cli_types import PathOrURL
 from vamos_sim._lock import TerrainSetBusy
 from vamos_sim.outputs import is_url
 from vamos_sim.terrain._mesh import export_mesh
-from vamos_sim.terrain._preview import save_contact_sheet, save_preview
+from vamos_sim.terrain._preview import save_contact_sheet
 from vamos_sim.terrain._set_load import TerrainSet, load_set
 from vamos_sim.terrain._sets import TerrainSetConfig, generate_set, preset_config
 
@@ -120,30 +121,6 @@ def run_generate(args: GenerateArgs) -> int:
             file=sys.stderr,
         )
         return 130
-
-
-@dataclass(frozen=True, kw_only=True)
-class ShowArgs:
-    """Write a PNG preview (hillshade, contours, colorbar in metres) of one terrain of a set."""
-
-    dir: SetDir
-    """The set directory."""
-    out: Path
-    """PNG file to write."""
-    index: int = 0
-    """Index of the terrain in the set."""
-
-
-def run_show(args: ShowArgs) -> int:
-    def go() -> int:
-        terrains = load_set(args.dir)
-        path = save_preview(
-            terrains[_index(terrains, args.index)], args.out, title=f"#{args.index}"
-        )
-        print(f"wrote {path}")
-        return 0
-
-    return int(_guard("terrains show", go))
 
 
 @dataclass(frozen=True, kw_only=True)

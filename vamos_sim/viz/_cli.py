@@ -19,7 +19,6 @@ from typing import Annotated
 import tyro
 
 from vamos_sim.errors import UserError
-from vamos_sim.terrain._cli import ShowArgs, run_show
 from vamos_sim.viz._session import check_save_path, open_recording
 
 log = logging.getLogger(__name__)
@@ -28,13 +27,17 @@ Dir = Annotated[Path, tyro.conf.Positional]
 
 
 @dataclass(frozen=True, kw_only=True)
-class TerrainShowArgs(ShowArgs):
+class TerrainShowArgs:
     """Preview one terrain of a set: a PNG (--out) and/or a rerun recording (--rerun,
     --rerun-save) of its mesh coloured by height, with a model's affordance layers."""
 
-    out: Path | None = None  # type: ignore[assignment]
+    dir: Dir
+    """The set directory."""
+    out: Path | None = None
     """PNG file to write (hillshade, contours, colorbar in metres); optional with --rerun or
     --rerun-save."""
+    index: int = 0
+    """Index of the terrain in the set."""
     rerun: bool = False
     """Spawn the rerun viewer and stream the terrain to it (needs a display)."""
     rerun_save: Path | None = None
@@ -46,7 +49,7 @@ class TerrainShowArgs(ShowArgs):
 
 def run_terrain_show(args: TerrainShowArgs) -> int:
     """``vamos-sim terrains show``."""
-    from vamos_sim.terrain import load_set
+    from vamos_sim.terrain import load_set, save_preview
 
     if args.out is None and not args.rerun and args.rerun_save is None:
         raise UserError("give --out x.png, --rerun or --rerun-save FILE.rrd (or several)")
@@ -56,16 +59,15 @@ def run_terrain_show(args: TerrainShowArgs) -> int:
             "PNG has none): add --rerun or --rerun-save FILE.rrd, or drop --affordance"
         )
     check_save_path(args.rerun_save)
-    if args.out is not None:
-        code = run_show(ShowArgs(dir=args.dir, out=args.out, index=args.index))
-        if code:
-            return code
     terrains = load_set(args.dir)
     if not 0 <= args.index < len(terrains):
         raise IndexError(
             f"--index {args.index} is out of range: the set in {str(args.dir)!r} has "
             f"{len(terrains)} terrains, 0..{len(terrains) - 1}"
         )
+    if args.out is not None:
+        path = save_preview(terrains[args.index], args.out, title=f"#{args.index}")
+        print(f"wrote {path}")
     from vamos_sim.viz.terrain_rec import blueprint, record_terrain
 
     rec = open_recording(

@@ -1,11 +1,13 @@
-"""``vamos-sim train-affordance``: train one robot's affordance model from a data set.
+"""A model directory: train one robot's affordance model from a data set and write it (what
+``vamos-sim train-affordance`` does; the command, ``vamos_sim/viz/_cli_train.py``, prints
+:func:`summary` and draws the training curve).
 
 Writes ``--out DIR`` (an output of format ``"vamos-sim affordance model"``): ``weights.npz``,
 ``manifest.json`` (robot, crop, architecture, training command, seed, the data set manifest's
 hash, the controller, test metrics, and with ``--compare`` the other objective's test metrics
 on the same split), ``metrics.json`` (validation and test reports, per kind, the split and the
 per-epoch history), ``model.onnx`` and ``deploy_21x21.onnx`` (``export``); the command line
-adds ``training_curve.png`` (``vamos_sim/viz/_cli_train.py``).
+adds ``training_curve.png``.
 
 A re-run into a finished model of the same robot, data set and settings has nothing to do and
 says so (exit 0); an unfinished one is trained again from the start (training keeps no
@@ -47,7 +49,7 @@ log = logging.getLogger(__name__)
 
 OWNED = (WEIGHTS, "metrics.json", "model.onnx", "deploy_21x21.onnx", "training_curve.png")
 """Files a model directory holds besides its manifest (the last: the curve drawn from
-``metrics.json``, by the command, ``vamos_sim/viz/_cli_train.py``, and ``figures training``)."""
+``metrics.json`` by the command, ``vamos_sim/viz/_cli_train.py``, and ``figures training``)."""
 
 
 @dataclass(frozen=True)
@@ -77,12 +79,8 @@ def manifest_hash(manifest: dict[str, Any]) -> str:
 
 
 def _load(path: Path) -> Any:
-    try:
-        from vamos_sim.data import load_dataset
-    except ImportError as e:  # the data-set layer (issue 7) is not in this checkout yet
-        raise UserError(
-            f"this vamos-sim has no data-set reader (vamos_sim.data.load_dataset): {e}"
-        ) from e
+    from vamos_sim.data import load_dataset
+
     return load_dataset(path)
 
 
@@ -102,18 +100,31 @@ def _test_summary(result: TrainResult) -> dict[str, Any]:
     }
 
 
-def run(cfg: TrainAffordanceConfig) -> int:
-    """Train, evaluate, export; the model directory is complete only at the end."""
+def train_affordance(cfg: TrainAffordanceConfig) -> TrainResult | None:
+    """Train, evaluate, export (``write_model`` on the data set ``cfg.data``); the model
+    directory is complete only at the end. None: ``cfg.out`` already held this model."""
     check_robot(cfg.robot)
     ds = _load(cfg.data)
     command = "vamos-sim train-affordance " + shlex.join(
         sys.argv[2:] if sys.argv[1:2] == ["train-affordance"] else []
     )
-    write_model(
+    return write_model(
         cfg.out, ds, cfg.train, robot=cfg.robot, data=str(cfg.data), command=command,
         compare=cfg.compare, force=cfg.force,
     )  # fmt: skip
-    return 0
+
+
+def summary(out: Path, robot: str, train: TrainConfig, result: TrainResult | None) -> str:
+    """The line a command prints after ``write_model(out, ..., train, robot=robot)`` returned
+    ``result``: what it wrote, or that the model was there already."""
+    if result is None:
+        return (
+            f"{out} already holds this model, finished (same robot, data set and settings): "
+            "nothing to do (--force trains it again)"
+        )
+    test = result.metrics.get("test")
+    said = f"test ROC-AUC {test['all']['roc_auc']}" if test else "no test terrains, no test metrics"
+    return f"wrote {out}: {robot} {train.objective}, {said}"
 
 
 def write_model(
@@ -151,10 +162,6 @@ def write_model(
 
     prep = prepare_output(out, FORMAT, force=force, owned=list(OWNED), changes=changes)
     if prep.state == "resume" and (prep.manifest or {}).get("complete"):
-        print(
-            f"{out} already holds this model, finished (same robot, data set and settings): "
-            "nothing to do (--force trains it again)"
-        )
         return None
     if prep.state == "resume":
         log.info("%s: an unfinished model of these settings; training it again from the start", out)
@@ -206,7 +213,4 @@ def write_model(
             }
         ),
     )
-    test = result.metrics.get("test")
-    said = f"test ROC-AUC {test['all']['roc_auc']}" if test else "no test terrains, no test metrics"
-    print(f"wrote {out}: {robot} {train.objective}, {said}")
     return result
