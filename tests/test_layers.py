@@ -15,7 +15,10 @@ Every ``import`` and ``from ... import`` in ``vamos_sim/`` (at module level, in 
   through its public modules. ``vamos_sim/_*.py`` are private to the distribution, shared by
   every layer.
 
-The checker itself is tested on hand-written modules, so that a bad import is seen to fail.
+And the library logs, the command line prints: ``print`` and ``sys.stdout/stderr.write`` stand
+only in the command line's modules (the top layer and every package's ``_cli*.py``).
+
+The checkers themselves are tested on hand-written modules, so that a bad import is seen to fail.
 """
 
 from __future__ import annotations
@@ -137,6 +140,33 @@ def violations(module: str, source: str, *, is_package: bool = False) -> list[st
     return found
 
 
+def is_command_line(module: str) -> bool:
+    """Whether ``module`` is one of the command line's, which print: the top layer and every
+    package's command modules (``_cli*.py``)."""
+    return layer(module) == 1 + len(LAYERS) or module.rpartition(".")[2].startswith("_cli")
+
+
+def prints(module: str, source: str) -> list[str]:
+    """Where a library module (not the command line's) prints, one line each."""
+    if is_command_line(module):
+        return []
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if not isinstance(node, ast.Call):
+            continue
+        f = node.func
+        if isinstance(f, ast.Name) and f.id == "print":
+            found.append(f"{module}:{node.lineno} prints: log instead (the command line prints)")
+        elif (
+            isinstance(f, ast.Attribute)
+            and f.attr in ("write", "writelines")
+            and isinstance(f.value, ast.Attribute)
+            and f.value.attr in ("stdout", "stderr")
+        ):
+            found.append(f"{module}:{node.lineno} writes to sys.{f.value.attr}: log instead")
+    return found
+
+
 def test_no_import_runs_up_a_layer_or_into_another_package_s_private_module() -> None:
     found = []
     files = sorted(ROOT.rglob("*.py"))
@@ -145,6 +175,13 @@ def test_no_import_runs_up_a_layer_or_into_another_package_s_private_module() ->
         found += violations(
             module_name(path), path.read_text(encoding="utf-8"), is_package=path.stem == "__init__"
         )
+    assert not found, "\n".join(found)
+
+
+def test_the_library_logs_and_the_command_line_prints() -> None:
+    found = []
+    for path in sorted(ROOT.rglob("*.py")):
+        found += prints(module_name(path), path.read_text(encoding="utf-8"))
     assert not found, "\n".join(found)
 
 
@@ -192,3 +229,12 @@ def test_the_checker_refuses_a_bad_import(module: str, source: str) -> None:
 )
 def test_the_checker_lets_a_good_import_through(module: str, source: str) -> None:
     assert violations(module, source, is_package=module == "vamos_sim.sim") == []
+
+
+def test_the_print_checker_finds_a_print_in_the_library_only() -> None:
+    source = "import sys\n\ndef f():\n    print('x')\n    sys.stderr.write('y')\n"
+    assert len(prints("vamos_sim.data.collect", source)) == 2
+    assert prints("vamos_sim.data._cli", source) == []
+    assert prints("vamos_sim.viz._cli_bench", source) == []
+    assert prints("vamos_sim.demo", source) == []
+    assert prints("vamos_sim.nav.bench", "def f(log):\n    log.info('x')\n") == []

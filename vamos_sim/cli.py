@@ -67,9 +67,9 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "a robot's labelled data set over a terrain set: --robot R --terrains DIR --out DIR",
     ),
     "data stats": (
-        "vamos_sim.data.stats",
+        "vamos_sim.data._cli",
         "StatsConfig",
-        "run",
+        "run_stats",
         "success per kind and heading, causes, class balance of a data set: DIR [--json]",
     ),
     "train-policy": (
@@ -92,9 +92,9 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "--robot R --data DIR --out DIR",
     ),
     "affordance-map": (
-        "vamos_sim.affordance.maps",
+        "vamos_sim.affordance._cli",
         "AffordanceMapConfig",
-        "run",
+        "run_affordance_map",
         "dense affordance maps of a scene, models side by side: --out map.png [--robot ...]",
     ),
     "bench": (

@@ -228,8 +228,9 @@ class AffordanceMapConfig:
     """How the 8 headings are reduced in the top row."""
 
 
-def run(cfg: AffordanceMapConfig) -> int:
-    """Compute the dense maps and write the figure and the ``.npz``."""
+def write_affordance_map(cfg: AffordanceMapConfig) -> Path:
+    """Compute the dense maps and write the figure (``cfg.out``) and the ``.npz`` beside it;
+    returns the ``.npz``'s path."""
     if cfg.out.suffix.lower() != ".png":
         raise ValueError(f"--out {str(cfg.out)!r} must end in .png (the figure).")
     if not cfg.robot:
@@ -257,5 +258,4 @@ def run(cfg: AffordanceMapConfig) -> int:
             cell_size=np.float64(terrain.cell_size),
             **{f"affordance_{Path(k).name}": v for k, v in maps.items()},
         )
-    print(f"wrote {cfg.out} and {cfg.out.with_suffix('.npz')}")
-    return 0
+    return cfg.out.with_suffix(".npz")

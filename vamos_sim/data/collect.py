@@ -53,7 +53,6 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import math
 import platform
 import time
 from collections.abc import Iterator
@@ -419,16 +418,3 @@ def _with_terrains(jobs: list[dict[str, Any]], tset: TerrainSet) -> Iterator[dic
     in memory)."""
     for j in jobs:
         yield {**j, "terrains": tset[j["start"] : j["stop"]]}
-
-
-def run(cfg: CollectConfig) -> int:
-    """CLI entry: collect, then print what was done."""
-    rep = collect(cfg)
-    rate = rep.env_steps / rep.seconds if rep.seconds > 0 else math.nan
-    print(
-        f"{rep.rows} rows in {rep.out} ({rep.shards_built} shards rolled out, "
-        f"{rep.shards_reused} reused) in {rep.seconds:.1f} s; {rep.env_steps} physics steps "
-        f"({rate:,.0f}/s)"
-    )
-    print(f"statistics: vamos-sim data stats {rep.out}")
-    return 0

@@ -1,4 +1,4 @@
-"""What a data set holds: ``vamos-sim data stats DIR [--json]``.
+"""What a data set holds (``vamos-sim data stats DIR [--json]``, ``vamos_sim/data/_cli.py``).
 
 Success rate per terrain kind and per heading bin (over labelled rows: cause timeout, wall or
 fall), counts of every cause, the class balance, what class balancing for training will need,
@@ -8,15 +8,11 @@ manifest) recorded it.
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
-import tyro
 
-from vamos_sim._cli_types import PathOrURL
-from vamos_sim.data.dataset import Dataset, load_dataset
+from vamos_sim.data.dataset import Dataset
 from vamos_sim.data.labels import CAUSES
 from vamos_sim.data.sampling import HEADING_BINS
 
@@ -119,20 +115,3 @@ def format_stats(s: dict[str, Any]) -> str:
             f"{t['env_steps_per_s']:,.0f}/s on {t['workers']} worker(s), {t['machine']}"
         )
     return "\n".join(lines)
-
-
-@dataclass(frozen=True, kw_only=True)
-class StatsConfig:
-    """``vamos-sim data stats``: what a data set holds."""
-
-    path: Annotated[PathOrURL, tyro.conf.Positional]
-    """The data set directory or URL (``vamos-sim collect --out``)."""
-    json: bool = False
-    """Print one JSON object instead of tables."""
-
-
-def run(cfg: StatsConfig) -> int:
-    """CLI entry."""
-    s = dataset_stats(load_dataset(cfg.path))
-    print(json.dumps(s) if cfg.json else format_stats(s))
-    return 0

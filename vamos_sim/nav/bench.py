@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import logging
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -111,8 +112,10 @@ def bench_one(
     return res, by_mode(res)
 
 
-def run(cfg: BenchConfig) -> int:
-    """CLI entry."""
+def bench(cfg: BenchConfig) -> Iterator[str]:
+    """What ``vamos-sim bench`` does, as the text it prints, each block when it is ready: with
+    ``--all`` the report's path once it is written; else each scenario's table when its runs
+    end, the wall time, and with ``--json`` one JSON line. The options are checked first."""
     _check(cfg)
     if cfg.all:
         from vamos_sim.nav.report import write_report
@@ -121,8 +124,8 @@ def run(cfg: BenchConfig) -> int:
         write_report(
             cfg.out, runs=cfg.runs, seed=cfg.seed, force=cfg.force, timeout_s=cfg.timeout_s
         )
-        print(f"report: {cfg.out / 'report.md'}")
-        return 0
+        yield f"report: {cfg.out / 'report.md'}"
+        return
     assert cfg.scenario is not None
     names = expand(cfg.scenario)
     everything: list[RunResult] = []
@@ -139,9 +142,9 @@ def run(cfg: BenchConfig) -> int:
         )
         everything += res
         per[name] = summ
-        print(format_table(f"{name} / {cfg.robot} ({cfg.runs} runs, seed {cfg.seed})", summ))
+        yield format_table(f"{name} / {cfg.robot} ({cfg.runs} runs, seed {cfg.seed})", summ)
     wall = time.perf_counter() - t0
-    print(f"wall time {wall:.1f} s")
+    yield f"wall time {wall:.1f} s"
     if cfg.json:
         doc: dict[str, Any] = {
             "scenario": cfg.scenario,
@@ -154,8 +157,7 @@ def run(cfg: BenchConfig) -> int:
         if len(names) > 1:
             doc["scenarios"] = per
         doc["wall_s"] = round(wall, 1)
-        print(json.dumps(doc))
-    return 0
+        yield json.dumps(doc)
 
 
 def demo_closed_loop(

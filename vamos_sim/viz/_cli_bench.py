@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
 from vamos_sim.errors import UserError
-from vamos_sim.nav.bench import BenchConfig
-from vamos_sim.nav.bench import run as run_bench_only
+from vamos_sim.nav.bench import BenchConfig, bench
 from vamos_sim.viz._session import check_save_path, open_recording
 
 
@@ -82,7 +82,7 @@ def run_bench(cfg: BenchVizConfig) -> int:
             blueprint=blueprint(scenes),
         )
     if rec is None:
-        code = run_bench_only(cfg)
+        _print_all(bench(cfg))
     else:
         from vamos_sim.nav.runner import observe
         from vamos_sim.viz.bench_rec import BenchRecorder
@@ -93,11 +93,17 @@ def run_bench(cfg: BenchVizConfig) -> int:
             camera_runs=cfg.rerun_camera_runs,
         )
         with rec, observe(recorder):
-            code = run_bench_only(cfg)
+            _print_all(bench(cfg))
         if rec.path is not None:
             print(f"rerun: wrote {rec.path}")
-    if code == 0 and cfg.all and cfg.out is not None:
+    if cfg.all and cfg.out is not None:
         from vamos_sim.viz.figures import path_choice_figure, success_table_figure
 
         print(f"figures: {success_table_figure(cfg.out)}, {path_choice_figure(cfg.out)}")
-    return code
+    return 0
+
+
+def _print_all(blocks: Iterable[str]) -> None:
+    """Print each block of text as it comes (a scenario's table when its runs end)."""
+    for text in blocks:
+        print(text)

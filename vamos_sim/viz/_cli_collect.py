@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from vamos_sim.data.collect import CollectConfig
-from vamos_sim.data.collect import run as run_collect_only
+from vamos_sim.data.collect import CollectConfig, collect
 from vamos_sim.errors import UserError
 from vamos_sim.viz._session import check_save_path, open_recording
 
@@ -40,9 +40,16 @@ def run_collect(cfg: CollectVizConfig) -> int:
             f"--rerun-terrains {cfg.rerun_terrains} does nothing without --rerun or --rerun-save "
             "FILE.rrd; give one, or drop it"
         )
-    code = run_collect_only(cfg)
-    if code or not (cfg.rerun or cfg.rerun_save is not None):
-        return code
+    rep = collect(cfg)
+    rate = rep.env_steps / rep.seconds if rep.seconds > 0 else math.nan
+    print(
+        f"{rep.rows} rows in {rep.out} ({rep.shards_built} shards rolled out, "
+        f"{rep.shards_reused} reused) in {rep.seconds:.1f} s; {rep.env_steps} physics steps "
+        f"({rate:,.0f}/s)"
+    )
+    print(f"statistics: vamos-sim data stats {rep.out}")
+    if not (cfg.rerun or cfg.rerun_save is not None):
+        return 0
     from vamos_sim.viz.collect_rec import blueprint, record_dataset
 
     rec = open_recording(
@@ -57,10 +64,14 @@ def run_collect(cfg: CollectVizConfig) -> int:
 
     n = len({int(i) for i in load_dataset(cfg.out).columns["terrain_index"]})
     with rec:
-        rep = record_dataset(rec.stream, cfg.out, range(min(cfg.rerun_terrains, n)))
+        replay = record_dataset(rec.stream, cfg.out, range(min(cfg.rerun_terrains, n)))
     print(
-        f"rerun: {rep.rollouts} rollouts on terrains {list(rep.terrains)} recorded"
-        + (f" ({rep.mismatched} ended otherwise than in the data set)" if rep.mismatched else "")
+        f"rerun: {replay.rollouts} rollouts on terrains {list(replay.terrains)} recorded"
+        + (
+            f" ({replay.mismatched} ended otherwise than in the data set)"
+            if replay.mismatched
+            else ""
+        )
         + (f"; wrote {rec.path}" if rec.path is not None else "")
     )
     return 0
