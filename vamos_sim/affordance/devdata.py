@@ -19,6 +19,10 @@ from numpy.typing import NDArray
 from vamos_sim.terrain import Terrain
 
 Columns = dict[str, NDArray[Any]]
+TerrainOf = Callable[[int], Terrain]
+Rows = tuple[NDArray[Any], ...]
+"""One terrain's labelled rows: (xy (n, 2) metres, heading bins (n,), success, cause, returns,
+duration_s), each (n,)."""
 
 
 def random_starts(
@@ -32,19 +36,15 @@ def random_starts(
     return xy, rng.integers(0, 8, n).astype(np.int64)
 
 
-def _columns(
-    t_index: list[NDArray[np.int64]],
-    kinds: list[str],
-    xy: list[NDArray[np.float64]],
-    bins: list[NDArray[np.int64]],
-    success: list[NDArray[np.bool_]],
-    cause: list[NDArray[np.str_]],
-    returns: list[NDArray[np.float64]],
-    duration: list[NDArray[np.float64]],
-) -> Columns:
+def _columns(terrains: Sequence[Terrain], rows: list[Rows]) -> tuple[Columns, TerrainOf]:
+    """The data set's columns of ``rows[i]``, terrain ``i``'s rows, and the terrain accessor."""
+    parts = [[np.asarray(v) for v in r] for r in rows]
+    xy, bins, success, cause, returns, duration = (list(c) for c in zip(*parts, strict=True))
+    t_index = [np.full(len(b), i) for i, b in enumerate(bins)]
+    kinds = [t.kind for t in terrains]
     p = np.concatenate(xy)
     b = np.concatenate(bins)
-    return {
+    cols = {
         "terrain_index": np.concatenate(t_index),
         "kind": np.concatenate([np.full(len(t), k) for t, k in zip(t_index, kinds, strict=True)]),
         "x": p[:, 0],
@@ -57,36 +57,22 @@ def _columns(
         "returns": np.concatenate(returns),
         "duration_s": np.concatenate(duration),
     }
+    return cols, lambda i: terrains[i]
 
 
 def rollout_columns(
     robot: str, terrains: Sequence[Terrain], n_per_terrain: int, *, seed: int
-) -> tuple[Columns, Callable[[int], Terrain]]:
+) -> tuple[Columns, TerrainOf]:
     """Rollouts of ``robot``'s own controller from random starts on each terrain, labelled."""
     from vamos_sim.data import label_rollouts
 
     rng = np.random.default_rng(seed)
-    acc: dict[str, list[Any]] = {k: [] for k in ("t", "xy", "b", "s", "c", "r", "d")}
+    rows: list[Rows] = []
     for i, ter in enumerate(terrains):
         xy, b = random_starts(ter, n_per_terrain, rng)
         lab = label_rollouts(robot, ter, xy, b * (math.pi / 4), seed=seed + i)
-        for k, v in zip(
-            "t xy b s c r d".split(),
-            (np.full(len(b), i), xy, b, lab.success, lab.cause, lab.returns, lab.duration_s),
-            strict=True,
-        ):
-            acc[k].append(np.asarray(v))
-    cols = _columns(
-        acc["t"],
-        [t.kind for t in terrains],
-        acc["xy"],
-        acc["b"],
-        acc["s"],
-        acc["c"],
-        acc["r"],
-        acc["d"],
-    )
-    return cols, lambda i: terrains[i]
+        rows.append((xy, b, lab.success, lab.cause, lab.returns, lab.duration_s))
+    return _columns(terrains, rows)
 
 
 def geometric_success(
@@ -110,35 +96,13 @@ def geometric_success(
 
 def geometric_columns(
     terrains: Sequence[Terrain], n_per_terrain: int, *, seed: int, **rule: float
-) -> tuple[Columns, Callable[[int], Terrain]]:
+) -> tuple[Columns, TerrainOf]:
     """Random starts labelled by :func:`geometric_success` (returns -1 / 0, cause wall/timeout)."""
     rng = np.random.default_rng(seed)
-    acc: dict[str, list[Any]] = {k: [] for k in ("t", "xy", "b", "s", "c", "r", "d")}
-    for i, ter in enumerate(terrains):
+    rows: list[Rows] = []
+    for ter in terrains:
         xy, b = random_starts(ter, n_per_terrain, rng)
         ok = geometric_success(ter, xy, b.astype(np.float64) * (math.pi / 4), **rule)
-        for k, v in zip(
-            "t xy b s c r d".split(),
-            (
-                np.full(len(b), i),
-                xy,
-                b,
-                ok,
-                np.where(ok, "timeout", "wall"),
-                np.where(ok, 0.0, -1.0),
-                np.where(ok, 3.0, 1.0),
-            ),
-            strict=True,
-        ):
-            acc[k].append(np.asarray(v))
-    cols = _columns(
-        acc["t"],
-        [t.kind for t in terrains],
-        acc["xy"],
-        acc["b"],
-        acc["s"],
-        acc["c"],
-        acc["r"],
-        acc["d"],
-    )
-    return cols, lambda i: terrains[i]
+        cause = np.where(ok, "timeout", "wall")
+        rows.append((xy, b, ok, cause, np.where(ok, 0.0, -1.0), np.where(ok, 3.0, 1.0)))
+    return _columns(terrains, rows)

@@ -27,17 +27,9 @@ from vamos_sim.affordance._dense import HEADING_BINS
 from vamos_sim.affordance._model import AffordanceModel, load
 from vamos_sim.outputs import atomic_path
 from vamos_sim.robots import BUILTIN_ROBOTS, robots
-from vamos_sim.terrain import Terrain, generate, kinds, load_set
+from vamos_sim.terrain import Terrain, cell_grid, generate, kinds, load_set
 
 log = logging.getLogger(__name__)
-
-
-def _grid(
-    size_x: float, size_y: float, cell: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    xs = (np.arange(round(size_x / cell)) + 0.5) * cell
-    ys = (np.arange(round(size_y / cell)) + 0.5) * cell
-    return np.meshgrid(xs, ys)
 
 
 def stairs_ramp_scene(
@@ -46,7 +38,7 @@ def stairs_ramp_scene(
     """The paper's cross-embodiment scene: 10 m x 8 m, flat for x < 2 m, then for y < 4 m six
     stairs (``rise_m`` / ``run_m``) and for y >= 4 m a ramp of ``ramp_slope`` (rise per metre),
     both up to one elevated floor six steps high (0.72 m by default)."""
-    x, y = _grid(10.0, 8.0, cell)
+    x, y = cell_grid(10.0, 8.0, cell)
     top = 6 * rise_m
     s = np.clip(x - 2.0, 0.0, 6 * run_m)
     stairs = np.minimum(np.ceil(s / run_m - 1e-9), 6) * rise_m
@@ -60,7 +52,7 @@ def stairs_ramp_scene(
 
 def wall_scene(height_m: float = 0.6, cell: float = 0.05) -> Terrain:
     """8 m x 6 m flat ground with a wall ``height_m`` tall, 0.3 m thick, across x = 4 m."""
-    x, _ = _grid(8.0, 6.0, cell)
+    x, _ = cell_grid(8.0, 6.0, cell)
     return Terrain(
         heights=np.where(np.abs(x - 4.15) < 0.15, height_m, 0.0).astype(np.float32),
         cell_size=cell,
@@ -131,7 +123,7 @@ def resample(terrain: Terrain, cell: float) -> Terrain:
     if abs(cell - terrain.cell_size) < 1e-12:
         return terrain
     sx, sy = terrain.size
-    x, y = _grid(sx, sy, cell)
+    x, y = cell_grid(sx, sy, cell)
     h = terrain.height_at(np.stack([x, y], axis=-1)).astype(np.float32)
     return Terrain(
         heights=h, cell_size=cell, kind=terrain.kind, params=terrain.params, seed=terrain.seed

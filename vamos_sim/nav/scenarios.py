@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.terrain import Terrain
+from vamos_sim.terrain import Terrain, cell_grid
 
 CELL = 0.05
 """Cell size of every scenario's terrain, metres (the data set's)."""
@@ -83,26 +83,23 @@ class Scenario:
 # --- height-grid helpers (pure numpy on (rows, cols) float arrays) ---------------------------
 
 
-def _grid(size_x: float, size_y: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+Grid = NDArray[np.float64]
+"""(rows, cols): heights, metres, or the cells' x or y (``terrain.cell_grid``)."""
+
+
+def _grid(size_x: float, size_y: float) -> tuple[Grid, Grid]:
     """Cell-centre coordinates (X, Y), each (rows, cols), of a size_x x size_y m grid."""
-    xs = (np.arange(round(size_x / CELL)) + 0.5) * CELL
-    ys = (np.arange(round(size_y / CELL)) + 0.5) * CELL
-    x, y = np.meshgrid(xs, ys)
-    return x, y
+    return cell_grid(size_x, size_y, CELL)
 
 
-def _box(
-    h: NDArray[np.float64],
-    x: NDArray[np.float64],
-    y: NDArray[np.float64],
-    x0: float,
-    x1: float,
-    y0: float,
-    y1: float,
-    z: float,
-) -> None:
+def _inside(x: Grid, y: Grid, x0: float, x1: float, y0: float, y1: float) -> NDArray[np.bool_]:
+    """The cells inside [x0, x1) x [y0, y1)."""
+    return (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
+
+
+def _box(h: Grid, x: Grid, y: Grid, x0: float, x1: float, y0: float, y1: float, z: float) -> None:
     """Raise the cells inside [x0, x1) x [y0, y1) to at least z metres, in place."""
-    m = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
+    m = _inside(x, y, x0, x1, y0, y1)
     h[m] = np.maximum(h[m], z)
 
 
@@ -206,7 +203,7 @@ def course_corridor(seed: int) -> Scenario:
     xa, yb = 6.0 + float(rng.uniform(-0.5, 0.5)), 9.0
     path = _line((1.5, 2.5), (xa, 2.5), (xa, yb), (10.5, yb))
     for (ax, ay), (bx, by) in itertools.pairwise(path):
-        _carve(h, x, y, min(ax, bx) - w, max(ax, bx) + w, min(ay, by) - w, max(ay, by) + w)
+        h[_inside(x, y, min(ax, bx) - w, max(ax, bx) + w, min(ay, by) - w, max(ay, by) + w)] = 0.0
     return Scenario(
         name="course-corridor",
         seed=seed,
@@ -215,18 +212,6 @@ def course_corridor(seed: int) -> Scenario:
         goal=(10.5, yb),
         routes=(Route(name="corridor", points=path),),
     )
-
-
-def _carve(
-    h: NDArray[np.float64],
-    x: NDArray[np.float64],
-    y: NDArray[np.float64],
-    x0: float,
-    x1: float,
-    y0: float,
-    y1: float,
-) -> None:
-    h[(x >= x0) & (x < x1) & (y >= y0) & (y < y1)] = 0.0
 
 
 def course_cluttered(seed: int) -> Scenario:

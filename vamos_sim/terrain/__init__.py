@@ -3,6 +3,7 @@
 Public API::
 
     Terrain                      the height-grid type
+    cell_grid(size_x, size_y, h) cell-centre coordinates (X, Y) of a hand-built grid
     generate(kind, seed=...)     one terrain from a registered generator
     kinds(), get_kind(name)      the registry
     StairsConfig, RampConfig,    generator configs (frozen; pass overrides to generate())
@@ -31,7 +32,7 @@ from vamos_sim.terrain._registry import (
 )
 from vamos_sim.terrain._set_load import TerrainSet, load_set, read_manifest, regenerate
 from vamos_sim.terrain._sets import TerrainSetConfig, generate_set, preset_config, terrain_seed
-from vamos_sim.terrain._terrain import Terrain
+from vamos_sim.terrain._terrain import Terrain, cell_grid
 
 # The generator modules register their kinds on import, so this order is the order of kinds():
 # stairs, ramp, wfc, mounds, irregular_stairs. Keep isort away from it.
@@ -54,6 +55,7 @@ __all__ = [
     "TerrainSetConfig",
     "WfcConfig",
     "add_hfield",
+    "cell_grid",
     "export_mesh",
     "generate",
     "generate_set",

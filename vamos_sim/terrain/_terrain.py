@@ -104,3 +104,15 @@ class Terrain:
         xs = (np.arange(cols, dtype=np.float64) + 0.5) * self.cell_size
         ys = (np.arange(rows, dtype=np.float64) + 0.5) * self.cell_size
         return xs, ys
+
+
+def cell_grid(
+    size_x: float, size_y: float, cell_size: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Cell-centre coordinates (X, Y), each (rows, cols) metres, terrain frame, of a ``size_x``
+    x ``size_y`` m grid of ``cell_size`` cells (``round(size / cell_size)`` along each axis,
+    rows along y): where a hand-built ``Terrain``'s heights are sampled."""
+    xs = (np.arange(round(size_x / cell_size)) + 0.5) * cell_size
+    ys = (np.arange(round(size_y / cell_size)) + 0.5) * cell_size
+    x, y = np.meshgrid(xs, ys)
+    return x, y
