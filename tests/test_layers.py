@@ -43,6 +43,7 @@ UTILITIES = frozenset(
         "_urls",
         "_lock",
         "_changes",
+        "_closing",
         "_cli_types",
     }
 )

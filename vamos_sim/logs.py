@@ -29,8 +29,9 @@ import threading
 import time
 from collections import Counter
 from collections.abc import Iterator
-from types import TracebackType
 from typing import Any, TextIO
+
+from vamos_sim._closing import Closing
 
 log = logging.getLogger("mujoco")
 
@@ -122,7 +123,7 @@ def _duration(seconds: float) -> str:
     return f"{h}:{m:02d}:{sec:02d}" if h else f"{m}:{sec:02d}"
 
 
-class Progress:
+class Progress(Closing):
     """One long job's progress: see the module docstring. Use :func:`progress` to make one.
 
     ``update(k)`` adds ``k`` done units; ``close()`` (or leaving the ``with`` block) ends it,
@@ -200,17 +201,6 @@ class Progress:
             _bars.discard(self)
         elif self.enabled and self._logged != self.n:
             self._line()
-
-    def __enter__(self) -> Progress:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 def progress(

@@ -11,6 +11,8 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from typing import Any, TypeVar
 
+from vamos_sim._closing import Closing
+
 R = TypeVar("R")
 
 #: Jobs submitted ahead per worker: enough to keep every worker busy, few enough that jobs
@@ -25,7 +27,7 @@ def _available_cpus() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-class LocalExecutor:
+class LocalExecutor(Closing):
     """``workers`` spawned processes (``spawn``: no fork of a parent's threads or locks), each
     killed with this process on Linux; ``workers=1`` runs every job in this process."""
 
@@ -79,12 +81,6 @@ class LocalExecutor:
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
-
-    def __enter__(self) -> LocalExecutor:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _die_with_parent() -> None:

@@ -23,6 +23,7 @@ import socket
 from collections.abc import Callable, Iterable, Iterator
 from typing import Any, TypeVar
 
+from vamos_sim._closing import Closing
 from vamos_sim.errors import UserError
 
 log = logging.getLogger(__name__)
@@ -70,7 +71,7 @@ def check_reachable(address: str, *, timeout_s: float = CONNECT_TIMEOUT_S) -> No
         ) from None
 
 
-class RayExecutor:
+class RayExecutor(Closing):
     """Jobs as Ray tasks; see the module docstring."""
 
     name = "ray"
@@ -156,12 +157,6 @@ class RayExecutor:
         if self._owned and self._ray.is_initialized():
             self._ray.shutdown()
         self._owned = False
-
-    def __enter__(self) -> RayExecutor:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
 
 def _version(package: str) -> str:

@@ -20,13 +20,13 @@ from __future__ import annotations
 
 import logging
 import os
-from types import TracebackType
 from typing import Any
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from vamos_sim._closing import Closing
 from vamos_sim.outputs import atomic_path
 from vamos_sim.planner.camera import CameraRig, RobotPose
 from vamos_sim.terrain import Terrain, to_mjspec
@@ -55,7 +55,7 @@ def _gl_context(width: int, height: int) -> tuple[Any, str]:
     raise RuntimeError("no offscreen OpenGL backend works here (" + "; ".join(errors) + ")")
 
 
-class TerrainCamera:
+class TerrainCamera(Closing):
     """Renders ``terrain`` as seen by ``rig`` from robot poses. Use as a context manager."""
 
     def __init__(
@@ -177,17 +177,6 @@ class TerrainCamera:
             self.close()
         except Exception:  # interpreter shutdown: the GL libraries may be gone already
             pass
-
-    def __enter__(self) -> TerrainCamera:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 def open_renderer(
