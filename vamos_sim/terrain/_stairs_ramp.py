@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -56,8 +56,11 @@ _BOUNDARY_EPS = 1e-9
 
 
 @dataclass(frozen=True, kw_only=True)
-class StairsConfig:
-    """Simple stairs: flat, a straight staircase up along ``direction``, flat."""
+class _SectionConfig:
+    """What stairs and a ramp share: the grid, the bottom flat, its height and the direction of
+    travel up the section (``_section``: the name of the subclass's length field)."""
+
+    _section: ClassVar[str]
 
     size_x: float = 10.0
     """Terrain extent along x, metres. Paper: 10 m."""
@@ -68,6 +71,37 @@ class StairsConfig:
     flat_length: float = 2.0
     """Length of the bottom flat along the direction of travel, metres; the top flat is the rest
     of the terrain and must be at least this long. Paper: 2 m on both sides."""
+    base_height: float = 0.0
+    """Height of the bottom flat, metres, within [-1000, 1000]. Default 0 m."""
+    direction: Direction = "+x"
+    """Direction of travel up the section: ``"+x"`` (default), ``"-x"``, ``"+y"``, ``"-y"``, or
+    ``"random"``: one of the four drawn uniformly, after the rise or slope (terrain-set presets
+    use it, so that no direction is special to a model trained on the set; the paper does not
+    say)."""
+
+    def __post_init__(self) -> None:
+        name = type(self).__name__
+        grid_shape(name, self.size_x, self.size_y, self.cell_size)
+        check_direction(name, self.direction)
+        check_number(name, "flat_length", self.flat_length, 0.0, MAX_LENGTH, "m")
+        self._check_section(name)
+        check_number(name, "base_height", self.base_height, -MAX_BASE_HEIGHT, MAX_BASE_HEIGHT, "m")
+        length = getattr(self, self._section)
+        check_layout(
+            name, self.size_x, self.size_y, self.direction, self._section, self.flat_length, length
+        )
+
+    def _check_section(self, name: str) -> None:
+        """Check the section's own fields (``name``: the config's, for the messages)."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True, kw_only=True)
+class StairsConfig(_SectionConfig):
+    """Simple stairs: flat, a straight staircase up along ``direction``, flat."""
+
+    _section: ClassVar[str] = "stairs_length"
+
     stairs_length: float = 6.0
     """Length of the staircase along the direction of travel, metres; a whole number of
     ``step_run``. Paper: 6 m."""
@@ -76,76 +110,29 @@ class StairsConfig:
     step_rise: tuple[float, float] = (0.05, 0.15)
     """``(low, high)`` of the uniform distribution one rise per staircase is drawn from, metres,
     within [0, 0.5]. Paper: U(0.05, 0.15) m."""
-    base_height: float = 0.0
-    """Height of the bottom flat, metres, within [-1000, 1000]. Default 0 m."""
-    direction: Direction = "+x"
-    """Direction of travel up the stairs: ``"+x"`` (default), ``"-x"``, ``"+y"``, ``"-y"``, or
-    ``"random"``: one of the four drawn uniformly, after the rise (terrain-set presets use it,
-    so that no direction is special to a model trained on the set; the paper does not say)."""
 
-    def __post_init__(self) -> None:
-        name = type(self).__name__
-        grid_shape(name, self.size_x, self.size_y, self.cell_size)
-        check_direction(name, self.direction)
-        check_number(name, "flat_length", self.flat_length, 0.0, MAX_LENGTH, "m")
+    def _check_section(self, name: str) -> None:
         check_positive(name, "step_run", self.step_run, "m")
         check_positive(name, "stairs_length", self.stairs_length, "m")
         whole_count(name, "stairs_length", self.stairs_length, "step_run", self.step_run)
         check_range(name, "step_rise", self.step_rise, 0.0, MAX_STEP_RISE, "m")
-        check_number(name, "base_height", self.base_height, -MAX_BASE_HEIGHT, MAX_BASE_HEIGHT, "m")
-        check_layout(
-            name,
-            self.size_x,
-            self.size_y,
-            self.direction,
-            "stairs_length",
-            self.flat_length,
-            self.stairs_length,
-        )
 
 
 @dataclass(frozen=True, kw_only=True)
-class RampConfig:
+class RampConfig(_SectionConfig):
     """Simple ramp: flat, a plane ramp up along ``direction``, flat."""
 
-    size_x: float = 10.0
-    """Terrain extent along x, metres. Paper: 10 m."""
-    size_y: float = 10.0
-    """Terrain extent along y, metres. Paper: 10 m."""
-    cell_size: float = 0.05
-    """Grid cell edge, metres. Default 0.05 m (200 x 200 cells for 10 m)."""
-    flat_length: float = 2.0
-    """Length of the bottom flat along the direction of travel, metres; the top flat is the rest
-    of the terrain and must be at least this long. Paper: 2 m on both sides."""
+    _section: ClassVar[str] = "ramp_length"
+
     ramp_length: float = 6.0
     """Horizontal length of the ramp along the direction of travel, metres. Paper: 6 m."""
     slope: tuple[float, float] = (0.01, 0.3)
     """``(low, high)`` of the uniform distribution one slope per ramp is drawn from, rise per
     metre (dimensionless), within [0, 1]. Paper: U(0.01, 0.3)."""
-    base_height: float = 0.0
-    """Height of the bottom flat, metres, within [-1000, 1000]. Default 0 m."""
-    direction: Direction = "+x"
-    """Direction of travel up the ramp: ``"+x"`` (default), ``"-x"``, ``"+y"``, ``"-y"``, or
-    ``"random"``: one of the four drawn uniformly, after the slope (terrain-set presets use
-    it)."""
 
-    def __post_init__(self) -> None:
-        name = type(self).__name__
-        grid_shape(name, self.size_x, self.size_y, self.cell_size)
-        check_direction(name, self.direction)
-        check_number(name, "flat_length", self.flat_length, 0.0, MAX_LENGTH, "m")
+    def _check_section(self, name: str) -> None:
         check_positive(name, "ramp_length", self.ramp_length, "m")
         check_range(name, "slope", self.slope, 0.0, MAX_SLOPE, "rise per metre")
-        check_number(name, "base_height", self.base_height, -MAX_BASE_HEIGHT, MAX_BASE_HEIGHT, "m")
-        check_layout(
-            name,
-            self.size_x,
-            self.size_y,
-            self.direction,
-            "ramp_length",
-            self.flat_length,
-            self.ramp_length,
-        )
 
 
 def check_direction(owner: str, direction: str) -> None:
