@@ -6,7 +6,10 @@ Public API::
     ScriptedProposer, ScriptedProposerConfig, PaliGemmaProposer, Proposer,       the planner's
     PlannerView, Proposal                                                        part
     StateMachine, StateMachineConfig, Action                                     SPEC section 6
-    run_batch, RunConfig, RunResult                                              batched runs
+    EpisodeBatch, EpisodeConfig, EpisodeResult                                   the episode (one
+                                                                                 implementation,
+                                                                                 batched)
+    run_batch, RunConfig, RunResult                                              bench's runs
     summarise, by_mode                                                           the metrics
     SensingConfig, elevation_map, camera_rig                                     what is sensed
     vamos_sim.nav.bench                                                          ``vamos-sim bench``
@@ -15,6 +18,7 @@ Public API::
                                                                                  its import)
 """
 
+from vamos_sim.nav.episode import EpisodeBatch, EpisodeResult
 from vamos_sim.nav.metrics import by_mode, summarise
 from vamos_sim.nav.proposer import (
     PaliGemmaProposer,
@@ -24,6 +28,7 @@ from vamos_sim.nav.proposer import (
     ScriptedProposer,
     ScriptedProposerConfig,
 )
+from vamos_sim.nav.rules import EpisodeConfig
 from vamos_sim.nav.runner import RunConfig, RunResult, run_batch
 from vamos_sim.nav.scenarios import COURSES, SCENARIOS, Route, Scenario, get_scenario, scenarios
 from vamos_sim.nav.sensing import SensingConfig, camera_rig, elevation_map
@@ -33,6 +38,9 @@ __all__ = [
     "COURSES",
     "SCENARIOS",
     "Action",
+    "EpisodeBatch",
+    "EpisodeConfig",
+    "EpisodeResult",
     "PaliGemmaProposer",
     "PlannerView",
     "Proposal",

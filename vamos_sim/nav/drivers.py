@@ -3,7 +3,7 @@
 
 One driver per environment (batch size 1 for the controller), so that an intervention can reset
 one robot's controller without touching the others; the physics of all environments is stepped
-together by the engine's backend (``vamos_sim.nav.runner``). The built-in drivers (Hound's pure
+together by the engine's backend (``vamos_sim.nav.episode``). The built-in drivers (Hound's pure
 pursuit, Spot's body-frame commands) live beside their robots in ``vamos_sim.robots.drivers``.
 """
 

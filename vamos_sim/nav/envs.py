@@ -33,11 +33,20 @@ of one's own instead. The robot (its default controller, physics) then tracks th
 waypoints, re-plans after 20 s, rotates while the goal is out of view, until the next decision.
 Reward 1 on reaching the goal, -1 on a fall or a stall (no interventions here), else 0;
 ``truncated`` at the time-out.
+
+The episode is ``bench``'s (``vamos_sim.nav.episode``: an ``EpisodeBatch`` of one, the same
+settle phase, state machine, driver, termination rules and time-out, with
+``max_interventions = 0``); only the decision differs: the episode waits at each planning step
+and the agent's action decides it. The candidates are those ``bench`` scores
+(``candidates.ground_candidates``: walked onto the ground, cut 1 m inside the 16 m map), and
+the randomness is a run's: ``reset(seed=s)`` starts run 0 of seed ``s`` (its start jitter and
+planner samples drawn as ``bench --seed s`` draws its run 0's), each ``reset()`` after it the
+next run of that seed; so following candidate 0 at every decision reproduces ``bench``'s run
+without modulation on the same seed (with ``max_interventions = 0``).
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -45,22 +54,13 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from vamos_sim.nav.drivers import make_driver
-from vamos_sim.nav.proposer import PATH_POINTS, PlannerView, ScriptedProposer
-from vamos_sim.nav.runner import _candidates_world
+from vamos_sim.nav.candidates import MAP_MARGIN_M, ground_candidates
+from vamos_sim.nav.episode import EpisodeBatch, run_rng, run_start
+from vamos_sim.nav.proposer import PATH_POINTS, Proposal, ScriptedProposer
+from vamos_sim.nav.rules import EpisodeConfig
 from vamos_sim.nav.scenarios import SCENARIOS, get_scenario
-from vamos_sim.nav.sensing import (
-    SensingConfig,
-    camera_rig,
-    elevation_map,
-    euler,
-    robot_pose,
-)
-from vamos_sim.nav.statemachine import StateMachine, StateMachineConfig
+from vamos_sim.nav.sensing import SensingConfig, elevation_map
 from vamos_sim.robots import get_robot, robots
-from vamos_sim.sim import initial_qpos, make_backend, make_initial_state
-from vamos_sim.sim.engine import state_layout, substeps
-from vamos_sim.sim.scene import build_scene
 
 MAX_CANDIDATES = 8
 """Rows of the ``candidates`` observation."""
@@ -100,18 +100,21 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         stuck_m: float = 0.3,
     ) -> None:
         """scenario, robot: registry names; scene_seed: the scene's seed (``reset(seed)`` seeds
-        the start jitter and the planner); timeout_s: episode time-out, seconds."""
+        the start jitter and the planner); timeout_s: episode time-out, seconds; stuck_window_s,
+        stuck_m: the stall test (``EpisodeConfig``)."""
         self.scenario = get_scenario(scenario, scene_seed)
         self.robot_spec = get_robot(robot)
         self.robot = robot
         self.timeout_s, self.stuck_window_s, self.stuck_m = timeout_s, stuck_window_s, stuck_m
-        self.model = build_scene(self.scenario.terrain, self.robot_spec)
-        self.lay = state_layout(self.model)
-        self.rig = camera_rig(robot)
+        self.episode_config = EpisodeConfig(
+            timeout_s=timeout_s, stuck_window_s=stuck_window_s, stuck_m=stuck_m, max_interventions=0
+        )
+        self.sensing = SensingConfig()
         self.proposer = ScriptedProposer(mistake_rate=self.scenario.mistake_rate)
-        self.driver = make_driver(self.model, self.robot_spec)
-        self.nsub = substeps(self.model, self.driver.control_dt)
-        self.phys = make_backend("native", self.model, num_threads=1, max_batch=1)
+        self.batch = EpisodeBatch(
+            self.scenario, self.robot_spec, self.episode_config, 1, num_threads=1
+        )
+        self.model, self.lay, self.rig = self.batch.model, self.batch.lay, self.batch.rig
         p = MAX_CANDIDATES
         self.observation_space = spaces.Dict(  # type: ignore[assignment]
             {
@@ -127,30 +130,24 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         self._world: list[NDArray[np.float64]] = []
         self._labels: list[str] = []
         self._pixels: list[NDArray[np.float64]] = []
+        self._seed: int | None = None
+        self._run = 0
 
     # --- gymnasium API ------------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, NDArray[Any]], dict[str, Any]]:
+        """``seed``: run 0 of this seed (module docstring); None: the next run of the last
+        seed (the first time: a seed drawn from gymnasium's ``np_random``)."""
         super().reset(seed=seed)
-        sc = self.scenario
-        dp, dyaw = sc.start_jitter
-        jitter = np.array(
-            [*self.np_random.uniform(-dp, dp, 2), self.np_random.uniform(-dyaw, dyaw)]
-        )
-        x, y, yaw = np.asarray(sc.start) + jitter
-        q = np.asarray(initial_qpos(self.model, sc.terrain, self.robot_spec, x, y, yaw))
-        self.state = make_initial_state(self.model, q[None])
-        self.warm = np.zeros((1, self.model.nv))
-        self.sm = StateMachine(
-            sc.goals, StateMachineConfig(track_m=sc.track_m, goal_m=sc.goal_tolerance_m)
-        )
-        self.t = 0.0
-        self.hist: list[tuple[float, NDArray[np.float64]]] = []
-        self.driver.reset(self.q)
-        for _ in range(round(self.robot_spec.settle_s / self.driver.control_dt)):
-            self.driver.command(self.q, "hold")
-            self._physics(self.driver(self.q, self.qv))
+        if seed is not None or self._seed is None:
+            self._seed = int(seed) if seed is not None else int(self.np_random.integers(2**31))
+            self._run = 0
+        else:
+            self._run += 1
+        start = run_start(self.scenario, self._seed, self._run)
+        self._planner_rng = run_rng(self._seed, self._run, "planner")
+        self.batch.reset(start[None])
         outcome = self._advance()
         return self._observe(), {"outcome": outcome, "labels": list(self._labels)}
 
@@ -171,7 +168,7 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
                     f"action {a} is masked out: candidate_mask[{a}] is 0 (rows {rows} hold this "
                     "decision's candidates); give one of those, e.g. env.action_space.sample()"
                 )
-            self.sm.set_plan(self.t, self._world[a])
+            self.batch.decide(0, self._world[a])
         outcome = self._advance()
         reward = {"goal": 1.0, "fall": -1.0, "stuck": -1.0}.get(outcome, 0.0)
         terminated = outcome in ("goal", "fall", "stuck")
@@ -188,110 +185,60 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         self, pixel_path: NDArray[np.float64]
     ) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Follow a (k, 2) pixel path of one's own (pixels of the current image)."""
-        view = self._view()
-        world, _ = _candidates_world(view, [np.asarray(pixel_path, dtype=np.float64)])
-        if not world:
+        path = np.asarray(pixel_path, dtype=np.float64)
+        proposal = Proposal(pixel_paths=[path], labels=["given"])
+        cands = ground_candidates(self.batch.view(0), proposal, self.sensing, MAP_MARGIN_M)
+        if not cands.world:
             raise ValueError(
                 "step_path: the pixel path does not reach the ground ahead of the robot (fewer "
                 "than 2 of its points land on the terrain, leading away); give pixels of the "
                 "ground in the current image"
             )
-        self._world, self._labels, self._pixels = world, ["given"], [np.asarray(pixel_path)]
+        if self._world:  # at a decision: this path is the choice
+            self._world, self._labels, self._pixels = cands.world, ["given"], [path]
         return self.step(0)
 
     def close(self) -> None:
-        self.phys.close()
+        self.batch.close()
 
     # --- internals ----------------------------------------------------------------------
     @property
+    def t(self) -> float:
+        """Run time of the episode, seconds (settle phase excluded)."""
+        return float(self.batch.t[0])
+
+    @property
     def q(self) -> NDArray[np.float64]:
-        return np.asarray(self.state[0, self.lay.qpos])
+        return self.batch.qpos(0)
 
     @property
     def qv(self) -> NDArray[np.float64]:
-        return np.asarray(self.state[0, self.lay.qvel])
-
-    def _physics(self, ctrl: NDArray[np.float64]) -> bool:
-        new, warm, ok = self.phys.step(self.state, self.warm, ctrl[None], self.nsub)
-        self.state, self.warm = new, warm
-        return bool(ok[0])
-
-    def _goal_uv(self) -> tuple[NDArray[np.float64], bool]:
-        t = self.scenario.terrain
-        g = np.clip(np.array(self.sm.goal), 0.0, np.asarray(t.size) - 1e-6)
-        uv, front = self.rig.project(
-            np.array([[*self.sm.goal, t.height_at(g)]]), robot_pose(t, self.q)
-        )
-        return uv[0], bool(front[0] and self.rig.camera.in_image(uv)[0])
-
-    def _view(self) -> PlannerView:
-        uv, _ = self._goal_uv()
-        return PlannerView(
-            rig=self.rig,
-            pose=robot_pose(self.scenario.terrain, self.q),
-            goal_world=self.sm.goal,
-            goal_pixel=uv,
-            terrain=self.scenario.terrain,
-            routes=self.scenario.routes,
-        )
+        return self.batch.qvel(0)
 
     def _advance(self) -> str:
         """Simulate until the next decision; returns ``plan``, ``goal``, ``fall``, ``stuck`` or
         ``timeout``. On ``plan``, ``self._world`` holds the candidates."""
-        tilt = math.radians(45.0)
-        sx, sy = self.scenario.terrain.size
-        while True:
-            q = self.q
-            xy = q[:2].copy()
-            yaw, pitch, roll = euler(q)
-            act = self.sm.update(self.t, xy, yaw, lambda: self._goal_uv()[1])
-            if act.mode == "done":
-                self._world = []  # no decision pending: the mask is all 0
-                return "goal"
-            if act.mode == "plan":
-                view = self._view()
-                prop = self.proposer.propose(view, self.np_random)
-                world, keep = _candidates_world(view, prop.pixel_paths)
-                if world:
-                    self._world = world[:MAX_CANDIDATES]
-                    self._labels = [prop.labels[i] for i in keep][:MAX_CANDIDATES]
-                    self._pixels = [prop.pixel_paths[i] for i in keep][:MAX_CANDIDATES]
-                    return "plan"
-                self.sm.plan_failed(self.t)
+        batch = self.batch
+        self._world = []  # no decision pending until one comes: the mask is all 0
+        while batch.running[0]:
+            if not len(batch.step()):
                 continue
-            if act.mode == "rotate":
-                self.driver.command(q, "rotate", turn=act.turn)
-                self.hist.clear()
-            elif act.mode == "track":
-                self.driver.command(q, "track", waypoints=act.waypoints)
-            else:
-                self.driver.command(q, "hold")
-            self._world = []
-            ok = self._physics(self.driver(q, self.qv))
-            self.t += self.driver.control_dt
-            self.hist.append((self.t, xy))
-            while self.hist and self.hist[0][0] < self.t - self.stuck_window_s:
-                self.hist.pop(0)
-            if (
-                not ok
-                or abs(pitch) > tilt
-                or abs(roll) > tilt
-                or not (0.3 < xy[0] < sx - 0.3 and 0.3 < xy[1] < sy - 0.3)
-            ):
-                return "fall"
-            if (
-                self.hist
-                and self.hist[0][0] <= self.t - self.stuck_window_s + 0.05
-                and float(np.hypot(*(xy - self.hist[0][1]))) < self.stuck_m
-            ):
-                return "stuck"
-            if self.t >= self.timeout_s:
-                return "timeout"
+            view = batch.view(0)
+            prop = self.proposer.propose(view, self._planner_rng)
+            cands = ground_candidates(view, prop, self.sensing, MAP_MARGIN_M)
+            if cands.world:
+                self._world = cands.world[:MAX_CANDIDATES]
+                self._labels = cands.labels[:MAX_CANDIDATES]
+                self._pixels = cands.pixel_paths[:MAX_CANDIDATES]
+                return "plan"
+            batch.decide(0, None)
+        return batch.results[0].cause
 
     def _observe(self) -> dict[str, NDArray[Any]]:
         cam = self.rig.camera
         size = np.array([cam.width, cam.height], dtype=np.float64)
-        uv, _ = self._goal_uv()
+        q = self.q
+        uv, _ = self.batch.goal_pixel(q, self.batch.machines[0].goal)
         cands = np.zeros((MAX_CANDIDATES, PATH_POINTS, 2), np.float32)
         mask = np.zeros(MAX_CANDIDATES, np.int8)
         if self._world:
@@ -300,7 +247,7 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
                 mask[i] = 1
         self._actions.current_mask = mask.copy()  # what sample() draws among
         t = self.scenario.terrain
-        here = self.q[:2]
+        here = q[:2]
         h, _ = elevation_map(t, here, SensingConfig())
         k = round(0.25 / t.cell_size)
         n = MAP_CELLS * k

@@ -56,7 +56,7 @@ def elevation_map(
     cells, so known cells equal the terrain's exactly (before noise)."""
     cs = terrain.cell_size
     n = round(cfg.map_size_m / cs)
-    c0 = np.floor(np.asarray(centre, dtype=np.float64) / cs).astype(int) - n // 2  # (col, row)
+    c0 = _corner_cell(terrain, centre, cfg)  # (col, row)
     out = np.full((n, n), np.nan, dtype=np.float32)
     rows, cols = terrain.shape
     r_lo, r_hi = max(0, c0[1]), min(rows, c0[1] + n)
@@ -73,6 +73,24 @@ def elevation_map(
         hide = rng.random((m, m)) < cfg.unknown_fraction
         out[np.kron(hide, np.ones((patch, patch), dtype=bool))[:n, :n]] = np.nan
     return out, c0.astype(np.float64) * cs
+
+
+def map_origin(
+    terrain: Terrain, centre: NDArray[np.float64], cfg: SensingConfig
+) -> NDArray[np.float64]:
+    """(2,) world metres of the corner of the elevation map around ``centre`` (what
+    :func:`elevation_map` returns beside the heights, without building them)."""
+    return _corner_cell(terrain, centre, cfg).astype(np.float64) * terrain.cell_size
+
+
+def _corner_cell(
+    terrain: Terrain, centre: NDArray[np.float64], cfg: SensingConfig
+) -> NDArray[np.int64]:
+    """(col, row) of the map's cell (0, 0) on the terrain's grid: the map centred on
+    ``centre``'s cell."""
+    cs = terrain.cell_size
+    n = round(cfg.map_size_m / cs)
+    return np.floor(np.asarray(centre, dtype=np.float64) / cs).astype(np.int64) - n // 2
 
 
 def camera_mount(robot: str) -> CameraMount:

@@ -6,11 +6,12 @@ toward it until it is in view; within ``approach_m`` of the final goal, drive st
 Course waypoints (about every 10 m on long courses) are sought one after the other; the run ends
 at the goal (``done``), or by the caller's time-out.
 
-Each control step the runner calls :meth:`StateMachine.update` with what the robot senses and
-gets an :class:`Action`: ``"plan"`` (the runner plans and calls :meth:`StateMachine.set_plan`, or
-:meth:`StateMachine.plan_failed` if no candidate survived), ``"rotate"`` (turn in place, sign of
-``turn``), ``"track"`` (follow ``waypoints``), ``"hold"`` (stand still: after a planning step
-that gave nothing, before the next) or ``"done"``.
+Each control step the episode (``episode.py``) calls :meth:`StateMachine.update` with what the
+robot senses and gets an :class:`Action`: ``"plan"`` (the episode waits for its caller's
+decision, then calls :meth:`StateMachine.set_plan`, or :meth:`StateMachine.plan_failed` if no
+candidate survived), ``"rotate"`` (turn in place, sign of ``turn``), ``"track"`` (follow
+``waypoints``), ``"hold"`` (stand still: after a planning step that gave nothing, before the
+next) or ``"done"``.
 """
 
 from __future__ import annotations
