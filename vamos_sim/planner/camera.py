@@ -22,7 +22,7 @@ here, which puts points too far away on an upward slope and too near on a downwa
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -153,15 +153,7 @@ class RobotPose:
     """Roll about the forward axis, radians."""
 
     def __post_init__(self) -> None:
-        _check_finite(
-            "RobotPose",
-            x=self.x,
-            y=self.y,
-            z=self.z,
-            yaw=self.yaw,
-            pitch=self.pitch,
-            roll=self.roll,
-        )
+        _check_finite("RobotPose", **{f.name: getattr(self, f.name) for f in fields(self)})
 
     def rotation(self) -> NDArray[np.float64]:
         """(3, 3) world-from-robot rotation."""
