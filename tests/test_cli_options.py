@@ -65,6 +65,18 @@ def _one_line(capsys: pytest.CaptureFixture[str], code: int, *fragments: str) ->
             ["figures", "affordance", "--out", "OUT.png", "--terrain", "stairs", "--index", "2"],
             ["--index 2 is for a terrain-set directory", "'stairs' is a generator kind"],
         ),
+        (
+            ["vlm-data", "--out", "OUT", "--unicycle-speed-mps", "2"],
+            ["--unicycle-speed-mps 2.0 is for --source 'unicycle' alone", "'pursuit'"],
+        ),
+        (
+            ["vlm-data", "--out", "OUT", "--source", "rollouts", "--pursuit-max-curvature", "0.2"],
+            ["--pursuit-max-curvature 0.2 is for --source 'pursuit' alone"],
+        ),
+        (
+            ["vlm-data", "--out", "OUT", "--source", "unicycle", "--robot", "spot"],
+            ["--robot 'spot' does nothing with --source 'unicycle'", "--source rollouts"],
+        ),
     ],
 )
 def test_an_option_that_would_do_nothing_is_an_error(

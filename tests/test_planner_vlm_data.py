@@ -179,3 +179,21 @@ def test_an_empty_result_is_an_error_that_says_why(
     assert manifest["records"] == 0 and sum(manifest["rejected"].values()) > 0
     assert manifest["images"].startswith("requested; none rendered")  # not "not requested"
     assert main(argv) == 2  # re-running the same options: the same answer, not a success
+
+
+def test_records_flag_the_dense_points_off_the_image(tmp_path: Path) -> None:
+    out = tmp_path / "v"
+    argv = ["vlm-data", "--out", str(out), "--source", "unicycle", "--terrains", "1",
+            "--trajectories-per-terrain", "4", "--no-images", "--labels.short-horizon-s", "3",
+            "--labels.long-horizon-s", "6", "--labels.stride-s", "1"]  # fmt: skip
+    assert main(argv) == 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["format_version"] == 2 and "dense_in_image" in manifest["camera"]["frames"]
+    w, h = manifest["camera"]["width"], manifest["camera"]["height"]
+    flags = []
+    for rec in _records(out):
+        assert len(rec["dense_in_image"]) == len(rec["dense_pixels"]) > 0
+        for p, inside in zip(rec["dense_pixels"], rec["dense_in_image"], strict=True):
+            assert inside == (p is not None and 0 <= p[0] <= w and 0 <= p[1] <= h), (p, inside)
+            flags.append(inside)
+    assert any(flags) and not all(flags)  # this set has points off the image

@@ -88,8 +88,14 @@ SHARD_FORMAT = 1
 
 FORMAT = "vamos-sim vlm-data set"
 """The manifest's ``format`` (``vamos_sim.outputs``)."""
-FORMAT_VERSION = 1
-"""The manifest's ``format_version``."""
+FORMAT_VERSION = 2
+"""The manifest's ``format_version`` (2: each record's ``dense_in_image``, per dense point)."""
+
+#: Options that only one trajectory source uses.
+_SOURCE_OPTIONS = {
+    "unicycle": ("unicycle_speed_mps", "unicycle_max_yaw_rate"),
+    "pursuit": ("pursuit_max_curvature",),
+}
 
 _TRAJ_DIR = "trajectories"
 _IMAGE_DIR = "images"
@@ -173,6 +179,25 @@ class VlmDataConfig:
                 f"{self.robot!r}; give --source rollouts for {self.robot} (straight lines)",
                 "source",
                 "robot",
+            )
+        # An option of one source given with another would do nothing: refused.
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        for only, names in _SOURCE_OPTIONS.items():
+            for name in names:
+                v = getattr(self, name)
+                if self.source != only and v != defaults[name]:
+                    raise ConfigError(
+                        f"{name} {v!r} is for source {only!r} alone and does nothing with source "
+                        f"{self.source!r}; drop it, or give --source {only}",
+                        name,
+                        "source",
+                    )
+        if self.source == "unicycle" and self.robot != defaults["robot"]:
+            raise ConfigError(
+                f"robot {self.robot!r} does nothing with source 'unicycle' (kinematic paths, no "
+                f"controller); give --source rollouts to label {self.robot}'s own rollouts",
+                "robot",
+                "source",
             )
         for name, unit in (("extra_horizon_s", "seconds"), ("pursuit_max_curvature", "1/m")):
             v = getattr(self, name)
@@ -263,7 +288,7 @@ def _save_shard(path: Path, terrain: Terrain, trajs: list[Trajectory]) -> None:
 
 def _load_shard(path: Path, terrain: Terrain, index: int) -> list[Trajectory]:
     try:
-        with np.load(path) as z:
+        with np.load(path, allow_pickle=False) as z:
             fmt, kind, seed = int(z["format"]), str(z["kind"]), int(z["seed"])
             lengths, times, poses = z["lengths"], z["times"], z["poses"]
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as e:
@@ -443,7 +468,9 @@ def _camera_manifest(rig: CameraRig) -> dict[str, Any]:
         "frames": "pixels (u, v): (0, 0) top-left corner, u right, v down, "
         "u = fx X/Z + cx, v = fy Y/Z + cy; optical frame x right, y down, z forward; robot "
         "frame x forward, y left, z up, origin at the footprint; world = terrain frame; record "
-        "camera_world_from_optical maps optical-frame points to the world (4 x 4)",
+        "camera_world_from_optical maps optical-frame points to the world (4 x 4); record "
+        "dense_pixels may lie far outside the image (null: behind the camera), dense_in_image "
+        "is true for those inside [0, width] x [0, height]",
     }
 
 
