@@ -33,7 +33,8 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.sim.state import MAX_ABS_STATE, StateLayout, state_layout
+from vamos_sim.sim._backend import Backend
+from vamos_sim.sim.state import Rows, StateLayout, StepResult, sane, state_layout
 
 INSTALL_HINT = "the MJX backend needs jax and mujoco-mjx: pip install -e '.[mjx]'"
 #: Canonical heightfield elevation range, metres: terrains up to this span share one compile
@@ -103,14 +104,13 @@ def _import_mjx() -> tuple[Any, Any]:
     return jax, mjx
 
 
-class MjxBackend:
+class MjxBackend(Backend):
     """``PhysicsBackend`` on MJX. ``max_batch``: the (padded) batch size compiled for."""
 
     name = "mjx"
 
     def __init__(self, model: mujoco.MjModel, *, max_batch: int) -> None:
-        if max_batch < 1:
-            raise ValueError(f"max_batch must be >= 1, got {max_batch}.")
+        super().__init__(max_batch=max_batch)
         lay = state_layout(model)
         if lay.nstate != lay.act.stop:
             raise ValueError(
@@ -120,7 +120,6 @@ class MjxBackend:
         jax, mjx = _import_mjx()
         self._jax = jax
         self.model = model
-        self.max_batch = int(max_batch)
         self._layout: StateLayout = lay
         try:
             mx = mjx.put_model(_canonical_hfield(model))
@@ -138,23 +137,13 @@ class MjxBackend:
             mx = mx.replace(_impl=impl.replace(geom_rbound_hfield=rb))
         self._mx = _canonical_names(mx)
         self._d0 = mjx.make_data(mx)
-        self._closed = False
 
-    def step(
-        self,
-        states: NDArray[np.float64],
-        warmstart: NDArray[np.float64],
-        ctrl: NDArray[np.float64],
-        nsub: int,
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    def step(self, states: Rows, warmstart: Rows, ctrl: Rows, nsub: int) -> StepResult:
         """See ``PhysicsBackend.step``."""
-        if self._closed:
-            raise RuntimeError("MjxBackend.step called after close().")
         n = len(states)
+        self._check_batch(n)
         if n == 0:
             return states.copy(), warmstart.copy(), np.ones(0, dtype=bool)
-        if n > self.max_batch:
-            raise ValueError(f"batch of {n} exceeds max_batch={self.max_batch}.")
         pad = self.max_batch - n
 
         def padded(a: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -178,15 +167,8 @@ class MjxBackend:
         new[:, lay.qvel] = np.asarray(qvel)
         new[:, lay.act] = np.asarray(act)
         new = new[:n]
-        ok = np.all(np.abs(new[:, lay.qpos.start : lay.qvel.stop]) < MAX_ABS_STATE, axis=1)
-        return new, np.array(warm, dtype=np.float64)[:n], np.asarray(ok)
+        return new, np.array(warm, dtype=np.float64)[:n], np.asarray(sane(new, lay))
 
     def close(self) -> None:
         """Refuse further steps (the compiled programs stay cached for the next model)."""
         self._closed = True
-
-    def __enter__(self) -> MjxBackend:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()

@@ -31,9 +31,9 @@ from concurrent.futures import Future, ThreadPoolExecutor
 
 import mujoco
 import numpy as np
-from numpy.typing import NDArray
 
-from vamos_sim.sim.state import MAX_ABS_STATE, StateLayout, state_layout
+from vamos_sim.sim._backend import Backend
+from vamos_sim.sim.state import Rows, StateLayout, StepResult, sane, state_layout
 
 _S = mujoco.mjtState
 #: State elements that come before the warm start in a MuJoCo state vector (bit order).
@@ -45,7 +45,7 @@ _SPEC_IN = _SPEC_OUT | int(_S.mjSTATE_CTRL)
 _SLICE = 4
 
 
-class NativeBackend:
+class NativeBackend(Backend):
     """``PhysicsBackend`` on C MuJoCo. ``num_threads`` >= 1; ``max_batch``: largest batch."""
 
     name = "native"
@@ -53,11 +53,9 @@ class NativeBackend:
     def __init__(self, model: mujoco.MjModel, *, num_threads: int, max_batch: int) -> None:
         if isinstance(num_threads, bool) or int(num_threads) != num_threads or num_threads < 1:
             raise ValueError(f"num_threads must be an integer >= 1, got {num_threads!r}.")
-        if max_batch < 1:
-            raise ValueError(f"max_batch must be >= 1, got {max_batch}.")
+        super().__init__(max_batch=max_batch)
         self.model = model
         self.num_threads = int(num_threads)
-        self.max_batch = int(max_batch)
         self._layout: StateLayout = state_layout(model)
         nstate, nv, nu = self._layout.nstate, model.nv, model.nu
         # Column layout of the in/out buffers (MuJoCo orders state elements by their bit):
@@ -78,21 +76,11 @@ class NativeBackend:
         )
         self._lock = threading.Lock()
         self._next = 0
-        self._closed = False
 
-    def step(
-        self,
-        states: NDArray[np.float64],
-        warmstart: NDArray[np.float64],
-        ctrl: NDArray[np.float64],
-        nsub: int,
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    def step(self, states: Rows, warmstart: Rows, ctrl: Rows, nsub: int) -> StepResult:
         """See ``PhysicsBackend.step``."""
-        if self._closed:
-            raise RuntimeError("NativeBackend.step called after close().")
         n = len(states)
-        if n > self.max_batch:
-            raise ValueError(f"batch of {n} exceeds max_batch={self.max_batch}.")
+        self._check_batch(n)
         nv, nu, sp = self.model.nv, self.model.nu, self._split
         buf, out, bad = self._in[:n], self._out[:n], self._bad[:n]
         buf[:, :sp] = states[:, :sp]
@@ -104,10 +92,7 @@ class NativeBackend:
         new = np.empty_like(states)
         new[:, :sp] = out[:, :sp]
         new[:, sp:] = out[:, sp + nv :]
-        lay = self._layout
-        physics = new[:, lay.qpos.start : lay.qvel.stop]
-        sane = np.all(np.abs(physics) < MAX_ABS_STATE, axis=1)  # False for NaN too
-        return new, out[:, sp : sp + nv].copy(), np.asarray(sane & ~bad)
+        return new, out[:, sp : sp + nv].copy(), np.asarray(sane(new, self._layout) & ~bad)
 
     def _run(self, n: int, nsub: int) -> None:
         """Step environments 0..n-1 of the buffers on all threads."""
@@ -156,9 +141,3 @@ class NativeBackend:
             self._pool.shutdown(wait=True)
             self._pool = None
         self._closed = True
-
-    def __enter__(self) -> NativeBackend:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()

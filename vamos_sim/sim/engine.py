@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from vamos_sim.robots.addresses import control_substeps, free_joint_addresses
 from vamos_sim.robots.base import BatchController
-from vamos_sim.sim.state import MAX_ABS_STATE, StateLayout, state_layout
+from vamos_sim.sim.state import MAX_ABS_STATE, Rows, StateLayout, StepResult, state_layout
 
 __all__ = [
     "BACKENDS",
@@ -67,13 +67,7 @@ class PhysicsBackend(Protocol):
     name: str
     """Registry name (one of ``BACKENDS``)."""
 
-    def step(
-        self,
-        states: NDArray[np.float64],
-        warmstart: NDArray[np.float64],
-        ctrl: NDArray[np.float64],
-        nsub: int,
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+    def step(self, states: Rows, warmstart: Rows, ctrl: Rows, nsub: int) -> StepResult:
         """Advance n environments by ``nsub`` physics steps with constant controls.
 
         states: (n, nstate) ``mjSTATE_FULLPHYSICS``; warmstart: (n, nv) the solver warm start

@@ -7,9 +7,17 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import mujoco
+import numpy as np
+from numpy.typing import NDArray
 
 #: |qpos| or |qvel| entries beyond this mean the simulation blew up (MuJoCo's own limit is 1e10).
 MAX_ABS_STATE = 1e6
+
+Rows = NDArray[np.float64]
+"""(n, k) float64: a row per environment (states, warm starts, controls)."""
+StepResult = tuple[Rows, Rows, NDArray[np.bool_]]
+"""What ``PhysicsBackend.step`` returns: (new states (n, nstate), new warm starts (n, nv),
+ok (n,))."""
 
 
 @dataclass(frozen=True)
@@ -38,3 +46,11 @@ def state_layout(model: mujoco.MjModel) -> StateLayout:
         qvel=slice(1 + nq, 1 + nq + nv),
         act=slice(1 + nq + nv, 1 + nq + nv + na),
     )
+
+
+def sane(states: Rows, layout: StateLayout) -> NDArray[np.bool_]:
+    """(n,) False where a state's qpos or qvel is not finite or beyond ``MAX_ABS_STATE``: the
+    physics blew up."""
+    physics = states[:, layout.qpos.start : layout.qvel.stop]
+    ok: NDArray[np.bool_] = np.all(np.abs(physics) < MAX_ABS_STATE, axis=1)  # False for NaN too
+    return ok
