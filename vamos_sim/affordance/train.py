@@ -566,8 +566,3 @@ def train_affordance(
     """
     ex = build_examples(columns, terrain, cfg.crop, start_fall=cfg.start_fall)
     return train_on_examples(ex, cfg, robot=robot, terrain=terrain)
-
-
-def with_objective(cfg: TrainConfig, objective: Objective) -> TrainConfig:
-    """``cfg`` with another objective (same split, seed and everything else)."""
-    return replace(cfg, objective=objective)

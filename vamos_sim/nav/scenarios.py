@@ -15,7 +15,6 @@ Frames: world = terrain frame (metres, origin at the corner of cell (0, 0), x al
 from __future__ import annotations
 
 import itertools
-import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -392,13 +391,3 @@ def get_scenario(name: str, seed: int = 0) -> Scenario:
             f"{name!r} is a suite of {', '.join(SUITES[name])}; build those one by one."
         )
     return SCENARIOS[name](int(seed))
-
-
-def route_length(points: NDArray[np.float64]) -> float:
-    """Length of a (K, 2) polyline, metres."""
-    return float(np.sum(np.hypot(*np.diff(points, axis=0).T)))
-
-
-def heading_to(a: tuple[float, float], b: tuple[float, float]) -> float:
-    """Bearing from a to b, radians."""
-    return math.atan2(b[1] - a[1], b[0] - a[0])
