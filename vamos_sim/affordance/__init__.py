@@ -1,4 +1,4 @@
-"""Affordance models: F(M, x, y, a) -> [0, 1], per robot (SPEC section 4).
+"""Affordance models: F(M, x, y, a) -> [0, 1], per robot.
 
 Public API::
 

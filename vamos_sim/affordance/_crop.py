@@ -7,7 +7,7 @@ heading ``a`` (radians, 0 = +x, counter-clockwise). The crop is a grid of ``F x 
 *heading frame* of the query: sample ``(i, j)`` lies ``f_i = forward_min + i * res`` metres
 ahead of ``p`` and ``l_j = -lateral_half + j * lateral_res`` metres to its left, i.e. at
 ``p + f_i (cos a, sin a) + l_j (-sin a, cos a)``. Turning the crop with the heading is this
-model's treatment of the heading (SPEC section 4's ``a``): any angle is exact, the same scene
+model's treatment of the heading ``a``: any angle is exact, the same scene
 turned with its query scores the same (up to resampling), and (x, y, a) of ``F(M, x, y, a)`` are
 fixed by construction, the query sitting at the known position ``crop_config.query_xy`` of ``M``.
 

@@ -1,4 +1,4 @@
-"""Training an affordance model from labelled rollouts (SPEC sections 3-4).
+"""Training an affordance model from labelled rollouts.
 
 The input is the data set's rollout columns plus a terrain accessor (``ds.columns``,
 ``ds.terrain``), so training does not depend on the file format:

@@ -5,7 +5,7 @@ Public API::
     get_scenario(name, seed), scenarios(), SCENARIOS, COURSES, Scenario, Route   scenes
     ScriptedProposer, ScriptedProposerConfig, PaliGemmaProposer, Proposer,       the planner's
     PlannerView, Proposal                                                        part
-    StateMachine, StateMachineConfig, Action                                     SPEC section 6
+    StateMachine, StateMachineConfig, Action                                     the paper's loop
     EpisodeBatch, EpisodeConfig, EpisodeResult                                   the episode (one
                                                                                  implementation,
                                                                                  batched)

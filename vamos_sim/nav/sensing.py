@@ -2,7 +2,7 @@
 
 The elevation map is the simulator's terrain cropped to ``map_size_m`` (16 m) square around the
 robot, on the terrain's cells, with optional Gaussian height noise and unknown (NaN) patches, as
-a real mapping stack delivers (SPEC section 3, "Compute and Sensors"); cells beyond the terrain
+a real mapping stack delivers (the paper's "Compute and Sensors"); cells beyond the terrain
 are unknown. Map frame = the world frame shifted by the map's origin (its corner of cell (0, 0)).
 """
 

@@ -1,4 +1,4 @@
-"""The closed-loop state machine of SPEC section 6, for one robot, pure logic (no physics).
+"""The paper's closed-loop state machine, for one robot, pure logic (no physics).
 
 Receding horizon: plan, track the first ``m`` of the 5 predicted waypoints, re-plan on reaching
 them or after ``replan_s`` (20 s); while the goal is outside the camera's image, rotate in place

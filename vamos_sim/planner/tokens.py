@@ -1,4 +1,4 @@
-"""Goals and paths as PaliGemma location tokens (SPEC section 5, appendix "Dataset Preparation").
+"""Goals and paths as PaliGemma location tokens (the paper's appendix "Dataset Preparation").
 
 PaliGemma has 1024 location tokens ``<loc0000>`` .. ``<loc1023>``: binned normalised image
 coordinates. ``x`` is the column fraction (0 = left edge, 1 = right edge) and ``y`` the row

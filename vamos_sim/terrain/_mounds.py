@@ -1,4 +1,4 @@
-"""Smooth mounds and irregular stairs (paper appendix "Terrain Generation", SPEC section 1).
+"""Smooth mounds and irregular stairs (paper appendix "Terrain Generation").
 
 Smooth mounds are a cellular automaton, run on an *automaton grid* of ``automaton_cell_size``
 cells covering the terrain:

@@ -1,4 +1,4 @@
-"""Simple stairs and simple ramp (paper appendix "Terrain Generation", SPEC section 1).
+"""Simple stairs and simple ramp (paper appendix "Terrain Generation").
 
 Both kinds share one layout along the direction of travel (``+x`` by default), across the full
 width of the terrain::
