@@ -5,7 +5,7 @@ Part 1, speed tracking: ``--count`` robots on flat ground (0.05 m cells) for 10 
 along the command over 1..10 s as a fraction of the command, and the largest roll / pitch.
 
 Part 2, labels: ``--count`` rollouts per terrain, as ``label_rollouts`` makes them (seed 0, no
-yaw jitter: build_scene, initial_qpos, label_states), for the perceptive trot (the registry
+yaw jitter: make_scene, Scene.initial_qpos, label_states), for the perceptive trot (the registry
 default, ``make_trot_controller``) and the blind one (``make_blind_trot_controller``) in the same
 run, next to the default-pose PD baseline (a robot that only stands: every rollout a wall at
 0.5 s): success rate and termination causes. Terrains: flat ground, a 0.6 m wall, steps of 0.1 /
@@ -36,7 +36,7 @@ from vamos_sim.robots.frames import rotate_inverse
 from vamos_sim.robots.gait import make_blind_trot_controller, make_trot_controller, roll_pitch
 from vamos_sim.robots.spot import make_spot_controller
 from vamos_sim.sim.engine import make_initial_state, simulate
-from vamos_sim.sim.scene import build_scene, initial_qpos
+from vamos_sim.sim.scene import build_scene, initial_qpos, make_scene
 from vamos_sim.terrain import Terrain, generate
 
 SIZE, CELL, AT_X = 8.0, 0.05, 2.5
@@ -73,12 +73,10 @@ def rollouts(
 ) -> RolloutLabels:
     """``label_rollouts("spot", ...)`` (seed 0, no jitter) with the named controller."""
     spec = dataclasses.replace(get_robot("spot"), make_controller=CONTROLLERS[controller])
-    model = build_scene(terrain, spec)
-    qpos = initial_qpos(model, terrain, spec, starts[:, 0], starts[:, 1], headings)
+    scene = make_scene(terrain, spec)
+    qpos = scene.initial_qpos(starts[:, 0], starts[:, 1], headings)
     cmd = spec.command_speed * np.column_stack([np.cos(headings), np.sin(headings)])
-    return label_states(
-        model, spec, np.asarray(qpos).reshape(len(starts), -1), cmd, config=LabelConfig()
-    )
+    return label_states(scene, np.asarray(qpos).reshape(len(starts), -1), cmd, config=LabelConfig())
 
 
 def speed_check(n: int, rng: np.random.Generator) -> None:

@@ -27,7 +27,7 @@ from vamos_sim.robots.gait import (
 )
 from vamos_sim.robots.gait_terrain import HeightMap
 from vamos_sim.robots.spot import LocomotionState, spot_foot_fk, spot_foot_ik
-from vamos_sim.sim import build_scene, initial_qpos
+from vamos_sim.sim import build_scene, initial_qpos, make_scene
 from vamos_sim.sim.engine import make_initial_state, simulate
 from vamos_sim.terrain import Terrain, generate
 
@@ -141,8 +141,12 @@ def test_swing_apex_zero_command_stands_and_batches_are_independent() -> None:
     )
     gait = TrotGait(cfg)
     gait.reset(3)
+    assert not gait.started  # the first call takes the feet where the joints put them
+    with pytest.raises(RuntimeError, match="restart_rows before the first call"):
+        gait.restart_rows(_static_state(3, 0.0), np.array([0]))
     steps = 10  # 0.09 s: FR / HL are at mid-swing (phase 0.725, swing progress 0.5 + dt/0.2)
     outs = [gait(_static_state(3, k * 0.01), cmd) for k in range(steps)]
+    assert gait.started
     np.testing.assert_array_equal(outs[-1][0], SPOT_STAND_POSE)
     z = spot_foot_fk(outs[-1][1])[:, 2]
     # Stance feet (FL, HR) stay at the height they started at (rest pose, level base).
@@ -265,10 +269,10 @@ def test_terrain_from_model_reads_back_the_height_map() -> None:
 def _spot_labels(terrain: Terrain, starts: np.ndarray, headings: np.ndarray, factory):  # type: ignore[no-untyped-def]
     """label_rollouts("spot", ...) (seed 0, no jitter) with the controller ``factory``."""
     spec = replace(get_robot("spot"), make_controller=factory)
-    m = build_scene(terrain, spec)
-    q = np.asarray(initial_qpos(m, terrain, spec, starts[:, 0], starts[:, 1], headings))
+    scene = make_scene(terrain, spec)
+    q = np.asarray(scene.initial_qpos(starts[:, 0], starts[:, 1], headings))
     cmd = spec.command_speed * np.column_stack([np.cos(headings), np.sin(headings)])
-    return label_states(m, spec, q.reshape(len(starts), -1), cmd, config=LabelConfig())
+    return label_states(scene, q.reshape(len(starts), -1), cmd, config=LabelConfig())
 
 
 def test_perceptive_trot_climbs_a_0_15_m_step_the_blind_one_does_not() -> None:

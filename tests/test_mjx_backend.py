@@ -27,6 +27,7 @@ import numpy as np
 from _testbot import PuckController, puck_qpos, puck_scene, step_up
 from test_rollouts import PUCK
 from vamos_sim.data import LabelConfig, label_states
+from vamos_sim.sim import make_scene
 
 ter = step_up(0.15, at_x=1.0, size=2.0)
 model = puck_scene(ter)
@@ -35,7 +36,8 @@ h = np.array([0.0, 0.2, np.pi])  # two against the step (wall), one off the terr
 cmd = np.column_stack([np.cos(h), np.sin(h)])
 out = {}
 for backend in ("native", "mjx"):
-    lab = label_states(model, PUCK, puck_qpos(model, ter, starts, h), cmd,
+    scene = make_scene(ter, PUCK, model=model)
+    lab = label_states(scene, puck_qpos(model, ter, starts, h), cmd,
                        config=LabelConfig(horizon_s=1.2), backend=backend)
     out[backend] = {"cause": lab.cause.tolist(), "valid": lab.valid.tolist(),
                     "duration_s": lab.duration_s.tolist(), "path": lab.path.tolist(),

@@ -107,7 +107,7 @@ def test_scenarios_build_and_are_reproducible(name: str) -> None:
     for robot in ("hound", "spot"):
         model = build_scene(t, robot)
         q = initial_qpos(model, t, robot, *a.start)
-        assert standable(model, t, q[None])[0], (name, robot)
+        assert standable(model, t, q[None], robot=robot)[0], (name, robot)
 
 
 def test_cross_embodiment_geometry() -> None:

@@ -162,7 +162,7 @@ def test_a_stall_puts_back_at_the_last_waypoint_facing_the_goal_then_ends_stuck(
         yaw, _, _ = euler(q)
         goal_yaw = math.atan2(3.0 - reached[-1][1], 9.0 - reached[-1][0])
         assert np.hypot(*(q[:2] - reached[-1])) < 0.02 and abs(yaw - goal_yaw) < 0.02
-        assert standable(b.model, sc.terrain, b.placement(0)[None], robot=spec).all()
+        assert standable(b.scene.model, sc.terrain, b.placement(0)[None], robot=spec).all()
         # It settles again (its first settle step taken with the put-back): the clock stands.
         assert b.settle_left[0] == b.settle_steps - 1
         for _ in range(b.settle_steps - 1):

@@ -18,6 +18,7 @@ from vamos_sim.data import (
     label_states,
 )
 from vamos_sim.robots import RobotSpec, get_robot
+from vamos_sim.sim import make_scene
 
 PUCK = RobotSpec(
     name="puck",
@@ -36,7 +37,10 @@ def _puck(terrain, starts, headings, horizon_s=3.0) -> RolloutLabels:  # type: i
     s, h = np.asarray(starts, float), np.asarray(headings, float)
     cmd = np.column_stack([np.cos(h), np.sin(h)])
     return label_states(
-        model, PUCK, puck_qpos(model, terrain, s, h), cmd, config=LabelConfig(horizon_s=horizon_s)
+        make_scene(terrain, PUCK, model=model),
+        puck_qpos(model, terrain, s, h),
+        cmd,
+        config=LabelConfig(horizon_s=horizon_s),
     )
 
 
@@ -72,7 +76,8 @@ def test_diverged_rollouts_are_labelled_invalid_end_to_end() -> None:
     model = puck_scene(ter, xml=UNSTABLE_XML)
     s, h = np.array([[1.0, 1.0], [2.0, 2.0]]), np.zeros(2)
     cmd = np.column_stack([np.cos(h), np.sin(h)])
-    lab = label_states(model, PUCK, puck_qpos(model, ter, s, h), cmd, config=LabelConfig())
+    scene = make_scene(ter, PUCK, model=model)
+    lab = label_states(scene, puck_qpos(model, ter, s, h), cmd, config=LabelConfig())
     assert (lab.cause == "invalid").all() and not lab.valid.any() and not lab.success.any()
     assert np.isnan(lab.returns).all() and np.isnan(lab.terminate_time_s).all()
     assert (lab.path_len == 1).all()  # only the start is a good state
@@ -86,7 +91,9 @@ def test_early_stopping_gives_the_labels_of_a_full_rollout() -> None:
     h = np.array([0.0, 0.3, np.pi / 2, np.pi])
     cmd = np.column_stack([np.cos(h), np.sin(h)])
     cfg = LabelConfig(horizon_s=2.5)
-    lab = label_states(model, PUCK, puck_qpos(model, ter, starts, h), cmd, config=cfg)
+    lab = label_states(
+        make_scene(ter, PUCK, model=model), puck_qpos(model, ter, starts, h), cmd, config=cfg
+    )
 
     from vamos_sim.data import compute_labels
     from vamos_sim.sim import make_initial_state, simulate
@@ -229,16 +236,15 @@ def test_spot_with_the_default_pose_pd_stands_and_is_labelled_wall_at_the_first_
     from dataclasses import replace
 
     from vamos_sim.robots.spot import DefaultPosePD, make_spot_controller
-    from vamos_sim.sim import build_scene, initial_qpos
 
     spec = replace(
         get_robot("spot"), make_controller=lambda m: make_spot_controller(m, DefaultPosePD())
     )
     ter, h = flat(4.0), np.array([0.0, 2.0])
-    model = build_scene(ter, spec)
-    q = np.asarray(initial_qpos(model, ter, spec, [2.0, 1.0], [2.0, 3.0], h)).reshape(2, -1)
+    scene = make_scene(ter, spec)
+    q = np.asarray(scene.initial_qpos([2.0, 1.0], [2.0, 3.0], h)).reshape(2, -1)
     cmd = spec.command_speed * np.column_stack([np.cos(h), np.sin(h)])
-    lab = label_states(model, spec, q, cmd, config=LabelConfig())
+    lab = label_states(scene, q, cmd, config=LabelConfig())
     assert lab.valid.all() and (lab.cause == "wall").all()
     assert lab.terminate_time_s == pytest.approx([0.5, 0.5])
     steps = round(0.5 / lab.control_dt)

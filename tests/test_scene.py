@@ -8,7 +8,15 @@ import pytest
 from _robot_sim import drive
 
 from vamos_sim.robots import get_robot
-from vamos_sim.sim import SceneBuilder, build_scene, initial_qpos, place_robot, robot_in
+from vamos_sim.sim import (
+    SceneBuilder,
+    build_scene,
+    initial_qpos,
+    make_scene,
+    place_robot,
+    standable,
+    state_layout,
+)
 from vamos_sim.terrain import Terrain, heights_from_model
 
 ROBOTS = ("spot", "hound")
@@ -50,7 +58,6 @@ def test_build_scene_keeps_robot_and_terrain(name: str) -> None:
     assert m.opt.integrator == alone.opt.integrator and m.opt.cone == alone.opt.cone
     assert (m.nq, m.nv, m.nu) == (alone.nq, alone.nv, alone.nu)
     assert m.body(get_robot(name).base_body).id > 0
-    assert robot_in(m).name == name
     assert build_scene(t, get_robot(name)).nq == m.nq
 
 
@@ -128,7 +135,7 @@ def test_place_robot_into_data_and_array() -> None:
     m = build_scene(t, "spot")
     d = mujoco.MjData(m)
     d.qvel[:] = 1.0
-    place_robot(m, d, t, 3.0, 3.0, 0.5)
+    place_robot(m, d, t, 3.0, 3.0, 0.5, robot="spot")
     np.testing.assert_array_equal(d.qvel, 0.0)
     q = np.zeros(m.nq)
     place_robot(m, q, t, 3.0, 3.0, 0.5, robot="spot")
@@ -139,7 +146,7 @@ def test_place_robot_into_data_and_array() -> None:
     # Hound rests tilted with the slope: pitch = atan(0.2) about the body's y axis.
     mh = build_scene(t, "hound")
     dh = mujoco.MjData(mh)
-    place_robot(mh, dh, t, 3.0, 3.0, 0.5)
+    place_robot(mh, dh, t, 3.0, 3.0, 0.5, robot=get_robot("hound"))
     up = dh.xmat[mh.body("base").id].reshape(3, 3)[:, 2]
     assert np.degrees(np.arccos(up[2])) == pytest.approx(np.degrees(np.arctan(0.2)), abs=0.5)
 
@@ -155,10 +162,38 @@ def test_placement_bad_input() -> None:
         build_scene(t, "tank")
 
 
-def test_robot_in_rejects_foreign_model() -> None:
-    m = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
-    with pytest.raises(ValueError, match="no registered robot"):
-        robot_in(m)
+@pytest.mark.parametrize("name", ROBOTS)
+def test_make_scene_holds_the_robot_and_what_is_read_off_its_model(name: str) -> None:
+    t = _slope(0.1)
+    scene = make_scene(t, name)
+    m = scene.model
+    assert scene.spec.name == name and scene.terrain is t
+    assert scene.layout == state_layout(m)
+    joint = m.body(get_robot(name).base_body).jntadr[0]
+    assert m.jnt_type[joint] == mujoco.mjtJoint.mjJNT_FREE
+    assert (scene.base_qpos, scene.base_qvel) == (m.jnt_qposadr[joint], m.jnt_dofadr[joint])
+    np.testing.assert_array_equal(heights_from_model(m), heights_from_model(build_scene(t, name)))
+    q = scene.initial_qpos([2.0, 5.0], [3.0, 4.0], [0.0, 1.0])
+    np.testing.assert_array_equal(q, initial_qpos(m, t, name, [2.0, 5.0], [3.0, 4.0], [0.0, 1.0]))
+    np.testing.assert_array_equal(scene.standable(q), standable(m, t, q, robot=name))
+    # A model built elsewhere is taken as it is, its pieces read off it.
+    again = make_scene(t, get_robot(name), model=m)
+    assert again.model is m and again.base_qpos == scene.base_qpos
+
+
+def test_a_model_does_not_say_which_robot_it_holds() -> None:
+    t = _flat()
+    m = build_scene(t, "spot")
+    q = initial_qpos(m, t, "spot", 3.0, 3.0, 0.0)
+    with pytest.raises(ValueError, match="standable needs the robot the model holds"):
+        standable(m, t, q[None])
+    with pytest.raises(ValueError, match="place_robot needs the robot"):
+        place_robot(m, q, t, 3.0, 3.0, 0.0)
+    with pytest.raises(ValueError, match="initial_qpos needs the robot"):
+        initial_qpos(m, t, None, 3.0, 3.0, 0.0)  # type: ignore[arg-type]
+    foreign = mujoco.MjModel.from_xml_string("<mujoco><worldbody/></mujoco>")
+    with pytest.raises(ValueError, match="no body named 'base'"):
+        make_scene(t, "spot", model=foreign)
 
 
 @pytest.mark.parametrize("name", ROBOTS)

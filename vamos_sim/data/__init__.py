@@ -4,7 +4,7 @@ Public API::
 
     label_rollouts(robot, terrain, starts, headings, *, seed, ...) -> RolloutLabels
     label_rollouts_batch(robot, terrains, starts, headings, ...)    several terrains, one batch
-    label_states(model, spec, qpos, commands, *, config, ...)       the robot-agnostic core
+    label_states(scene, qpos, commands, *, config, ...)             the robot-agnostic core
     load_dataset(DIR) -> Dataset                                    a collected data set
     CollectConfig, collect                                          ``vamos-sim collect``
     LabelConfig, Cause, CAUSES, compute_labels, termination_flags   the labels, in one place

@@ -30,7 +30,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
-import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -46,7 +45,6 @@ from vamos_sim.data.labels import (
     roll_pitch,
 )
 from vamos_sim.robots import RobotSpec, get_robot, robots
-from vamos_sim.robots.addresses import free_joint_addresses
 from vamos_sim.sim.engine import (
     BACKENDS,
     PhysicsBackend,
@@ -56,9 +54,8 @@ from vamos_sim.sim.engine import (
     make_backend,
     make_initial_state,
     simulate,
-    state_layout,
 )
-from vamos_sim.sim.scene import build_scene, initial_qpos
+from vamos_sim.sim.scene import Scene, make_scene
 from vamos_sim.terrain import Terrain
 
 log = logging.getLogger(__name__)
@@ -218,14 +215,11 @@ def label_rollouts(
     cfg, settle = _settings(spec, config, horizon_s, yaw_jitter_rad, settle_s)
     rng = np.random.default_rng(seed)
     yaw = h + rng.uniform(-yaw_jitter_rad, yaw_jitter_rad, size=len(h))
-    model = build_scene(terrain, spec)
-    qpos = np.asarray(initial_qpos(model, terrain, spec, s[:, 0], s[:, 1], yaw)).reshape(
-        len(s), model.nq
-    )
+    scene = make_scene(terrain, spec)
+    qpos = np.asarray(scene.initial_qpos(s[:, 0], s[:, 1], yaw)).reshape(len(s), scene.model.nq)
     commands = spec.command_speed * np.column_stack([np.cos(h), np.sin(h)])
     return label_states(
-        model,
-        spec,
+        scene,
         qpos,
         commands,
         config=cfg,
@@ -298,7 +292,7 @@ def label_rollouts_batch(
     ]
     spec = checked[0][0]
     cfg, settle = _settings(spec, cfg, None, yaw_jitter_rad, settle_s)
-    scene, x0 = _side_by_side(terrains)
+    ground, x0 = _side_by_side(terrains)
     s = np.concatenate([c[1] for c in checked])
     h = np.concatenate([c[2] for c in checked])
     offset = np.repeat(x0, [len(c[1]) for c in checked])
@@ -309,17 +303,16 @@ def label_rollouts_batch(
             for c in checked
         ]
     )
-    model = build_scene(scene, spec)
-    qpos = np.asarray(initial_qpos(model, scene, spec, s[:, 0] + offset, s[:, 1], yaw))
-    qpos = qpos.reshape(len(s), model.nq)
+    scene = make_scene(ground, spec)
+    qpos = np.asarray(scene.initial_qpos(s[:, 0] + offset, s[:, 1], yaw))
+    qpos = qpos.reshape(len(s), scene.model.nq)
     bounds = None
     if off_map:
         own = np.array([map_bounds(t.size, cfg) for t in terrains])  # (K, 4) in own frames
         bounds = np.repeat(own, [len(c[1]) for c in checked], axis=0)
         bounds[:, [0, 2]] += offset[:, None]
     lab = label_states(
-        model,
-        spec,
+        scene,
         qpos,
         spec.command_speed * np.column_stack([np.cos(h), np.sin(h)]),
         config=cfg,
@@ -368,8 +361,7 @@ def concat_labels(parts: Sequence[RolloutLabels]) -> RolloutLabels:
 
 
 def label_states(
-    model: mujoco.MjModel,
-    spec: RobotSpec,
+    scene: Scene,
     qpos: NDArray[np.float64],
     commands: NDArray[np.float64],
     *,
@@ -383,14 +375,15 @@ def label_states(
 ) -> RolloutLabels:
     """The robot-agnostic core of ``label_rollouts``: settle, roll out and label.
 
-    model: a compiled scene holding ``spec``'s robot; qpos: (N, nq) at rest; commands: (N, 2) m/s
-    world frame, nonzero. starts/headings default to the base (x, y) of ``qpos`` and the command
+    scene: the robot on its terrain (``sim.make_scene``); qpos: (N, nq) at rest; commands: (N, 2)
+    m/s world frame, nonzero. starts/headings default to the base (x, y) of ``qpos`` and the command
     direction. settle_s: seconds of zero command first (0: none). bounds: where the base may
     go (``map_bounds``; None: no off_map test). backend: a name or an open backend (reused).
     """
     commands = np.asarray(commands, dtype=np.float64)
     if np.any(np.linalg.norm(commands, axis=1) <= 0):
         raise ValueError("every velocity command must be nonzero (the wall test divides by it).")
+    model, spec = scene.model, scene.spec
     n = len(qpos)
     controller = spec.make_controller(model)
     own = isinstance(backend, str)
@@ -423,7 +416,7 @@ def label_states(
             stood = settled.valid & (settled.num_steps == settled.horizon_steps)
             drift = _settle_drift(settled)
             states = settled.final_state.copy()
-            states[:, state_layout(model).TIME] = 0.0  # the label's clock starts here
+            states[:, scene.layout.TIME] = 0.0  # the label's clock starts here
         rows = np.flatnonzero(stood)
         if bounds is not None and np.ndim(bounds) == 2:
             bounds = np.asarray(bounds)[rows]  # per-rollout bounds of the rows rolled out
@@ -453,8 +446,8 @@ def label_states(
     duration = np.zeros(n)
     terminate = np.full(n, np.nan)
     path = np.full((n, horizon + 1, 2), np.nan)
-    q0, _ = free_joint_addresses(model, spec.base_body)
-    path[:, 0] = states[:, state_layout(model).qpos][:, q0 : q0 + 2]  # where each rollout starts
+    q0 = scene.base_qpos
+    path[:, 0] = states[:, scene.layout.qpos][:, q0 : q0 + 2]  # where each rollout starts
     path_len = np.ones(n, dtype=np.int64)
     if traj is not None:
         lab = compute_labels(traj, commands[rows], config, bounds=bounds)

@@ -50,8 +50,7 @@ from vamos_sim.robots.residual import (
     offset_command,
     split_action,
 )
-from vamos_sim.sim import build_scene, initial_qpos, make_backend, make_initial_state
-from vamos_sim.sim.engine import state_layout
+from vamos_sim.sim import initial_qpos, make_backend, make_initial_state, make_scene
 
 log = logging.getLogger(__name__)
 
@@ -85,10 +84,11 @@ class SpotVecEnv(VecEnv):
         self.rng = np.random.default_rng(cfg.seed)
         self.spec = get_robot("spot")
         self.grid = build_grid(cfg.curriculum)
-        self.model = build_scene(self.grid.terrain, self.spec)
+        self.scene = make_scene(self.grid.terrain, self.spec)
+        self.model = self.scene.model
         # The ground as the physics sees it (hfield data are normalised to [0, 1] in float32).
         self.terrain, self.origin = terrain_from_model(self.model)
-        self._lay = state_layout(self.model)
+        self._lay = self.scene.layout
         self._view = SpotController(self.model, DefaultPosePD())
         self._act = actuator_ids(self.model, SPOT_JOINTS)
         self._lo = self.model.actuator_ctrlrange[self._act, 0].copy()
@@ -328,7 +328,7 @@ class SpotVecEnv(VecEnv):
         t = self.episode_length_buf.numpy() * self.cfg.policy_dt
         due = np.flatnonzero((r.push_vel > 0) & (t >= self._push_t))
         if len(due):
-            v0 = self._lay.qvel.start + self._view._v0
+            v0 = self._lay.qvel.start + self.scene.base_qvel
             self.states[due, v0 : v0 + 2] += self.rng.uniform(
                 -r.push_vel, r.push_vel, (len(due), 2)
             )
@@ -340,7 +340,8 @@ class SpotVecEnv(VecEnv):
         qpos = np.asarray(
             initial_qpos(self.model, self.terrain, self.spec, xy[:, 0], xy[:, 1], yaw)
         ).reshape(len(rows), self.model.nq)
-        qpos[:, self._view._q0 : self._view._q0 + 2] += np.asarray(self.origin)
+        q0 = self.scene.base_qpos
+        qpos[:, q0 : q0 + 2] += np.asarray(self.origin)
         self.states[rows] = make_initial_state(self.model, qpos)
         self.warm[rows] = 0.0
         self.actions[rows] = 0.0

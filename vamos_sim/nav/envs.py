@@ -103,7 +103,6 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         the start jitter and the planner); timeout_s: episode time-out, seconds; stuck_window_s,
         stuck_m: the stall test (``EpisodeConfig``)."""
         self.scenario = get_scenario(scenario, scene_seed)
-        self.robot_spec = get_robot(robot)
         self.robot = robot
         self.timeout_s, self.stuck_window_s, self.stuck_m = timeout_s, stuck_window_s, stuck_m
         self.episode_config = EpisodeConfig(
@@ -112,9 +111,9 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         self.sensing = SensingConfig()
         self.proposer = ScriptedProposer(mistake_rate=self.scenario.mistake_rate)
         self.batch = EpisodeBatch(
-            self.scenario, self.robot_spec, self.episode_config, 1, num_threads=1
+            self.scenario, get_robot(robot), self.episode_config, 1, num_threads=1
         )
-        self.model, self.lay, self.rig = self.batch.model, self.batch.lay, self.batch.rig
+        self.scene, self.rig = self.batch.scene, self.batch.rig
         p = MAX_CANDIDATES
         self.observation_space = spaces.Dict(  # type: ignore[assignment]
             {

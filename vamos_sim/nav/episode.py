@@ -48,7 +48,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal, Protocol
 
-import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
@@ -60,9 +59,8 @@ from vamos_sim.nav.scenarios import Scenario
 from vamos_sim.nav.sensing import camera_rig, euler, robot_pose
 from vamos_sim.nav.statemachine import Action, StateMachine, StateMachineConfig
 from vamos_sim.robots import RobotSpec
-from vamos_sim.sim import initial_qpos, make_backend, make_initial_state, standable
-from vamos_sim.sim.engine import state_layout, substeps
-from vamos_sim.sim.scene import build_scene
+from vamos_sim.sim import make_backend, make_initial_state, make_scene
+from vamos_sim.sim.engine import substeps
 
 PATH_EVERY_S = 0.5
 """Seconds between samples of ``EpisodeResult.path`` (and the observers' poses)."""
@@ -124,6 +122,8 @@ def run_rng(seed: int, run: int, stream: Literal["planner", "map"]) -> np.random
 class EpisodeBatch:
     """``n`` episodes of one robot in one scenario, stepped together (module docstring).
 
+    ``scene``: the robot on the scenario's terrain (``sim.Scene``: model, spec, terrain, state
+    layout, base addresses), built once for the batch.
     Arrays, one row per episode: ``t`` (n,) run time, seconds (settle phases excluded);
     ``settle_left`` (n,) settle control steps left; ``steps`` (n,) control steps simulated;
     ``running`` (n,) not ended; ``waiting`` (n,) at a planning step, awaiting :meth:`decide`;
@@ -141,25 +141,24 @@ class EpisodeBatch:
         *,
         num_threads: int | None = None,
     ) -> None:
-        self.scenario, self.spec, self.cfg, self.n = scenario, spec, cfg, int(n)
-        self.terrain = scenario.terrain
-        self.model = build_scene(self.terrain, spec)
-        if self.model.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE or self.model.jnt_qposadr[0] != 0:
+        self.scenario, self.cfg, self.n = scenario, cfg, int(n)
+        self.scene = make_scene(scenario.terrain, spec)
+        model = self.scene.model
+        if self.scene.base_qpos != 0 or self.scene.base_qvel != 0:
             raise ValueError("the robot's free joint must come first in the scene")
-        self.lay = state_layout(self.model)
         self.rig = camera_rig(spec.name)
         self.labels = cfg.labels
-        self.bounds = map_bounds(self.terrain.size, self.labels)
-        self.drivers = [make_driver(self.model, spec) for _ in range(self.n)]
+        self.bounds = map_bounds(scenario.terrain.size, self.labels)
+        self.drivers = [make_driver(model, spec) for _ in range(self.n)]
         self.control_dt = float(self.drivers[0].control_dt)
-        self.nsub = substeps(self.model, self.control_dt)
+        self.nsub = substeps(model, self.control_dt)
         self.settle_steps = max(0, round(spec.settle_s / self.control_dt))
         self.machine_config = StateMachineConfig(
             track_m=scenario.track_m, replan_s=cfg.replan_s, goal_m=scenario.goal_tolerance_m
         )
         self.on_pose: PoseObserver | None = None
         self._path_every = max(1, round(PATH_EVERY_S / self.control_dt))
-        self.phys = make_backend("native", self.model, num_threads=num_threads, max_batch=self.n)
+        self.phys = make_backend("native", model, num_threads=num_threads, max_batch=self.n)
         self.reset(np.tile(np.asarray(scenario.start, dtype=np.float64), (self.n, 1)))
 
     def __enter__(self) -> EpisodeBatch:
@@ -178,10 +177,10 @@ class EpisodeBatch:
     ) -> None:
         """New episodes from ``starts`` ((n, 3) x m, y m, yaw rad, world frame), settling first;
         ``results[k]`` (default fresh ``EpisodeResult``\\ s) is filled in as episode ``k`` runs."""
-        n, model = self.n, self.model
+        n, model = self.n, self.scene.model
         self.starts = np.asarray(starts, dtype=np.float64).reshape(n, 3).copy()
         s = self.starts
-        qpos0 = np.asarray(initial_qpos(model, self.terrain, self.spec, s[:, 0], s[:, 1], s[:, 2]))
+        qpos0 = np.asarray(self.scene.initial_qpos(s[:, 0], s[:, 1], s[:, 2]))
         self.states = make_initial_state(model, qpos0.reshape(n, model.nq))
         self.warm = np.zeros((n, model.nv))
         self.ctrl = np.zeros((n, model.nu))
@@ -202,11 +201,11 @@ class EpisodeBatch:
 
     def qpos(self, k: int) -> NDArray[np.float64]:
         """(nq,) episode ``k``'s generalised position (a copy)."""
-        return np.array(self.states[k, self.lay.qpos])
+        return np.array(self.states[k, self.scene.layout.qpos])
 
     def qvel(self, k: int) -> NDArray[np.float64]:
         """(nv,) episode ``k``'s generalised velocity (a copy)."""
-        return np.array(self.states[k, self.lay.qvel])
+        return np.array(self.states[k, self.scene.layout.qvel])
 
     def view(self, k: int) -> PlannerView:
         """What the planner sees of episode ``k`` now (at a planning step: the view it waits
@@ -223,10 +222,11 @@ class EpisodeBatch:
     ) -> tuple[NDArray[np.float64], bool]:
         """((2,) pixels (u, v) of ``goal`` on the ground, whether it is inside the image) for
         the robot at ``qpos``."""
-        sx, sy = self.terrain.size
+        terrain = self.scene.terrain
+        sx, sy = terrain.size
         g = np.clip(np.array(goal), 0.0, [sx - 1e-6, sy - 1e-6])
         uv, front = self.rig.project(
-            np.array([[*goal, self.terrain.height_at(g)]]), robot_pose(self.terrain, qpos)
+            np.array([[*goal, terrain.height_at(g)]]), robot_pose(terrain, qpos)
         )
         return uv[0], bool(front[0] and self.rig.camera.in_image(uv)[0])
 
@@ -241,13 +241,11 @@ class EpisodeBatch:
         for x, y in [*reversed(sm.reached), (float(start[0]), float(start[1]))]:
             yaws = math.atan2(g[1] - y, g[0] - x) + turns
             xs, ys = np.full(len(turns), x), np.full(len(turns), y)
-            qs = np.asarray(initial_qpos(self.model, self.terrain, self.spec, xs, ys, yaws))
-            ok = standable(self.model, self.terrain, qs, robot=self.spec)
+            qs = np.asarray(self.scene.initial_qpos(xs, ys, yaws))
+            ok = self.scene.standable(qs)
             if ok.any():
                 return qs[int(np.argmax(ok))]
-        return np.asarray(
-            initial_qpos(self.model, self.terrain, self.spec, start[0], start[1], start[2])
-        )
+        return np.asarray(self.scene.initial_qpos(start[0], start[1], start[2]))
 
     # --- one control step -----------------------------------------------------------------
     def step(self, decide: Decide | None = None) -> NDArray[np.int64]:
@@ -325,10 +323,10 @@ class EpisodeBatch:
     ) -> PlannerView:
         return PlannerView(
             rig=self.rig,
-            pose=robot_pose(self.terrain, q),
+            pose=robot_pose(self.scene.terrain, q),
             goal_world=goal,
             goal_pixel=uv,
-            terrain=self.terrain,
+            terrain=self.scene.terrain,
             routes=self.scenario.routes,
         )
 
@@ -350,12 +348,12 @@ class EpisodeBatch:
 
     def _terminate(self, moving: NDArray[np.bool_], rotating: NDArray[np.bool_]) -> None:
         """Steps 4 and 5 on the state this control step starts from."""
-        q = self.states[:, self.lay.qpos]
+        q = self.states[:, self.scene.layout.qpos]
         self.history.push(np.flatnonzero(moving), q[moving, :2])
         self.history.clear(np.flatnonzero(rotating))  # turning in place is not a stall
         fall, off, stuck = terminations(
             xy=q[:, :2],
-            vz=self.states[:, self.lay.qvel][:, 2],
+            vz=self.states[:, self.scene.layout.qvel][:, 2],
             quat=q[:, 3:7],
             history=self.history,
             labels=self.labels,
@@ -396,7 +394,7 @@ class EpisodeBatch:
         res.interventions += 1
         res.events.append((t, f"intervention ({why})"))
         q = self.placement(k)
-        self.states[k] = make_initial_state(self.model, q[None])[0]
+        self.states[k] = make_initial_state(self.scene.model, q[None])[0]
         self.warm[k] = 0.0
         self.drivers[k].reset(q)
         self.machines[k].restart(t)

@@ -374,6 +374,12 @@ class TrotGait:
         """Seconds between policy evaluations."""
         return self.config.control_dt
 
+    @property
+    def started(self) -> bool:
+        """Whether a call since the last ``reset`` has taken the feet (``restart_rows`` needs
+        one; before it, the next call starts every row)."""
+        return self._feet is not None
+
     def reset(self, num_envs: int) -> None:
         """Forget the feet of the previous episodes; ``num_envs`` is checked on the next call."""
         self._feet = None

@@ -102,7 +102,7 @@ class TrotDriver:
     def targets(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, 12) joint targets, rad, for body-frame ``command`` (N, 3); advances the clock."""
         g = self.gait
-        if g._feet is not None and self._pending.any():
+        if g.started and self._pending.any():
             g.restart_rows(state, np.flatnonzero(self._pending))
         self._pending[:] = False
         out = g(

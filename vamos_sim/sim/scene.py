@@ -4,7 +4,9 @@
 and integrator, and its element names are kept unchanged: ``"base"``, ``"fl_hx"``, ...) and adds
 the terrain to it with ``vamos_sim.terrain.add_hfield``. World frame = terrain frame.
 ``SceneBuilder`` keeps one spec per robot and only swaps the heightfield between terrains, which
-is the cheap path when many terrains are built for the same robot.
+is the cheap path when many terrains are built for the same robot. ``make_scene(terrain, robot)``
+returns a ``Scene``: the compiled model with what the code around it reads off it (the robot's
+spec, the terrain, the state layout, the base's free-joint addresses), derived once.
 
 Placement: ``initial_qpos`` reads the terrain under the robot's feet / wheels (its
 ``RobotSpec.contact_points``) and tilts the base to the plane fitted through it; a legged robot
@@ -16,15 +18,17 @@ under one wheel, say): nothing starts inside the ground.
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 from pathlib import Path
 
 import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from vamos_sim.robots import RobotSpec, get_robot, robots
+from vamos_sim.robots import RobotSpec, get_robot
 from vamos_sim.robots.addresses import free_joint_addresses
 from vamos_sim.robots.frames import quat_from_matrix
+from vamos_sim.sim.state import StateLayout, state_layout
 from vamos_sim.terrain import Terrain, add_hfield, hfield_layout
 
 #: Clearance left between the lowest contact point and the terrain at placement, metres.
@@ -33,6 +37,17 @@ PLACEMENT_CLEARANCE = 0.002
 
 def _spec_of(robot: str | RobotSpec) -> RobotSpec:
     return get_robot(robot) if isinstance(robot, str) else robot
+
+
+def _required_spec(robot: str | RobotSpec | None, what: str) -> RobotSpec:
+    """The spec of ``robot``; a ``ValueError`` naming the fix where none is given (a model does
+    not say which robot it holds)."""
+    if robot is None:
+        raise ValueError(
+            f"{what} needs the robot the model holds: pass robot=<name or RobotSpec>, or use "
+            "the Scene of make_scene(terrain, robot)."
+        )
+    return _spec_of(robot)
 
 
 @functools.lru_cache(maxsize=8)
@@ -90,19 +105,58 @@ class SceneBuilder:
         return self._spec.compile()
 
 
-def robot_in(model: mujoco.MjModel) -> RobotSpec:
-    """The registered robot a compiled scene holds (by its actuator names)."""
-    names = {model.actuator(i).name for i in range(model.nu)}
-    for name in robots():
-        if _actuator_names(name) <= names:
-            return get_robot(name)
-    raise ValueError(f"no registered robot ({', '.join(robots())}) found in this model")
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """One robot on one terrain: the compiled model and what is read off it, derived once.
+
+    Made by ``make_scene``. World frame = terrain frame.
+    """
+
+    model: mujoco.MjModel
+    """The compiled scene (``build_scene``): the terrain's hfield geom ``"terrain"`` and the
+    robot, its elements under their MJCF names."""
+    spec: RobotSpec
+    """The robot the scene holds."""
+    terrain: Terrain
+    """The terrain the scene was built on (heights in metres, terrain frame)."""
+    layout: StateLayout
+    """Where qpos, qvel and act sit in the model's ``mjSTATE_FULLPHYSICS`` vector."""
+    base_qpos: int
+    """qpos address of the base's free joint (``spec.base_body``): position (3,) then
+    quaternion (4,)."""
+    base_qvel: int
+    """qvel address of the base's free joint: linear (3,) then angular (3,) velocity."""
+
+    def initial_qpos(self, x: ArrayLike, y: ArrayLike, yaw: ArrayLike) -> NDArray[np.float64]:
+        """``initial_qpos`` of this scene's robot on its terrain: (nq,) or (*S, nq)."""
+        return initial_qpos(self.model, self.terrain, self.spec, x, y, yaw)
+
+    def standable(self, qpos: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """``standable`` of (N, nq) placements of this scene's robot on its terrain: (N,)."""
+        return standable(self.model, self.terrain, qpos, robot=self.spec)
 
 
-@functools.lru_cache(maxsize=8)
-def _actuator_names(name: str) -> frozenset[str]:
-    m = mujoco.MjModel.from_xml_string(_robot_xml(get_robot(name).mjcf_path))
-    return frozenset(m.actuator(i).name for i in range(m.nu))
+def make_scene(
+    terrain: Terrain, robot: str | RobotSpec, *, model: mujoco.MjModel | None = None
+) -> Scene:
+    """The ``Scene`` of ``robot`` (a registry name or spec) on ``terrain``.
+
+    model: the compiled scene when it is already built (``SceneBuilder.build``, a hand-written
+    test scene holding ``robot``); default ``build_scene(terrain, robot)``. A model without the
+    robot's base body, or whose base carries no free joint, is a ``ValueError``.
+    """
+    spec = _spec_of(robot)
+    if model is None:
+        model = build_scene(terrain, spec)
+    qadr, vadr = free_joint_addresses(model, spec.base_body)
+    return Scene(
+        model=model,
+        spec=spec,
+        terrain=terrain,
+        layout=state_layout(model),
+        base_qpos=qadr,
+        base_qvel=vadr,
+    )
 
 
 def _poses_on_terrain(
@@ -174,7 +228,7 @@ def initial_qpos(
     (broadcast to a common shape S) give (*S, nq). The feet / wheels end up touching the terrain
     (the deepest one ``PLACEMENT_CLEARANCE`` above it), never inside it.
     """
-    spec = _spec_of(robot)
+    spec = _required_spec(robot, "initial_qpos")
     xs, ys, yaws = np.broadcast_arrays(
         np.asarray(x, dtype=np.float64),
         np.asarray(y, dtype=np.float64),
@@ -252,9 +306,9 @@ def standable(
     legged robot, ``fit_legs``: its leg reaches the ground) or wheel within
     ``STAND_WHEEL_TOUCH_TOL`` (the suspension settles the rest) of the ground under it,
     the lowest one touching by construction. Geometry only: whether the pose
-    also holds up is for the physics (the settle phase) to say. robot: default the registered
-    robot in ``model``."""
-    spec = robot_in(model) if robot is None else _spec_of(robot)
+    also holds up is for the physics (the settle phase) to say. robot: the robot in ``model``
+    (a registry name or spec; required, or use ``Scene.standable``)."""
+    spec = _required_spec(robot, "standable")
     q = np.atleast_2d(np.asarray(qpos, dtype=np.float64))
     spheres = set(_sphere_colliders(model).tolist())
     touch = STAND_TOUCH_TOL if spec.fit_legs is not None else STAND_WHEEL_TOUCH_TOL
@@ -288,9 +342,9 @@ def place_robot(
     """Put the robot of ``model`` at rest on ``terrain`` at (x, y, yaw), in place.
 
     ``data_or_qpos``: an ``MjData`` (qpos set, qvel zeroed, ``mj_forward`` run) or an (nq,) array
-    (overwritten). ``robot`` defaults to the registered robot found in the model.
+    (overwritten). ``robot``: the robot in ``model`` (a registry name or spec; required).
     """
-    spec = robot_in(model) if robot is None else _spec_of(robot)
+    spec = _required_spec(robot, "place_robot")
     q = initial_qpos(model, terrain, spec, x, y, yaw)
     if isinstance(data_or_qpos, mujoco.MjData):
         data_or_qpos.qpos[:] = q
