@@ -213,23 +213,9 @@ def label_rollouts(
     """
     spec, s, h = _validate(robot, terrain, starts, headings, backend, num_threads)
     cfg, settle = _settings(spec, config, horizon_s, yaw_jitter_rad, settle_s)
-    rng = np.random.default_rng(seed)
-    yaw = h + rng.uniform(-yaw_jitter_rad, yaw_jitter_rad, size=len(h))
-    scene = make_scene(terrain, spec)
-    qpos = np.asarray(scene.initial_qpos(s[:, 0], s[:, 1], yaw)).reshape(len(s), scene.model.nq)
-    commands = spec.command_speed * np.column_stack([np.cos(h), np.sin(h)])
-    return label_states(
-        scene,
-        qpos,
-        commands,
-        config=cfg,
-        backend=backend,
-        num_threads=num_threads,
-        starts=s,
-        headings=h,
-        settle_s=settle,
-        bounds=map_bounds(terrain.size, cfg) if off_map else None,
-    )
+    yaw = _jittered(h, seed, yaw_jitter_rad)
+    bounds = map_bounds(terrain.size, cfg) if off_map else None
+    return _roll(spec, terrain, s, h, yaw, None, cfg, settle, bounds, backend, num_threads)
 
 
 def label_rollouts_batch(
@@ -297,34 +283,54 @@ def label_rollouts_batch(
     h = np.concatenate([c[2] for c in checked])
     offset = np.repeat(x0, [len(c[1]) for c in checked])
     # The same yaw jitter as one label_rollouts call per terrain (each draws from seed).
-    yaw = np.concatenate(
-        [
-            c[2] + np.random.default_rng(seed).uniform(-yaw_jitter_rad, yaw_jitter_rad, len(c[2]))
-            for c in checked
-        ]
-    )
-    scene = make_scene(ground, spec)
-    qpos = np.asarray(scene.initial_qpos(s[:, 0] + offset, s[:, 1], yaw))
-    qpos = qpos.reshape(len(s), scene.model.nq)
+    yaw = np.concatenate([_jittered(c[2], seed, yaw_jitter_rad) for c in checked])
     bounds = None
     if off_map:
         own = np.array([map_bounds(t.size, cfg) for t in terrains])  # (K, 4) in own frames
         bounds = np.repeat(own, [len(c[1]) for c in checked], axis=0)
         bounds[:, [0, 2]] += offset[:, None]
-    lab = label_states(
+    lab = _roll(spec, ground, s, h, yaw, offset, cfg, settle, bounds, "native", num_threads)
+    path = lab.path.copy()
+    path[..., 0] -= offset[:, None]
+    return replace(lab, path=path)
+
+
+def _jittered(headings: NDArray[np.float64], seed: int, jitter_rad: float) -> NDArray[np.float64]:
+    """The initial yaws: ``headings`` + U(-jitter, jitter), drawn from ``seed``."""
+    return headings + np.random.default_rng(seed).uniform(-jitter_rad, jitter_rad, len(headings))
+
+
+def _roll(
+    spec: RobotSpec,
+    ground: Terrain,
+    s: NDArray[np.float64],
+    h: NDArray[np.float64],
+    yaw: NDArray[np.float64],
+    x_offset: NDArray[np.float64] | None,
+    cfg: LabelConfig,
+    settle: float,
+    bounds: Bounds | None,
+    backend: str,
+    num_threads: int | None,
+) -> RolloutLabels:
+    """Place ``spec`` at rest on ``ground`` at starts ``s`` (N, 2) (world x shifted by
+    ``x_offset`` (N,) metres, if given) with initial ``yaw`` (N,), and label its rollouts along
+    ``h`` (N,) at the robot's command speed."""
+    scene = make_scene(ground, spec)
+    x = s[:, 0] if x_offset is None else s[:, 0] + x_offset
+    qpos = np.asarray(scene.initial_qpos(x, s[:, 1], yaw)).reshape(len(s), scene.model.nq)
+    return label_states(
         scene,
         qpos,
         spec.command_speed * np.column_stack([np.cos(h), np.sin(h)]),
         config=cfg,
+        backend=backend,
         num_threads=num_threads,
         starts=s,
         headings=h,
         settle_s=settle,
         bounds=bounds,
     )
-    path = lab.path.copy()
-    path[..., 0] -= offset[:, None]
-    return replace(lab, path=path)
 
 
 def _side_by_side(terrains: Sequence[Terrain]) -> tuple[Terrain, NDArray[np.float64]]:

@@ -346,18 +346,8 @@ class TrotGait:
 
     def __post_init__(self) -> None:
         self._feet: NDArray[np.float64] | None = None  # (N, 4, 3) current targets, level frame
-        self._liftoff = np.zeros((0, 4, 3))  # (N, 4, 3) where each swing started
-        self._att_int = np.zeros((0, 2))  # (N, 2) integrated roll / pitch, rad s
         self._was_stance = np.ones(4, dtype=bool)
-        self._v_cmd = np.zeros((0, 2))  # (N, 2) rate-limited planar command, level frame
-        self._v_int = np.zeros((0, 2))  # (N, 2) integrated velocity error, metres
-        self._ground = np.zeros((0, 4))  # (N, 4) terrain height under each stance foot, world
-        self._amp = np.zeros((0, 4))  # (N, 4) swing bump of the current swing, metres
-        self._down = np.zeros((0, 4), dtype=bool)  # (N, 4) the current swing steps down
-        self._aim = np.zeros((0, 4, 2))  # (N, 4, 2) touchdown point, terrain frame
-        self._frozen = np.zeros((0, 4), dtype=bool)  # (N, 4) the touchdown point is frozen
-        self._z_des = np.zeros(0)  # (N,) body-height reference, world z, metres
-        self._walk_s = np.zeros(0)  # (N,) seconds walked since the last stand
+        self._zero_rows(0)
         self._map: HeightMap | None = None
         if self.terrain is not None:
             self._map = HeightMap(
@@ -383,18 +373,22 @@ class TrotGait:
     def reset(self, num_envs: int) -> None:
         """Forget the feet of the previous episodes; ``num_envs`` is checked on the next call."""
         self._feet = None
-        self._liftoff = np.zeros((num_envs, 4, 3))
         self._was_stance = np.ones(4, dtype=bool)
-        self._v_cmd = np.zeros((num_envs, 2))
-        self._v_int = np.zeros((num_envs, 2))
-        self._att_int = np.zeros((num_envs, 2))
-        self._ground = np.zeros((num_envs, 4))
-        self._amp = np.zeros((num_envs, 4))
-        self._down = np.zeros((num_envs, 4), dtype=bool)
-        self._aim = np.zeros((num_envs, 4, 2))
-        self._frozen = np.zeros((num_envs, 4), dtype=bool)
-        self._z_des = np.zeros(num_envs)
-        self._walk_s = np.zeros(num_envs)
+        self._zero_rows(num_envs)
+
+    def _zero_rows(self, n: int) -> None:
+        """The per-row memory of ``n`` environments, zero (the feet aside)."""
+        self._liftoff = np.zeros((n, 4, 3))  # (N, 4, 3) where each swing started
+        self._att_int = np.zeros((n, 2))  # (N, 2) integrated roll / pitch, rad s
+        self._v_cmd = np.zeros((n, 2))  # (N, 2) rate-limited planar command, level frame
+        self._v_int = np.zeros((n, 2))  # (N, 2) integrated velocity error, metres
+        self._ground = np.zeros((n, 4))  # (N, 4) terrain height under each stance foot, world
+        self._amp = np.zeros((n, 4))  # (N, 4) swing bump of the current swing, metres
+        self._down = np.zeros((n, 4), dtype=bool)  # (N, 4) the current swing steps down
+        self._aim = np.zeros((n, 4, 2))  # (N, 4, 2) touchdown point, terrain frame
+        self._frozen = np.zeros((n, 4), dtype=bool)  # (N, 4) the touchdown point is frozen
+        self._z_des = np.zeros(n)  # (N,) body-height reference, world z, metres
+        self._walk_s = np.zeros(n)  # (N,) seconds walked since the last stand
 
     def restart_rows(self, state: LocomotionState, rows: NDArray[np.intp]) -> None:
         """Start ``rows`` of a running batch afresh from the measured ``state`` (all N rows),
@@ -428,17 +422,7 @@ class TrotGait:
         tilt = tilt_matrix(rp[:, 0], rp[:, 1])
         if self._feet is None or self._feet.shape[0] != n:
             self._feet = np.zeros((n, 4, 3))
-            self._liftoff = np.zeros((n, 4, 3))
-            self._att_int = np.zeros((n, 2))
-            self._v_cmd = np.zeros((n, 2))
-            self._v_int = np.zeros((n, 2))
-            self._amp = np.zeros((n, 4))
-            self._down = np.zeros((n, 4), dtype=bool)
-            self._aim = np.zeros((n, 4, 2))
-            self._frozen = np.zeros((n, 4), dtype=bool)
-            self._walk_s = np.zeros(n)
-            self._ground = np.zeros((n, 4))
-            self._z_des = np.zeros(n)
+            self._zero_rows(n)
             self.restart_rows(state, np.arange(n))
         perceptive = self.terrain is not None
         standing = np.linalg.norm(cmd[:, :2], axis=1) < cfg.stand_speed

@@ -16,6 +16,8 @@ clock is global (its legs' phases come from one ``time_s``), and ``reset_rows`` 
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -105,18 +107,6 @@ class TrotDriver:
         if g.started and self._pending.any():
             g.restart_rows(state, np.flatnonzero(self._pending))
         self._pending[:] = False
-        out = g(
-            LocomotionState(
-                base_pos=state.base_pos,
-                base_quat=state.base_quat,
-                lin_vel_body=state.lin_vel_body,
-                ang_vel_body=state.ang_vel_body,
-                projected_gravity=state.projected_gravity,
-                joint_pos=state.joint_pos,
-                joint_vel=state.joint_vel,
-                time_s=self.time_s,
-            ),
-            command,
-        )
+        out = g(replace(state, time_s=self.time_s), command)
         self.time_s += self.control_dt
         return out
