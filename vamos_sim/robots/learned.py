@@ -32,12 +32,7 @@ from vamos_sim._resources import resource
 from vamos_sim.robots.actor import build_actor, read_weights
 from vamos_sim.robots.gait import make_trot_controller
 from vamos_sim.robots.gait_terrain import terrain_from_model
-from vamos_sim.robots.observations import (
-    base_yaw,
-    check_layout,
-    height_scan,
-    policy_observation,
-)
+from vamos_sim.robots.observations import base_yaw, check_layout, height_scan, policy_observation
 from vamos_sim.robots.residual import (
     NUM_ACTIONS,
     TrotDriver,
