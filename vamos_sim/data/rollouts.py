@@ -238,14 +238,12 @@ def label_rollouts_batch(
 
     The terrains are laid side by side along x in one scene (one heightfield, each terrain a
     tile at its own x offset, every robot off the map ``LabelConfig.off_map_margin_m`` inside
-    its own tile), so that the controller is evaluated once per control step for all rows:
-    the perceptive trot's numpy costs about 45 us per robot and step at 32 robots, 15 us at
-    256. Labels equal ``label_rollouts`` on each terrain up to floating-point rounding (world
-    coordinates carry the tile's offset; the heightfield is normalised over all tiles), which a
-    chaotic rollout can amplify: on the collection's starts of the first 10 terrains of the
-    default set (320 rows each), 97.8% of the Spot causes and 99.4% of the Hound causes agreed.
-    Terrains of different cell sizes, and several terrains without ``off_map``, are labelled
-    one by one."""
+    its own tile), so that the controller is evaluated once per control step for all rows (the
+    perceptive trot's numpy costs less per robot in a larger batch). Labels equal
+    ``label_rollouts`` on each terrain up to floating-point rounding (world coordinates carry
+    the tile's offset; the heightfield is normalised over all tiles), which a chaotic rollout
+    can amplify; both measured in BENCHMARKS.md, "A shard's terrains in one batch". Terrains of
+    different cell sizes, and several terrains without ``off_map``, are labelled one by one."""
     if not (len(terrains) == len(starts) == len(headings)) or not len(terrains):
         raise ValueError(
             f"give one starts and one headings array per terrain: got {len(terrains)} terrains, "
