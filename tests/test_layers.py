@@ -4,8 +4,8 @@ imports another package's private module.
 Every ``import`` and ``from ... import`` in ``vamos_sim/`` (at module level, in functions, under
 ``TYPE_CHECKING``; relative ones resolved) is checked against two rules:
 
-- **Layers**, bottom to top: the utilities (``vamos_sim/{errors,logs,outputs,...}.py`` and
-  ``vamos_sim/executors``: they import no layer), ``terrain``, ``robots`` (which may import
+- **Layers**, bottom to top: the utilities (``vamos_sim/{errors,logs,outputs,shards,...}.py``
+  and ``vamos_sim/executors``: they import no layer), ``terrain``, ``robots`` (which may import
   ``terrain``), ``sim``, ``data``, ``locomotion``, ``affordance``, ``planner``, ``nav``, ``viz``,
   and on top the command line (``cli.py``, ``demo.py`` and the dispatcher's own modules). A
   module imports its own layer and the layers below it; a package's command modules
@@ -39,6 +39,7 @@ UTILITIES = frozenset(
         "outputs",
         "code_identity",
         "executors",
+        "shards",
         "_resources",
         "_urls",
         "_lock",

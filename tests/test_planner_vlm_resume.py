@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
 
 import pytest
@@ -107,12 +108,63 @@ def test_other_settings_are_refused_unless_forced(tmp_path: Path) -> None:
     assert after["notes.txt"] == b"mine"  # force deletes only vlm-data's own files
     assert json.loads(after["settings.json"])["seed"] == 6
     assert after["data.jsonl"] != first["data.jsonl"]
-    shard = cfg.out / "trajectories" / "terrain_0000.npz"
-    shard.write_bytes(b"not a zip")  # damaged by something else: named, with the fix
-    with pytest.raises(ValueError, match=r"terrain_0000\.npz is not a readable.*delete it"):
-        run(_cfg(cfg.out, terrains=1, images=False, seed=6))
     other = tmp_path / "other"
     other.mkdir()
     (other / "x.txt").write_text("x")
     with pytest.raises(ValueError, match=r"files that no vamos-sim command wrote.*x\.txt"):
         run(_cfg(other, terrains=1, images=False))
+
+
+def test_a_damaged_or_unrecorded_shard_is_named_and_simulated_again(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    """Resume checks each trajectory shard against the sha256 its manifest records: one whose
+    bytes differ (damaged, or another run's arrays), or that the manifest does not record, is
+    named in a log line and simulated again; the set ends as an uninterrupted run's, byte for
+    byte. The shards the manifest records intact are reused, not simulated."""
+    cfg = _cfg(tmp_path / "set", images=False)
+    run(cfg)
+    want = _files(cfg.out)
+    shards = json.loads(want["manifest.json"])["shards"]
+    assert [s["file"] for s in shards] == [f"trajectories/terrain_{i:04d}.npz" for i in range(3)]
+    assert all(len(s["sha256"]) == 64 and s["trajectories"] == 3 for s in shards)
+    made = vlm_data._make_trajectories
+    calls: list[int] = []
+    monkeypatch.setattr(
+        vlm_data, "_make_trajectories", lambda c, t, i: calls.append(i) or made(c, t, i)
+    )
+    traj = cfg.out / "trajectories"
+    data = bytearray((traj / "terrain_0001.npz").read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one flipped byte
+    (traj / "terrain_0001.npz").write_bytes(bytes(data))
+    # Shard 2 holds shard 0's trajectories: a whole, readable shard of the wrong terrain.
+    (traj / "terrain_0002.npz").write_bytes(want["trajectories/terrain_0000.npz"])
+    with caplog.at_level(logging.WARNING):
+        assert run(cfg) == 0
+    assert calls == [1, 2]
+    for i in (1, 2):
+        assert f"rebuilding shard {traj / f'terrain_000{i}.npz'}: its sha256 differs" in caplog.text
+    assert _files(cfg.out) == want
+
+    # A shard the manifest does not record (e.g. a run killed between the two writes).
+    m = json.loads(want["manifest.json"])
+    m["complete"], m["shards"] = False, shards[:2]
+    (cfg.out / "manifest.json").write_text(json.dumps(m, indent=1) + "\n")
+    calls.clear()
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        assert run(cfg) == 0
+    assert calls == [2] and "terrain_0002.npz: the manifest does not record it" in caplog.text
+    assert _files(cfg.out) == want
+    calls.clear()
+    assert run(cfg) == 0 and calls == [] and _files(cfg.out) == want  # all verified: reused
+
+
+def test_two_workers_give_the_set_of_one(tmp_path: Path) -> None:
+    """The trajectory shards run through the executor: two worker processes give the bytes one
+    process gives (shards, records, manifest)."""
+    one = _cfg(tmp_path / "one", images=False)
+    two = _cfg(tmp_path / "two", images=False, workers=2)
+    run(one)
+    run(two)
+    assert _files(one.out) == _files(two.out)

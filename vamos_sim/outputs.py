@@ -19,8 +19,9 @@ A command of kind ``K`` prepares its output directory with :func:`prepare_output
   matching ``owned`` (the globs of the files ``K`` writes) are removed, never anything else.
 
 A command that writes a long, resumable output (shards) opens it with :func:`open_output`
-instead: the writer lock (``vamos_sim/_lock.py``) first, then :func:`prepare_output`, so a
-second writer is refused before anything of the first one is removed.
+instead (through ``vamos_sim.shards.run_sharded``, the one sharded job): the writer lock
+(``vamos_sim/_lock.py``) first, then :func:`prepare_output`, so a second writer is refused
+before anything of the first one is removed.
 
 The manifest is the output's identity: the same inputs give the same manifest, byte for byte.
 What a run did on which machine (wall time, workers, paths as the user gave them) goes beside

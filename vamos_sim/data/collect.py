@@ -37,8 +37,9 @@ data set, for ``load_dataset``), and ``collection``: ``executor``, ``workers``, 
 one Ray task per shard on a cluster (``--address``). Either way each job runs the engine on one
 thread and evaluates its own controller, so the (numpy) controllers run in parallel with the
 physics instead of on one main thread while the others wait. A job is a pure function of its
-shard's terrains and the settings (``_shard_job``): it returns the rows and this process writes
-the shard, atomically, once; so a Ray task that is retried after its worker died writes nothing
+shard's terrains and the settings (``_shard_job``): it returns the shard's bytes and this process
+writes them, atomically, once (``vamos_sim.shards.run_sharded``, the job ``terrains generate``
+and ``vlm-data`` run too); so a Ray task that is retried after its worker died writes nothing
 twice, the workers need no file system in common with this process, and both executors give the
 same bytes. Each job also reports the hash of the code that made its rows: a worker running
 other vamos-sim code is refused.
@@ -55,7 +56,7 @@ import dataclasses
 import logging
 import platform
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
@@ -67,31 +68,26 @@ from vamos_sim.data.dataset import (
     FIGURE_PNG,
     FORMAT,
     FORMAT_VERSION,
+    shard_bytes,
     shard_name,
     terrain_set_hash,
-    write_shard,
 )
 from vamos_sim.data.labels import CAUSES, LabelConfig
 from vamos_sim.data.rows import controller_identity, rows_code_hash, shard_rows
 from vamos_sim.errors import UserError
-from vamos_sim.executors import EXECUTORS, Executor, make_executor
-from vamos_sim.logs import progress
+from vamos_sim.executors import EXECUTORS
 from vamos_sim.outputs import (
     MANIFEST,
     RUN,
     Location,
-    check_output,
+    Prepared,
     exists,
-    file_sha256,
-    is_file,
     join,
     location,
-    open_output,
     relative_to,
-    write_manifest,
-    write_run,
 )
 from vamos_sim.robots import RobotSpec, get_robot, robots
+from vamos_sim.shards import Done, Shard, ShardedJob, ShardReport, run_sharded
 from vamos_sim.sim.engine import BACKENDS, available_cpus
 from vamos_sim.terrain import TerrainSet, load_set
 
@@ -210,7 +206,7 @@ def _settings(cfg: CollectConfig, spec: RobotSpec, tmanifest: dict[str, Any]) ->
     }
 
 
-def _changes(settings: dict[str, Any]) -> Any:
+def _changes(settings: dict[str, Any]) -> Callable[[dict[str, Any]], str | None]:
     def diff(found: dict[str, Any]) -> str | None:
         old = found.get("settings", {})
         changed = [k for k in settings if old.get(k) != settings[k]]
@@ -230,8 +226,8 @@ def _changes(settings: dict[str, Any]) -> Any:
 
 def _shard_job(job: dict[str, Any]) -> dict[str, Any]:
     """Worker: roll out the terrains of one shard (``job["terrains"]``: the ``Terrain`` of each
-    index ``start .. stop - 1``) and return its rows. Runs in a worker process or a Ray task;
-    writes nothing (the caller writes the shard)."""
+    index ``start .. stop - 1``) and return the shard's bytes, row count and causes. Runs in a
+    worker process or a Ray task; writes nothing (the caller writes the shard)."""
     t0 = time.perf_counter()
     columns, steps = shard_rows(
         job["robot"],
@@ -242,34 +238,15 @@ def _shard_job(job: dict[str, Any]) -> dict[str, Any]:
         backend=job["backend"],
         num_threads=job["num_threads"],
     )
+    causes = columns["cause"]
     return {
         "file": job["file"],
-        "columns": {k: columns[k] for k in COLUMNS},
+        "payload": shard_bytes({k: columns[k] for k in COLUMNS}),
+        "rows": len(columns["terrain_index"]),
+        "counts": {c: int(np.count_nonzero(causes == c)) for c in CAUSES},
         "rows_code": rows_code_hash(),
         "env_steps": steps,
         "seconds": time.perf_counter() - t0,
-    }
-
-
-def _write(
-    out: Location, res: dict[str, Any], job: dict[str, Any], rows_code: str
-) -> dict[str, Any]:
-    """Write the shard of job result ``res`` atomically; return its manifest record."""
-    if res["rows_code"] != rows_code:
-        raise UserError(
-            f"a worker rolled out shard {res['file']} with other vamos-sim code (rows code "
-            f"{res['rows_code'][:12]} != {rows_code[:12]} here): install this same vamos-sim "
-            "on every worker"
-        )
-    rows = res["columns"]
-    sha = write_shard(join(out, res["file"]), rows)
-    return {
-        "file": res["file"],
-        "start": job["start"],
-        "stop": job["stop"],
-        "rows": len(rows["terrain_index"]),
-        "sha256": sha,
-        "counts": {c: int(np.count_nonzero(rows["cause"] == c)) for c in CAUSES},
     }
 
 
@@ -279,142 +256,145 @@ def collect(cfg: CollectConfig) -> CollectReport:
     spec = _validate(cfg)
     out = location(cfg.out)
     tset = load_set(location(cfg.terrains, option="--terrains"))
-    check_output(out, FORMAT, ignore=[".*.tmp"])  # refused before any worker starts
-    # Opened first, so that a cluster that cannot be used fails before --out is touched.
-    with make_executor(cfg.executor, workers=cfg.workers, address=cfg.address) as ex:
-        return _collect(cfg, out, spec, tset, ex, t0)
-
-
-def _collect(
-    cfg: CollectConfig, out: Location, spec: RobotSpec, tset: TerrainSet, ex: Executor, t0: float
-) -> CollectReport:
-    """``collect`` into ``out`` (``cfg.out`` normalised) once its executor is open."""
-    settings = _settings(cfg, spec, dict(tset.manifest))
-    n_terrains = len(tset)
-    with open_output(
+    job = _DataSet(cfg, out, spec, tset, t0)
+    rep = run_sharded(
+        job,
         out,
-        FORMAT,
-        command=COMMAND,
         force=cfg.force,
-        owned=OWNED,
-        changes=_changes(settings),
-        ignore=[".*.tmp"],
-    ) as prep:
-        if prep.state == "replaced" and exists(join(out, FIGURE_PNG)):
+        build=_shard_job,
+        executor=cfg.executor,
+        workers=cfg.workers,
+        address=cfg.address,
+        show_progress=cfg.progress,
+    )
+    return CollectReport(
+        out=out,
+        rows=job.planned,
+        shards_built=rep.built,
+        shards_reused=rep.reused,
+        seconds=time.perf_counter() - t0,
+        env_steps=job.env_steps,
+    )
+
+
+class _DataSet(ShardedJob):
+    """``collect``'s data set as a sharded job (``vamos_sim.shards``): a shard per
+    ``shard_terrains`` terrains, its manifest record ``{file, start, stop, rows, sha256,
+    counts}``."""
+
+    kind, version, command, owned = FORMAT, FORMAT_VERSION, COMMAND, OWNED
+    ignore = (".*.tmp",)
+    progress_desc = "collect"
+    rebuild_note = "shard {path} is missing or damaged: rolling it out again"
+
+    def __init__(
+        self, cfg: CollectConfig, out: Location, spec: RobotSpec, tset: TerrainSet, t0: float
+    ) -> None:
+        self.cfg, self.out, self.spec, self.tset, self.t0 = cfg, out, spec, tset, t0
+        self.settings = _settings(cfg, spec, dict(tset.manifest))
+        self._diff = _changes(self.settings)
+        self.planned = len(tset) * cfg.per_terrain
+        self.env_steps = 0
+
+    def changes(self, found: dict[str, Any]) -> str | None:
+        """What differs from the data set found (None: this one, resumed)."""
+        return self._diff(found)
+
+    def plan(self, prep: Prepared) -> list[Shard]:
+        """A shard per ``shard_terrains`` terrains (``shard_00000.npz``, ...)."""
+        if prep.state == "replaced" and exists(join(self.out, FIGURE_PNG)):
             log.warning(
                 "--force: kept %s (written by `vamos-sim figures dataset`, not by collect); it "
                 "shows the replaced data set until `vamos-sim figures dataset %s` draws it again",
-                join(out, FIGURE_PNG),
-                out,
+                join(self.out, FIGURE_PNG),
+                self.out,
             )
-        done: dict[str, dict[str, Any]] = {}
-        if prep.state == "resume" and prep.manifest is not None:
-            for rec in prep.manifest.get("shards", []):
-                f = join(out, rec["file"])
-                if is_file(f) and file_sha256(f) == rec["sha256"]:
-                    done[rec["file"]] = rec
-                else:
-                    log.warning("shard %s is missing or damaged: rolling it out again", f)
-        jobs = []
-        for k, start in enumerate(range(0, n_terrains, cfg.shard_terrains)):
-            name = shard_name(k)
-            if name in done:
-                continue
-            jobs.append(
+        cfg, n = self.cfg, len(self.tset)
+        return [
+            Shard(
+                shard_name(k),
                 {
-                    "file": name,
+                    "file": shard_name(k),
                     "start": start,
-                    "stop": min(start + cfg.shard_terrains, n_terrains),
+                    "stop": min(start + cfg.shard_terrains, n),
                     "robot": cfg.robot,
                     "per_terrain": cfg.per_terrain,
                     "seed": cfg.seed,
                     "backend": cfg.backend,
-                }
-            )
-        reused = len(done)
-        workers = min(ex.slots, max(1, len(jobs)))
-        for j in jobs:  # one process (or Ray task) per CPU: one thread each; alone: every CPU
-            j["num_threads"] = 1 if workers > 1 or ex.name == "ray" else None
-        by_file = {j["file"]: j for j in jobs}
-        planned = n_terrains * cfg.per_terrain
-        stats = {"env_steps": 0, "seconds": 0.0}
-
-        def manifest(complete: bool) -> None:
-            shards = sorted(done.values(), key=lambda r: r["file"])
-            counts = {c: sum(r["counts"][c] for r in shards) for c in CAUSES}
-            write_manifest(
-                out,
-                FORMAT,
-                FORMAT_VERSION,
-                complete=complete,
-                robot=spec.name,
-                controller=settings["controller"],
-                terrain_set={"hash": settings["terrain_set_hash"], "count": n_terrains},
-                settings=settings,
-                rows_planned=planned,
-                rows_done=sum(r["rows"] for r in shards),
-                counts=counts,
-                shards=shards,
-            )
-
-        def run_record() -> None:
-            write_run(
-                out,
-                COMMAND,
-                out=str(cfg.out),
-                terrain_set={
-                    "path": str(cfg.terrains),
-                    "from_out": relative_to(tset.root, out),
-                },
-                collection={
-                    "executor": cfg.executor,
-                    "workers": workers,
-                    "machine": f"{platform.machine()} {available_cpus()} CPU(s), "
-                    f"{platform.python_implementation()} {platform.python_version()}",
-                    "last_run_env_steps": stats["env_steps"],
-                    "last_run_seconds": round(stats["seconds"], 3),
                 },
             )
+            for k, start in enumerate(range(0, n, cfg.shard_terrains))
+        ]
 
-        manifest(complete=not jobs)
-        if not jobs and not exists(join(out, RUN)):  # e.g. a set finished by an older vamos-sim
-            run_record()
-        bar = progress(
-            len(jobs) + reused, desc="collect", unit="shard", initial=reused, enabled=cfg.progress
+    def inputs(self, shard: Shard, *, parallel: bool) -> dict[str, Any]:
+        """The job with its shard's terrains, read from the set as the executor asks for it (so
+        the workers need not see the terrain set's directory, and only the shards in flight are
+        in memory); one thread per job where several run at once, else every CPU."""
+        j = shard.job
+        terrains = self.tset[j["start"] : j["stop"]]
+        return {**j, "terrains": terrains, "num_threads": 1 if parallel else None}
+
+    def accept(self, shard: Shard, result: Mapping[str, Any]) -> tuple[bytes, Any]:
+        """The shard's bytes, once the worker's code is this process's."""
+        rows_code = self.settings["rows_code"]
+        if result["rows_code"] != rows_code:
+            raise UserError(
+                f"a worker rolled out shard {shard.file} with other vamos-sim code (rows code "
+                f"{result['rows_code'][:12]} != {rows_code[:12]} here): install this same "
+                "vamos-sim on every worker"
+            )
+        self.env_steps += int(result["env_steps"])
+        return result["payload"], result
+
+    def record(self, shard: Shard, value: Any, sha256: str) -> dict[str, Any]:
+        return {
+            "file": shard.file,
+            "start": shard.job["start"],
+            "stop": shard.job["stop"],
+            "rows": value["rows"],
+            "sha256": sha256,
+            "counts": value["counts"],
+        }
+
+    def manifest(self, done: Sequence[Done], *, complete: bool) -> dict[str, Any]:
+        shards = [d.record for d in done]
+        return {
+            "complete": complete,
+            "robot": self.spec.name,
+            "controller": self.settings["controller"],
+            "terrain_set": {"hash": self.settings["terrain_set_hash"], "count": len(self.tset)},
+            "settings": self.settings,
+            "rows_planned": self.planned,
+            "rows_done": sum(r["rows"] for r in shards),
+            "counts": {c: sum(r["counts"][c] for r in shards) for c in CAUSES},
+            "shards": shards,
+        }
+
+    def run_record(self, report: ShardReport) -> dict[str, Any] | None:
+        """The run that rolled out shards (kept as it was by a run that rolls out none; written
+        for a set an older vamos-sim finished without one)."""
+        if report.built == 0 and exists(join(self.out, RUN)):
+            return None
+        return {
+            "out": str(self.cfg.out),
+            "terrain_set": {
+                "path": str(self.cfg.terrains),
+                "from_out": relative_to(self.tset.root, self.out),
+            },
+            "collection": {
+                "executor": self.cfg.executor,
+                "workers": report.workers,
+                "machine": f"{platform.machine()} {available_cpus()} CPU(s), "
+                f"{platform.python_implementation()} {platform.python_version()}",
+                "last_run_env_steps": self.env_steps,
+                "last_run_seconds": round(time.perf_counter() - self.t0, 3),
+            },
+        }
+
+    def interrupted(self, written: int, total: int) -> None:
+        log.warning(
+            "interrupted: %d of %d shards are written; run the same command again to finish "
+            "the data set",
+            written,
+            total,
         )
-        try:
-            for res in ex.map_unordered(_shard_job, _with_terrains(jobs, tset)):
-                rec = _write(out, res, by_file[res["file"]], settings["rows_code"])
-                done[rec["file"]] = rec
-                stats["env_steps"] += res["env_steps"]
-                stats["seconds"] = time.perf_counter() - t0
-                run_record()
-                manifest(complete=len(done) == reused + len(jobs))
-                bar.update(1)
-        except KeyboardInterrupt:
-            log.warning(
-                "interrupted: %d of %d shards are written; run the same command again to "
-                "finish the data set",
-                len(done),
-                reused + len(jobs),
-            )
-            raise
-        finally:
-            bar.close()
-    seconds = time.perf_counter() - t0
-    return CollectReport(
-        out=out,
-        rows=planned,
-        shards_built=len(jobs),
-        shards_reused=reused,
-        seconds=seconds,
-        env_steps=int(stats["env_steps"]),
-    )
-
-
-def _with_terrains(jobs: list[dict[str, Any]], tset: TerrainSet) -> Iterator[dict[str, Any]]:
-    """Each job with its shard's terrains, read from the set as the executor asks for it (so
-    the workers need not see the terrain set's directory, and only the shards in flight are
-    in memory)."""
-    for j in jobs:
-        yield {**j, "terrains": tset[j["start"] : j["stop"]]}

@@ -17,7 +17,7 @@ settings give the same manifest, byte for byte (``run.json`` differs). Manifests
 **Why ``.npz`` shards.** The rows are small (a few dozen bytes each; the default sets are a few
 MB in all) and are read whole for training, so a chunked array store (zarr, HDF5) would add a
 dependency and buy nothing: an ``.npz`` per shard is numpy's own format, needs no extra package,
-is written atomically and byte-reproducibly (``vamos_sim.outputs.write_npz``: the same rows give
+is written atomically and byte-reproducibly (``vamos_sim.outputs.npz_bytes``: the same rows give
 the same sha256, recorded in the manifest), and each shard is verified as it loads. The terrain
 heights are not copied: rows refer to the terrain set by index, and local maps are cropped from
 it at training time.
@@ -74,10 +74,10 @@ from vamos_sim.outputs import (
     is_url,
     join,
     location,
+    npz_bytes,
     npz_source,
     read_bytes,
     read_run,
-    write_npz,
 )
 from vamos_sim.terrain import Terrain, TerrainSet, load_set
 
@@ -121,8 +121,10 @@ def terrain_set_hash(manifest: Mapping[str, Any]) -> str:
     return h.hexdigest()
 
 
-def write_shard(path: Location, rows: Mapping[str, NDArray[Any]]) -> str:
-    """Write one shard's ``rows`` (every column of ``COLUMNS``) atomically; returns its sha256."""
+def shard_bytes(rows: Mapping[str, NDArray[Any]]) -> bytes:
+    """The bytes of the shard file of ``rows`` (every column of ``COLUMNS``): an ``.npz`` of
+    ``vamos_sim.outputs.npz_bytes`` (the same rows give the same bytes), written by
+    ``collect``."""
     members: dict[str, NDArray[Any]] = {}
     for name, dtype in COLUMNS.items():
         col = np.asarray(rows[name])
@@ -132,7 +134,7 @@ def write_shard(path: Location, rows: Mapping[str, NDArray[Any]]) -> str:
             members[name] = col.astype(dtype)
     meta = {"format_version": FORMAT_VERSION, "causes": list(CAUSES)}
     members["meta"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
-    return write_npz(path, members)
+    return npz_bytes(members)
 
 
 def read_shard(path: Location | io.BytesIO) -> dict[str, NDArray[Any]]:

@@ -1,7 +1,8 @@
 """Where sharded work runs: processes on this machine (``local``) or a Ray cluster (``ray``).
 
-A long command (``vamos-sim collect``, ``vamos-sim terrains generate``) splits its output into
-shards and hands the work of each shard to an :class:`Executor` as one plain, picklable job::
+A long command (``vamos-sim collect``, ``vamos-sim terrains generate``, ``vamos-sim vlm-data``)
+splits its output into shards and hands the work of each shard to an :class:`Executor` as one
+plain, picklable job (``vamos_sim.shards.run_sharded`` does this for all of them)::
 
     with make_executor("ray", address="10.0.0.5:6379") as ex:
         for result in ex.map_unordered(build_shard, jobs):   # in completion order

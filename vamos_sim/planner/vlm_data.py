@@ -23,31 +23,37 @@ Output layout and resume (``OUT`` = ``--out``)::
     OUT/settings.json              the options the set was made with (written first)
     OUT/trajectories/terrain_NNNN.npz   one shard per terrain: its travelled trajectories
     OUT/images/*.png               one image per kept anchor pose
-    OUT/data.jsonl, OUT/manifest.json   written last; manifest "complete": true
+    OUT/data.jsonl                 the records, written last
+    OUT/manifest.json              written first ("complete": false), after each shard (its
+                                   sha256 in "shards") and last ("complete": true)
 
-Every file is written atomically (temporary file, then ``os.replace``), so an interrupted run
-leaves only whole files. Re-running the same command resumes: trajectory shards and images that
-exist are reused (the simulation and rendering are the costly parts), the rest is made, and the
+The trajectory shards are one sharded job (``vamos_sim.shards.run_sharded``, the job of
+``collect`` and ``terrains generate`` too): each terrain's trajectories are one job of an
+executor (``--workers`` processes here, or a Ray task with ``--executor ray``), a pure function
+of the options and the terrain; this process writes each shard and records its sha256 in the
+manifest as it arrives. Every file is written atomically (temporary file, then ``os.replace``),
+so an interrupted run leaves only whole files. Re-running the same command resumes: the
+trajectory shards whose sha256 the manifest records are reused (a damaged one, or one the
+manifest does not record, is simulated again, with a log line naming it), so are the images
+that exist (the simulation and rendering are the costly parts), the rest is made, and the
 result is byte-identical to an uninterrupted run (every terrain has its own random stream,
-``default_rng([seed, index])``). An ``OUT`` made with other settings, or holding files that are
-not a vlm-data set, is refused unless ``--force``, which deletes only this command's own files
-there before starting again. One writer at a time: ``OUT/.writer.lock`` is taken before anything
-in ``OUT`` is removed (``vamos_sim.outputs.open_output``), so a second ``vlm-data`` into an
-``OUT`` another one is writing is refused with nothing removed.
+``default_rng([seed, index])``), whatever executor made it. An ``OUT`` made with other settings
+is refused unless ``--force``, which deletes only this command's own files there before starting
+again; one holding anything but a vlm-data set is refused whatever ``--force`` says. One writer
+at a time: ``OUT/.writer.lock`` is taken before anything in ``OUT`` is removed
+(``vamos_sim.outputs.open_output``), so a second ``vlm-data`` into an ``OUT`` another one is
+writing is refused with nothing removed.
 """
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
-import io
 import itertools
 import json
 import logging
 import math
 import zipfile
-from collections import Counter
-from collections.abc import Iterator
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -55,21 +61,11 @@ from typing import Any, Literal
 import numpy as np
 
 from vamos_sim.errors import ConfigError, UserError, check_field
-from vamos_sim.logs import progress
-from vamos_sim.outputs import (
-    atomic_write,
-    open_output,
-    write_json,
-    write_manifest,
-)
+from vamos_sim.executors import EXECUTORS
+from vamos_sim.outputs import Location, Prepared, npz_bytes, write_json
+from vamos_sim.planner._vlm_records import IMAGE_DIR, camera_manifest, label_records
 from vamos_sim.planner.camera import CameraMount, CameraRig, PinholeCamera
-from vamos_sim.planner.labels import (
-    HindsightConfig,
-    PathLabel,
-    hindsight_labels,
-    mix_horizons,
-    write_jsonl,
-)
+from vamos_sim.planner.labels import HindsightConfig, write_jsonl
 from vamos_sim.planner.trajectories import (
     Trajectory,
     pursuit_trajectories,
@@ -77,6 +73,7 @@ from vamos_sim.planner.trajectories import (
     tangent_yaw,
     unicycle_trajectories,
 )
+from vamos_sim.shards import Done, Shard, ShardedJob, ShardProblem, run_sharded
 from vamos_sim.terrain import Terrain, generate, kinds
 
 __all__ = ["VlmDataConfig", "run", "tangent_yaw"]
@@ -98,14 +95,13 @@ _SOURCE_OPTIONS = {
 }
 
 _TRAJ_DIR = "trajectories"
-_IMAGE_DIR = "images"
 #: Every file this command writes in ``--out`` (``--force`` removes these and nothing else).
 OWNED = (
     "settings.json",
     "data.jsonl",
     "manifest.json",
     f"{_TRAJ_DIR}/terrain_*.npz",
-    f"{_IMAGE_DIR}/*.png",
+    f"{IMAGE_DIR}/*.png",
 )
 
 
@@ -118,6 +114,15 @@ class VlmDataConfig:
     force: bool = False
     """Accept an ``out`` made with other options: delete this command's files there and start
     again (with the same options a run resumes, force or not)."""
+    workers: int = 1
+    """Worker processes (>= 1) of ``--executor local`` that make the terrains' trajectories; 1
+    (the default) runs in this process. The same set whatever the number."""
+    executor: Literal["local", "ray"] = "local"
+    """Where the trajectory shards are made: ``local`` (worker processes on this machine) or
+    ``ray`` (one task per terrain on a Ray cluster; ``pip install -e '.[ray]'``)."""
+    address: str | None = None
+    """Ray cluster to join (``--executor ray``): ``HOST:PORT`` of a ``ray start --head``, or
+    ``auto``; default: ``RAY_ADDRESS``, else a new local cluster."""
     source: Literal["pursuit", "rollouts", "unicycle"] = "pursuit"
     """Trajectories: Hound pure pursuit on random curved paths (physics), the robot's controller
     on straight lines (physics), or a kinematic unicycle (no physics)."""
@@ -163,10 +168,18 @@ class VlmDataConfig:
             ("image_width", 1),
             ("image_height", 1),
             ("seed", 0),
+            ("workers", 1),
         ):
             v = getattr(self, name)
             whole = isinstance(v, int) and not isinstance(v, bool)
             check_field(whole and v >= least, name, f"a whole number >= {least}", v)
+        check_field(self.executor in EXECUTORS, "executor", f"one of {EXECUTORS}", self.executor)
+        if self.address is not None and self.executor != "ray":
+            raise ConfigError(
+                f"address {self.address!r} is for executor 'ray'; drop it, or add executor ray",
+                "address",
+                "executor",
+            )
         unknown = sorted(set(self.terrain_kinds) - set(kinds()))
         if unknown:
             raise ConfigError(
@@ -223,9 +236,11 @@ class VlmDataConfig:
         )
 
     def settings(self) -> dict[str, Any]:
-        """The options that define the set (all but ``out`` and ``force``), JSON-ready."""
+        """The options that define the set (all but ``out``, ``force`` and where it runs:
+        ``workers``, ``executor``, ``address``), JSON-ready."""
         d = dataclasses.asdict(self)
-        del d["out"], d["force"]
+        for name in ("out", "force", "workers", "executor", "address"):
+            del d[name]
         d["shard_format"] = SHARD_FORMAT
         out: dict[str, Any] = json.loads(json.dumps(d, default=str))
         return out
@@ -271,19 +286,32 @@ def _make_trajectories(cfg: VlmDataConfig, terrain: Terrain, i: int) -> list[Tra
     )
 
 
-def _save_shard(path: Path, terrain: Terrain, trajs: list[Trajectory]) -> None:
-    buf = io.BytesIO()
+def _trajectory_job(job: dict[str, Any]) -> dict[str, Any]:
+    """Worker: terrain ``job["index"]``'s trajectories (``job["terrain"]``, the options
+    ``job["config"]``) and the bytes of its shard. Runs in a worker process or a Ray task;
+    writes nothing (the caller writes the shard)."""
+    trajs = _make_trajectories(job["config"], job["terrain"], job["index"])
+    return {
+        "file": job["file"],
+        "payload": _shard_bytes(job["terrain"], trajs),
+        "trajectories": trajs,
+    }
+
+
+def _shard_bytes(terrain: Terrain, trajs: list[Trajectory]) -> bytes:
+    """The bytes of the trajectory shard of ``trajs`` on ``terrain`` (``outputs.npz_bytes``:
+    the same trajectories give the same bytes)."""
     lengths = np.array([len(t.times) for t in trajs], dtype=np.int64)
-    np.savez(
-        buf,
-        format=np.int64(SHARD_FORMAT),
-        kind=np.str_(terrain.kind),
-        seed=np.int64(-1 if terrain.seed is None else terrain.seed),
-        lengths=lengths,
-        times=np.concatenate([t.times for t in trajs]) if trajs else np.zeros(0),
-        poses=np.concatenate([t.poses for t in trajs]) if trajs else np.zeros((0, 3)),
+    return npz_bytes(
+        {
+            "format": np.asarray(SHARD_FORMAT, dtype=np.int64),
+            "kind": np.asarray(terrain.kind, dtype=np.str_),
+            "seed": np.asarray(-1 if terrain.seed is None else terrain.seed, dtype=np.int64),
+            "lengths": lengths,
+            "times": np.concatenate([t.times for t in trajs]) if trajs else np.zeros(0),
+            "poses": np.concatenate([t.poses for t in trajs]) if trajs else np.zeros((0, 3)),
+        }
     )
-    atomic_write(path, buf.getvalue())
 
 
 def _load_shard(path: Path, terrain: Terrain, index: int) -> list[Trajectory]:
@@ -308,46 +336,6 @@ def _load_shard(path: Path, terrain: Terrain, index: int) -> list[Trajectory]:
     ]
 
 
-@contextlib.contextmanager
-def _open_out(cfg: VlmDataConfig) -> Iterator[None]:
-    """Hold ``out``'s writer lock for the block, having refused an ``out`` holding anything but
-    a vlm-data set (another set too, unless ``force``: then only this command's files are
-    removed, under the lock), and written ``settings.json`` and a first manifest
-    (``complete: false``) for a new set."""
-    settings = cfg.settings()
-
-    def changes(old: dict[str, Any]) -> str | None:
-        before = old.get("settings")
-        if old.get("format_version") == FORMAT_VERSION and before == settings:
-            return None
-        if not isinstance(before, dict):
-            return f"format version {old.get('format_version')!r} -> {FORMAT_VERSION}"
-        diff = sorted(
-            k for k in settings.keys() | before.keys() if settings.get(k) != before.get(k)
-        )
-        return f"differ: {', '.join(diff)}"
-
-    with open_output(
-        cfg.out,
-        FORMAT,
-        command="vamos-sim vlm-data",
-        force=cfg.force,
-        owned=OWNED,
-        changes=changes,
-        ignore=(".*.tmp",),
-    ) as prep:
-        for sub in (_TRAJ_DIR, _IMAGE_DIR):
-            (cfg.out / sub).mkdir(parents=True, exist_ok=True)
-        if prep.state != "resume":
-            write_json(cfg.out / "settings.json", settings, indent=2)
-            write_manifest(cfg.out, FORMAT, FORMAT_VERSION, complete=False, settings=settings)
-        yield
-
-
-def _image_name(lab: PathLabel, terrain: int) -> str:
-    return f"{_IMAGE_DIR}/t{terrain:03d}_r{lab.trajectory:04d}_{round(lab.time_s * 1000):07d}ms.png"
-
-
 class EmptyResult(UserError):
     """The options gave a set with no records (every label candidate was rejected)."""
 
@@ -358,156 +346,129 @@ def run(cfg: VlmDataConfig) -> int:
     Raises :class:`EmptyResult` (after writing the manifest, which says why) when no record
     survives the filters: an empty set is not a success.
     """
-    with _open_out(cfg):
-        return _run(cfg)
-
-
-def _run(cfg: VlmDataConfig) -> int:
-    """``run`` once ``cfg.out`` is prepared and its writer lock held."""
-    rig = cfg.rig()
-    terrains: list[Terrain] = []
-    trajectories: list[Trajectory] = []
-    reused = 0
-    bar = progress(cfg.terrains, desc="vlm-data trajectories", unit="terrain")
-    for i in range(cfg.terrains):
-        terrain = _terrain(cfg, i)
-        terrains.append(terrain)
-        shard = cfg.out / _TRAJ_DIR / f"terrain_{i:04d}.npz"
-        if shard.exists():
-            trajectories += _load_shard(shard, terrain, i)
-            reused += 1
-            bar.update()
-            continue
-        made = _make_trajectories(cfg, terrain, i)
-        _save_shard(shard, terrain, made)
-        trajectories += made
-        log.info(
-            "terrain %d/%d (%s): %d trajectories", i + 1, cfg.terrains, terrain.kind, len(made)
-        )
-        bar.update()
-    bar.close()
-    if reused:
-        log.info("resumed: reused %d of %d trajectory shards", reused, cfg.terrains)
-    pools: dict[str, list[PathLabel]] = {"short": [], "long": []}
-    rejected: Counter[str] = Counter()
-    for j, tr in enumerate(trajectories):
-        for horizon in ("short", "long"):
-            labels, rej = hindsight_labels(
-                tr.times,
-                tr.poses,
-                rig,
-                terrains[tr.terrain],
-                horizon=horizon,
-                config=cfg.labels,
-                trajectory=j,
-            )
-            pools[horizon] += labels
-            rejected.update({f"{horizon}/{k}": v for k, v in rej.items()})
-    kept = mix_horizons(pools["short"], pools["long"], cfg.labels)
-    image_status = "not requested (--no-images)"
-    names: dict[tuple[int, float], str | None] = {}
-    if cfg.images and not kept:
-        image_status = "requested; none rendered: no records were kept"
-    elif cfg.images:
-        image_status = _render_images(cfg, rig, terrains, trajectories, kept, names)
-    records = []
-    for lab in kept:
-        t_idx = trajectories[lab.trajectory].terrain
-        rec = lab.record(names.get((lab.trajectory, lab.time_s)))
-        rot, t = rig.world_from_optical(lab.pose)
-        pose4 = np.eye(4)
-        pose4[:3, :3], pose4[:3, 3] = rot, t
-        rec["camera_world_from_optical"] = np.round(pose4, 6).tolist()
-        rec["terrain"] = {
-            "index": t_idx,
-            "kind": terrains[t_idx].kind,
-            "seed": terrains[t_idx].seed,
-        }
-        records.append(rec)
-    n = write_jsonl(cfg.out / "data.jsonl", records)
-    manifest: dict[str, Any] = {
-        "complete": True,
-        "records": n,
-        "short": sum(lab.horizon == "short" for lab in kept),
-        "long": sum(lab.horizon == "long" for lab in kept),
-        "candidates": {h: len(p) for h, p in pools.items()},
-        "rejected": dict(sorted(rejected.items())),
-        "trajectories": len(trajectories),
-        "source": cfg.source,
-        "physics": cfg.source != "unicycle",
-        "robot": cfg.robot if cfg.source != "unicycle" else None,
-        "trajectory_note": _NOTES[cfg.source],
-        "images": image_status,
-        "camera": _camera_manifest(rig),
-        "settings": cfg.settings(),
-    }
-    write_manifest(cfg.out, FORMAT, FORMAT_VERSION, **manifest)
-    if n == 0:
-        why = ", ".join(f"{k} {v}" for k, v in sorted(rejected.items())) or "none"
-        short, long = len(pools["short"]), len(pools["long"])
-        raise EmptyResult(
-            f"--out {str(cfg.out)!r} has no records: {len(trajectories)} trajectory(ies) on "
-            f"{cfg.terrains} terrain(s) gave {short} short- and {long} long-horizon labels "
-            f"(rejected: {why}) and the 50/50 horizon mix keeps min(short, long) of each; give "
-            "more --terrains or --trajectories-per-terrain (into another --out, or with --force)"
-        )
-    log.info("wrote %d records (%s) to %s; images: %s", n, cfg.source, cfg.out, image_status)
+    job = _VlmData(cfg)
+    run_sharded(
+        job,
+        cfg.out,
+        force=cfg.force,
+        build=_trajectory_job,
+        executor=cfg.executor,
+        workers=cfg.workers,
+        address=cfg.address,
+    )
+    if job.empty is not None:
+        raise EmptyResult(job.empty)
+    log.info("wrote %d records (%s) to %s; images: %s", *job.summary)
     return 0
 
 
-def _camera_manifest(rig: CameraRig) -> dict[str, Any]:
-    """Intrinsics, extrinsics and frame conventions of the rig, for the manifest."""
-    c = rig.camera
-    r_ro = rig.mount.robot_from_optical()
-    t_ro = np.eye(4)
-    t_ro[:3, :3], t_ro[:3, 3] = r_ro, rig.mount.position
-    return dataclasses.asdict(c) | {
-        "K": [[c.fx, 0.0, c.cx], [0.0, c.fy, c.cy], [0.0, 0.0, 1.0]],
-        "mount": dataclasses.asdict(rig.mount),
-        "robot_from_optical": np.round(t_ro, 9).tolist(),
-        "frames": "pixels (u, v): (0, 0) top-left corner, u right, v down, "
-        "u = fx X/Z + cx, v = fy Y/Z + cy; optical frame x right, y down, z forward; robot "
-        "frame x forward, y left, z up, origin at the footprint; world = terrain frame; record "
-        "camera_world_from_optical maps optical-frame points to the world (4 x 4); record "
-        "dense_pixels may lie far outside the image (null: behind the camera), dense_in_image "
-        "is true for those inside [0, width] x [0, height]",
-    }
+class _VlmData(ShardedJob):
+    """A vlm-data set as a sharded job (``vamos_sim.shards``): one trajectory shard per terrain
+    (``trajectories/terrain_NNNN.npz``, its manifest record ``{file, terrain, trajectories,
+    sha256}``, its value the trajectories); labels, images and ``data.jsonl`` are made from
+    all of them at the end (:meth:`finish`)."""
 
+    kind, version, command, owned = FORMAT, FORMAT_VERSION, "vamos-sim vlm-data", OWNED
+    ignore = (".*.tmp",)
+    progress_desc, progress_unit = "vlm-data trajectories", "terrain"
 
-def _render_images(
-    cfg: VlmDataConfig,
-    rig: CameraRig,
-    terrains: list[Terrain],
-    trajectories: list[Trajectory],
-    kept: list[PathLabel],
-    names: dict[tuple[int, float], str | None],
-) -> str:
-    """Render the missing images of the kept anchor poses into ``cfg.out/images`` (existing
-    files are whole, thanks to atomic writes, and reused); fills ``names``; returns the
-    manifest's image status."""
-    from vamos_sim.planner.render import open_renderer, save_png
+    def __init__(self, cfg: VlmDataConfig) -> None:
+        self.cfg = cfg
+        self.settings = cfg.settings()
+        self.terrains: list[Terrain] = []
+        self.empty: str | None = None
+        """Why the set has no records (``run`` raises :class:`EmptyResult`), once finished."""
+        self.summary: tuple[Any, ...] = ()
 
-    status = "mujoco offscreen"  # the same words whether images were rendered now or reused
-    reused = 0
-    for t_idx, terrain in enumerate(terrains):
-        mine: dict[tuple[int, float], str] = {}
-        for lab in kept:
-            if trajectories[lab.trajectory].terrain == t_idx:
-                mine.setdefault((lab.trajectory, lab.time_s), _image_name(lab, t_idx))
-        todo = {key: name for key, name in mine.items() if not (cfg.out / name).exists()}
-        reused += len(mine) - len(todo)
-        names.update({key: name for key, name in mine.items() if key not in todo})
-        if not todo:
-            continue
-        poses = {(lab.trajectory, lab.time_s): lab.pose for lab in kept}
-        renderer, why = open_renderer(terrain, rig)
-        if renderer is None:
-            return f"unavailable: {why}"
-        log.info("terrain %d: rendering %d images, %s", t_idx, len(todo), why)
-        with renderer:
-            for key, name in todo.items():
-                save_png(cfg.out / name, renderer.render(poses[key]))
-                names[key] = name
-    if reused:
-        log.info("resumed: reused %d images", reused)
-    return status
+    def changes(self, found: dict[str, Any]) -> str | None:
+        before = found.get("settings")
+        if found.get("format_version") == FORMAT_VERSION and before == self.settings:
+            return None
+        if not isinstance(before, dict):
+            return f"format version {found.get('format_version')!r} -> {FORMAT_VERSION}"
+        diff = sorted(
+            k for k in self.settings.keys() | before.keys() if self.settings.get(k) != before.get(k)
+        )
+        return f"differ: {', '.join(diff)}"
+
+    def plan(self, prep: Prepared) -> list[Shard]:
+        """A shard per terrain; ``settings.json`` first, for a new set."""
+        cfg = self.cfg
+        for sub in (_TRAJ_DIR, IMAGE_DIR):
+            (cfg.out / sub).mkdir(parents=True, exist_ok=True)
+        if prep.state != "resume":
+            write_json(cfg.out / "settings.json", self.settings, indent=2)
+        self.terrains = [_terrain(cfg, i) for i in range(cfg.terrains)]
+        return [
+            Shard(f"{_TRAJ_DIR}/terrain_{i:04d}.npz", {"index": i}) for i in range(cfg.terrains)
+        ]
+
+    def inputs(self, shard: Shard, *, parallel: bool) -> dict[str, Any]:
+        i = shard.job["index"]
+        return {"file": shard.file, "index": i, "terrain": self.terrains[i], "config": self.cfg}
+
+    def accept(self, shard: Shard, result: Mapping[str, Any]) -> tuple[bytes, Any]:
+        i, trajs = shard.job["index"], result["trajectories"]
+        kind = self.terrains[i].kind
+        log.info("terrain %d/%d (%s): %d trajectories", i + 1, self.cfg.terrains, kind, len(trajs))
+        return result["payload"], trajs
+
+    def record(self, shard: Shard, value: Any, sha256: str) -> dict[str, Any]:
+        return {
+            "file": shard.file,
+            "terrain": shard.job["index"],
+            "trajectories": len(value),
+            "sha256": sha256,
+        }
+
+    def reuse(self, shard: Shard, path: Location, record: Mapping[str, Any]) -> Any:
+        i = shard.job["index"]
+        try:
+            return _load_shard(Path(path), self.terrains[i], i)
+        except ValueError as e:
+            raise ShardProblem(str(e)) from e
+
+    def manifest(self, done: Sequence[Done], *, complete: bool) -> dict[str, Any]:
+        """An unfinished set's: its settings and the shards written."""
+        return {"complete": complete, "settings": self.settings, "shards": [d.record for d in done]}
+
+    def finish(self, done: Sequence[Done]) -> dict[str, Any]:
+        """Labels, the mix, images and ``data.jsonl`` from every terrain's trajectories
+        (``vamos_sim.planner._vlm_records``); the finished set's manifest."""
+        cfg, rig = self.cfg, self.cfg.rig()
+        reused = sum(not d.built for d in done)
+        if reused:
+            log.info("resumed: reused %d of %d trajectory shards", reused, cfg.terrains)
+        trajectories: list[Trajectory] = [t for d in done for t in d.value]
+        made = label_records(
+            cfg.out, rig, self.terrains, trajectories, labels=cfg.labels, images=cfg.images
+        )
+        n = write_jsonl(cfg.out / "data.jsonl", made.records)
+        if n == 0:
+            why = ", ".join(f"{k} {v}" for k, v in made.rejected.items()) or "none"
+            short, long = made.candidates["short"], made.candidates["long"]
+            self.empty = (
+                f"--out {str(cfg.out)!r} has no records: {len(trajectories)} trajectory(ies) on "
+                f"{cfg.terrains} terrain(s) gave {short} short- and {long} long-horizon labels "
+                f"(rejected: {why}) and the 50/50 horizon mix keeps min(short, long) of each; "
+                "give more --terrains or --trajectories-per-terrain (into another --out, or with "
+                "--force)"
+            )
+        self.summary = (n, cfg.source, cfg.out, made.images)
+        return {
+            "complete": True,
+            "records": n,
+            "short": sum(lab.horizon == "short" for lab in made.kept),
+            "long": sum(lab.horizon == "long" for lab in made.kept),
+            "candidates": made.candidates,
+            "rejected": made.rejected,
+            "trajectories": len(trajectories),
+            "source": cfg.source,
+            "physics": cfg.source != "unicycle",
+            "robot": cfg.robot if cfg.source != "unicycle" else None,
+            "trajectory_note": _NOTES[cfg.source],
+            "images": made.images,
+            "camera": camera_manifest(rig),
+            "settings": self.settings,
+            "shards": [d.record for d in done],
+        }

@@ -4,15 +4,16 @@ A set directory holds ``manifest.json`` and shards ``shard_00000.npz``, ``shard_
 (format in ``_shards.py``). Terrain ``i`` has kind ``kinds[i % len(kinds)]`` (so kinds are equally
 represented, to within one) and seed ``terrain_seed(set_seed, i)``, so any one terrain can be
 regenerated alone (``regenerate``). Shards are written atomically and are independent; a re-run
-with the same settings checks the shards already there and builds only the missing or broken ones.
-Each shard is one job of an executor (``vamos_sim.executors``: worker processes here, or one Ray
-task per shard with ``executor="ray"``); a job returns the shard's bytes and this process writes
-them, so either executor gives the same bytes and a retried Ray task writes nothing twice.
-Reading back is ``load_set`` (``_set_load.py``). ``out`` may be an fsspec URL
-(``s3://bucket/sets/paper``): the same manifest, ``--force`` and resume rules, the shards already
-there checked by this process (the workers may not see the URL), each shard put whole
-(``vamos_sim/_urls.py``), the manifest written first and last; no writer lock (a warning says so).
-One writer at a time: ``DIR/.writer.lock`` is taken before anything in ``DIR`` is removed
+with the same settings checks the shards already there (the sha256 the manifest records, then
+every member decompressed and the terrains as planned) and builds only the missing or broken
+ones. Each shard is one job of an executor (``vamos_sim.executors``: worker processes here, or
+one Ray task per shard with ``executor="ray"``); a job returns the shard's bytes and this process
+writes them and records each in the manifest as it arrives (``vamos_sim.shards.run_sharded``,
+the job ``collect`` and ``vlm-data`` run too), so either executor gives the same bytes and a
+retried Ray task writes nothing twice. Reading back is ``load_set`` (``_set_load.py``). ``out``
+may be an fsspec URL (``s3://bucket/sets/paper``): the same manifest, ``--force`` and resume
+rules, each shard put whole (``vamos_sim/_urls.py``); no writer lock (a warning says so). One
+writer at a time: ``DIR/.writer.lock`` is taken before anything in ``DIR`` is removed
 (``vamos_sim.outputs.open_output``).
 
 Manifest fields: ``format``, ``format_version``, ``package_version``, ``complete``, ``settings``
@@ -20,14 +21,15 @@ Manifest fields: ``format``, ``format_version``, ``package_version``, ``complete
 and ``generators``, a fingerprint of what the generators make, see ``generator_fingerprint``),
 ``config`` (the ``TerrainSetConfig`` fields that define the set, ``SET_FIELDS``), ``kinds``,
 ``count``, ``cell_size`` (metres, shared by every terrain; null if they differ), ``overrides``
-(the generator overrides every terrain got), ``shards`` (``[{file, start, stop, sha256}]``) and
-``terrains`` (``[{index, kind, seed, shard, shape, cell_size, params}]``; params, shape and
-sha256 are filled in when the set completes). Nothing of where or how it was run: the same
-settings give the same manifest, byte for byte, in any directory on any machine.
+(the generator overrides every terrain got), ``shards`` (``[{file, start, stop, sha256}]``, each
+recorded as it is written) and ``terrains`` (``[{index, kind, seed, shard, shape, cell_size,
+params}]``; params, shape and cell_size are filled in when the set completes). Nothing of where
+or how it was run: the same settings give the same manifest, byte for byte, in any directory on
+any machine.
 
-``run.json`` (``vamos_sim.outputs.write_run``, rewritten by every run) records the run: ``out``
-(as given), ``executor``, ``workers``, ``address``, ``shards_built``, ``shards_reused`` and
-``seconds``.
+``run.json`` (``vamos_sim.outputs.write_run``, rewritten by every run, after each shard it builds
+and at its end) records the run: ``out`` (as given), ``executor``, ``workers``, ``address``,
+``shards_built``, ``shards_reused`` and ``seconds``.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ import hashlib
 import json
 import logging
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -45,21 +47,9 @@ from typing import Any
 import numpy as np
 
 from vamos_sim._resources import resource
-from vamos_sim.executors import EXECUTORS, Executor, make_executor
-from vamos_sim.logs import progress
-from vamos_sim.outputs import (
-    LOCK_NAME,
-    RUN,
-    Location,
-    atomic_write,
-    check_output,
-    exists,
-    is_url,
-    join,
-    location,
-    open_output,
-    write_run,
-)
+from vamos_sim.executors import EXECUTORS
+from vamos_sim.outputs import LOCK_NAME, RUN, Location, Prepared, location
+from vamos_sim.shards import Done, Shard, ShardedJob, ShardProblem, ShardReport, run_sharded
 from vamos_sim.terrain import _shards
 from vamos_sim.terrain._checks import check_difficulty
 from vamos_sim.terrain._registry import generate, make_config
@@ -313,31 +303,14 @@ def _changes(settings: dict[str, Any]) -> Callable[[dict[str, Any]], str | None]
     return changes
 
 
-def _check_existing(job: dict[str, Any]) -> dict[str, Any] | None:
-    """``{file, records, sha256, built: False}`` if the shard ``job["file"]`` in ``job["out"]``
-    is good, else None (logging why, unless it is missing)."""
-    path = join(location(job["out"]), job["file"])
-    problem, records = _shards.check_shard(path, job["terrains"], job["sha256"])
-    if problem is None:
-        sha = job["sha256"] or _shards.file_sha256(path)
-        return {"file": job["file"], "records": records, "sha256": sha, "built": False}
-    if problem != "missing":
-        log.warning("rebuilding shard %s: %s", path, problem)
-    return None
-
-
 def _build_shard(job: dict[str, Any]) -> dict[str, Any]:
-    """Check the shard ``job["file"]`` in ``job["out"]`` (unless ``out`` is None: the caller
-    checked it); build it unless it is good. Writes nothing.
+    """Build the shard ``job["file"]``: its terrains (``job["terrains"]``, ``{index, kind,
+    seed}`` each), generated. Writes nothing.
 
     Module-level and fed plain data, so it runs in spawned worker processes and Ray tasks.
-    Returns ``{file, records, sha256, built: False}`` for a good shard, ``{file, records,
-    payload, built: True}`` (the shard's bytes) for a built one.
+    Returns ``{file, records, payload}``: the meta records (with each grid's ``shape``) and the
+    shard's bytes.
     """
-    if job["out"] is not None:
-        good = _check_existing(job)
-        if good is not None:
-            return good
     expected: list[dict[str, Any]] = job["terrains"]
     pairs = []
     for e in expected:
@@ -349,29 +322,7 @@ def _build_shard(job: dict[str, Any]) -> dict[str, Any]:
     payload, records = _shards.shard_bytes(pairs)
     for r, (_, t) in zip(records, pairs, strict=True):
         r["shape"] = list(t.shape)
-    return {"file": job["file"], "records": records, "payload": payload, "built": True}
-
-
-def _run_jobs(jobs: list[dict[str, Any]], ex: Executor, out: Location) -> Iterator[dict[str, Any]]:
-    """Results of ``_build_shard`` over ``jobs``, in completion order, each built shard
-    written to ``out`` (atomically, here) before it is yielded. On a Ray cluster, or for a URL
-    ``out``, the shards already there are checked here first, since the workers may not see
-    ``out`` (a ``memory://`` URL is this process's own)."""
-    if ex.name != "local" or is_url(out):
-        remote = []
-        for job in jobs:
-            good = _check_existing(job) if exists(join(out, job["file"])) else None
-            if good is not None:
-                yield good
-            else:
-                remote.append({**job, "out": None})
-        jobs = remote
-    for res in ex.map_unordered(_build_shard, jobs):
-        if res["built"]:
-            payload = res.pop("payload")
-            atomic_write(join(out, res["file"]), payload)
-            res["sha256"] = hashlib.sha256(payload).hexdigest()
-        yield res
+    return {"file": job["file"], "records": records, "payload": payload}
 
 
 def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
@@ -379,132 +330,145 @@ def generate_set(cfg: TerrainSetConfig) -> GenerateReport:
 
     Refuses an ``out`` holding a set with other settings unless ``cfg.force``, and one holding
     anything else (a file, another kind of output, files with no manifest) always. Shards already
-    there are checked (every member decompressed, records as planned, sha256 as an earlier run
-    recorded) and kept; missing or broken ones are built, in ``cfg.workers`` processes. The
-    manifest is written first (``complete: false``) and again, complete, at the end. One writer
-    at a time: a second ``generate_set`` into the same ``out`` while the first runs raises
-    :class:`TerrainSetBusy` (``vamos_sim/_lock.py``) before it removes anything.
+    there are checked (sha256 as an earlier run recorded, every member decompressed, records as
+    planned) and kept; missing or broken ones are built, in ``cfg.workers`` processes. The
+    manifest is written first (``complete: false``), after each shard built, and again, complete,
+    at the end (``vamos_sim.shards.run_sharded``). One writer at a time: a second
+    ``generate_set`` into the same ``out`` while the first runs raises :class:`TerrainSetBusy`
+    (``vamos_sim/_lock.py``) before it removes anything.
     """
     t0 = time.perf_counter()
     kinds = validate_config(cfg)
     out = location(cfg.out)
-    settings = _settings(cfg, kinds)
-    # Refuse anything that is not a terrain set before the executor starts (open_output checks
-    # again, before its lock file is made in it).
-    check_output(out, MANIFEST_FORMAT, ignore=_IGNORED)
-    # Opened before the lock and the first write, so that a cluster that cannot be used fails
-    # with --out untouched.
-    with (
-        make_executor(cfg.executor, workers=cfg.workers, address=cfg.address) as ex,
-        open_output(
-            out,
-            MANIFEST_FORMAT,
-            command=COMMAND,
-            force=cfg.force,
-            owned=OWNED,
-            changes=_changes(settings),
-            ignore=_IGNORED,
-        ) as prep,
-    ):
-        if isinstance(out, Path):
-            for stale in [*out.glob(".shard_*.npz.tmp-*"), *out.glob(f".{MANIFEST}.tmp-*")]:
-                stale.unlink()  # temporary names of vamos-sim <= 0.1.0 writers
-        known = list((prep.manifest or {}).get("shards", [])) if prep.state == "resume" else []
-        return _generate_locked(cfg, out, kinds, settings, known, t0, ex)
-
-
-def _generate_locked(
-    cfg: TerrainSetConfig,
-    out: Location,
-    kinds: tuple[str, ...],
-    settings: dict[str, Any],
-    known: list[dict[str, Any]],
-    t0: float,
-    ex: Executor,
-) -> GenerateReport:
-    """``generate_set`` into ``out`` (``cfg.out`` normalised) once its writer lock is held and
-    ``out`` prepared; ``known``: the shard entries (with sha256) an earlier run of the same set
-    recorded."""
-    plan = _plan(cfg, kinds)
-    manifest_path = join(out, MANIFEST)
-    # Keep the digests an earlier run recorded, so a second interruption still checks against them.
-    _shards.write_json(manifest_path, _manifest(cfg, kinds, settings, plan, known, complete=False))
-    known_sha = {s["file"]: s["sha256"] for s in known}
-
-    files = sorted({p["shard"] for p in plan})
-    by_file: dict[str, list[dict[str, Any]]] = {f: [] for f in files}
-    for p in plan:
-        by_file[p["shard"]].append({k: p[k] for k in ("index", "kind", "seed")})
-    jobs = [
-        {
-            "out": str(out),
-            "file": f,
-            "sha256": known_sha.get(f),
-            "terrains": by_file[f],
-            "difficulty": cfg.difficulty,
-            "overrides": _overrides(cfg),
-            "kind_overrides": _kind_overrides(cfg),
-        }
-        for f in files
-    ]
-    results: dict[str, dict[str, Any]] = {}
-    bar = progress(cfg.count, desc="terrains", unit="terrain", enabled=cfg.progress)
-    try:
-        for res in _run_jobs(jobs, ex, out):
-            results[res["file"]] = res
-            bar.update(len(res["records"]))
-    finally:
-        bar.close()
-
-    built = sum(1 for r in results.values() if r["built"])
-    terrains, shards = [], []
-    for f in files:
-        recs = {r["index"]: r for r in results[f]["records"]}
-        idx = [e["index"] for e in by_file[f]]
-        shards.append(
-            {"file": f, "start": idx[0], "stop": idx[-1] + 1, "sha256": results[f]["sha256"]}
-        )
-        for e in by_file[f]:
-            r = recs[e["index"]]
-            terrains.append(
-                {
-                    **e,
-                    "shard": f,
-                    "shape": r["shape"],
-                    "cell_size": r["cell_size"],
-                    "params": r["params"],
-                }
-            )
-    _shards.write_json(
-        manifest_path, _manifest(cfg, kinds, settings, terrains, shards, complete=True)
-    )
-    seconds = time.perf_counter() - t0
-    write_run(
+    job = _TerrainSet(cfg, kinds, _settings(cfg, kinds), t0)
+    rep = run_sharded(
+        job,
         out,
-        COMMAND,
-        out=str(cfg.out),
+        force=cfg.force,
+        build=_build_shard,
         executor=cfg.executor,
         workers=cfg.workers,
         address=cfg.address,
-        shards_built=built,
-        shards_reused=len(files) - built,
-        seconds=round(seconds, 3),
+        show_progress=cfg.progress,
     )
+    seconds = time.perf_counter() - t0
     log.info(
         "terrain set %s: %d terrains, %d shards built, %d reused, %.1f s",
         out,
         cfg.count,
-        built,
-        len(files) - built,
+        rep.built,
+        rep.reused,
         seconds,
     )
     return GenerateReport(
         out=out,
         count=cfg.count,
-        shards_built=built,
-        shards_reused=len(files) - built,
+        shards_built=rep.built,
+        shards_reused=rep.reused,
         seconds=seconds,
     )
+
+
+class _TerrainSet(ShardedJob):
+    """A terrain set as a sharded job (``vamos_sim.shards``): ``shard_size`` terrains a shard,
+    its manifest record ``{file, start, stop, sha256}``; a shard's value is its meta records."""
+
+    kind, version, command, owned, ignore = (
+        MANIFEST_FORMAT,
+        MANIFEST_VERSION,
+        COMMAND,
+        OWNED,
+        _IGNORED,
+    )
+    progress_desc, progress_unit = "terrains", "terrain"
+
+    def __init__(
+        self, cfg: TerrainSetConfig, kinds: tuple[str, ...], settings: dict[str, Any], t0: float
+    ) -> None:
+        self.cfg, self.kinds, self.settings, self.t0 = cfg, kinds, settings, t0
+        self._diff = _changes(settings)
+        self.terrains = _plan(cfg, kinds)
+
+    def changes(self, found: dict[str, Any]) -> str | None:
+        """What differs from the set found (None: this set, resumed or re-checked)."""
+        return self._diff(found)
+
+    def plan(self, prep: Prepared) -> list[Shard]:
+        """One shard per ``shard_size`` consecutive terrains."""
+        if isinstance(prep.path, Path):
+            for stale in [
+                *prep.path.glob(".shard_*.npz.tmp-*"),
+                *prep.path.glob(f".{MANIFEST}.tmp-*"),
+            ]:
+                stale.unlink()  # temporary names of vamos-sim <= 0.1.0 writers
+        by_file: dict[str, list[dict[str, Any]]] = {}
+        for p in self.terrains:
+            by_file.setdefault(p["shard"], []).append({k: p[k] for k in ("index", "kind", "seed")})
+        cfg = self.cfg
+        return [
+            Shard(
+                f,
+                {
+                    "file": f,
+                    "terrains": expected,
+                    "difficulty": cfg.difficulty,
+                    "overrides": _overrides(cfg),
+                    "kind_overrides": _kind_overrides(cfg),
+                },
+                size=len(expected),
+            )
+            for f, expected in sorted(by_file.items())
+        ]
+
+    def accept(self, shard: Shard, result: Mapping[str, Any]) -> tuple[bytes, Any]:
+        return result["payload"], result["records"]
+
+    def record(self, shard: Shard, value: Any, sha256: str) -> dict[str, Any]:
+        idx = [e["index"] for e in shard.job["terrains"]]
+        return {"file": shard.file, "start": idx[0], "stop": idx[-1] + 1, "sha256": sha256}
+
+    def reuse(self, shard: Shard, path: Location, record: Mapping[str, Any]) -> Any:
+        """The shard's meta records, once every member decompresses and it holds the planned
+        terrains with good height grids (``_shards.check_shard``)."""
+        problem, records = _shards.check_shard(path, shard.job["terrains"])
+        if problem is not None:
+            raise ShardProblem(problem)
+        return records
+
+    def manifest(self, done: Sequence[Done], *, complete: bool) -> dict[str, Any]:
+        """The plan's terrains (their params, shapes and cell sizes once ``complete``)."""
+        terrains = self.terrains
+        if complete:
+            terrains = []
+            for d in done:
+                recs = {r["index"]: r for r in d.value}
+                for e in d.shard.job["terrains"]:
+                    r = recs[e["index"]]
+                    terrains.append(
+                        {
+                            **e,
+                            "shard": d.shard.file,
+                            "shape": r["shape"],
+                            "cell_size": r["cell_size"],
+                            "params": r["params"],
+                        }
+                    )
+        doc = _manifest(
+            self.cfg, self.kinds, self.settings, terrains, [d.record for d in done], complete
+        )
+        return {k: v for k, v in doc.items() if k not in ("format", "format_version")}
+
+    def run_record(self, report: ShardReport) -> dict[str, Any]:
+        cfg = self.cfg
+        return {
+            "out": str(cfg.out),
+            "executor": cfg.executor,
+            "workers": cfg.workers,
+            "address": cfg.address,
+            "shards_built": report.built,
+            "shards_reused": report.reused,
+            "seconds": round(time.perf_counter() - self.t0, 3),
+        }
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,4 +1,4 @@
-"""On-disk pieces of a terrain set: shard files and the manifest, written atomically.
+"""On-disk pieces of a terrain set: its shard files (their bytes, reading, checking).
 
 A shard is an ``.npz`` (a zip of ``.npy`` members) holding a run of consecutive terrains:
 ``heights_IIIIII`` (rows, cols) float32 metres for each global index ``IIIIII``, and ``meta``, the
@@ -21,14 +21,12 @@ from numpy.typing import NDArray
 
 from vamos_sim.outputs import (
     Location,
-    atomic_write,
     exists,
     file_sha256,
     is_url,
     npz_bytes,
     npz_source,
     read_bytes,
-    write_npz,
 )
 from vamos_sim.terrain._terrain import Terrain
 
@@ -57,25 +55,8 @@ def json_safe(value: Any) -> Any:
     return json.loads(json.dumps(value, default=default))
 
 
-def write_json(path: Location, obj: Any) -> None:
-    """Write ``obj`` as indented JSON to ``path`` atomically (``vamos_sim.outputs.atomic_write``:
-    temporary file, fsync, rename, the one output file mode)."""
-    atomic_write(path, json.dumps(obj, indent=1) + "\n")
-
-
-def write_shard(
-    path: Location, terrains: Sequence[tuple[int, Terrain]]
-) -> tuple[str, list[dict[str, Any]]]:
-    """Write ``(index, terrain)`` pairs to the shard ``path`` atomically.
-
-    Returns ``(sha256 of the file, the meta records written)``.
-    """
-    members, records = _members(terrains)
-    return write_npz(path, members, level=_COMPRESS_LEVEL), records
-
-
 def shard_bytes(terrains: Sequence[tuple[int, Terrain]]) -> tuple[bytes, list[dict[str, Any]]]:
-    """The bytes ``write_shard`` writes for ``(index, terrain)`` pairs, and its meta records."""
+    """The bytes of the shard of ``(index, terrain)`` pairs, and its meta records."""
     members, records = _members(terrains)
     return npz_bytes(members, level=_COMPRESS_LEVEL), records
 
