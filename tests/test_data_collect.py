@@ -24,7 +24,7 @@ from vamos_sim.data.collect import CollectConfig, collect
 from vamos_sim.data.dataset import COLUMNS, FIGURE_PNG, _terrain_location, read_manifest, run_record
 from vamos_sim.data.sampling import sample_starts, travel_distance
 from vamos_sim.data.stats import dataset_stats
-from vamos_sim.outputs import LOCK_NAME, OutputError
+from vamos_sim.outputs import LOCK_NAME, OutputError, read_run
 from vamos_sim.terrain import TerrainSetConfig, generate_set
 
 CONSOLE = Path(sys.executable).with_name("vamos-sim")
@@ -335,6 +335,9 @@ def test_a_data_set_of_the_older_layout_still_loads(terrains: Path, tmp_path: Pa
     for f in committed:
         cm = read_manifest(f.parent)
         rec = run_record(f.parent, cm)
+        if "collection" not in cm:  # collected again since run.json (hound_paper1000): run.json
+            assert rec == read_run(f.parent) and "path" not in cm["terrain_set"], f
+            continue
         assert rec["collection"] == cm["collection"], f
         assert _terrain_location(f.parent, cm, rec) == Path(cm["terrain_set"]["path"])
 

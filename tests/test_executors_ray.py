@@ -182,7 +182,7 @@ def test_a_task_killed_mid_run_is_retried_nothing_duplicated_or_lost(
     files = [s["file"] for s in m["shards"]]
     assert m["complete"] and files == [f"shard_{i:05d}.npz" for i in range(5)]
     assert m["rows_done"] == m["rows_planned"] == 40 and report["shards_built"] == 5
-    assert sorted(p.name for p in (out / "ray").iterdir()) == ["manifest.json", *files]
+    assert sorted(p.name for p in (out / "ray").iterdir()) == ["manifest.json", "run.json", *files]
     collect(_cfg(terrains, tmp_path / "local", per_terrain=8))
     assert _files(out / "ray") == _files(tmp_path / "local")
 
