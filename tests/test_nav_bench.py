@@ -125,16 +125,18 @@ def test_gymnasium_check_env_and_an_episode() -> None:
     import vamos_sim.nav.envs as envs
 
     assert "vamos_sim/CrossEmbodiment-Hound-v0" in envs.env_ids()
-    env = gym.make("vamos_sim/CrossEmbodiment-Hound-v0", timeout_s=15.0)
+    env = gym.make("vamos_sim/CrossEmbodiment-Hound-v0", timeout_s=40.0)
     check_env(env.unwrapped, skip_render_check=True)
-    obs, info = env.reset(seed=1)
+    # Seed 2's first candidates take the ramp (the runner-vs-env test of test_nav_episode.py
+    # shows bench agreeing): Hound reaches the goal, rewarded 1.
+    obs, info = env.reset(seed=2)
     assert env.observation_space.contains(obs) and info["outcome"] == "plan"
     assert obs["candidate_mask"].sum() >= 1
-    done, steps = False, 0
-    while not done and steps < 30:
-        obs, _, term, trunc, info = env.step(0)
+    done, steps, reward = False, 0, 0.0
+    while not done and steps < 60:
+        obs, reward, term, trunc, info = env.step(0)
         done, steps = term or trunc, steps + 1
-    assert done and info["outcome"] in ("goal", "fall", "stuck", "timeout")
+    assert done and info["outcome"] == "goal" and reward == 1.0, info
     env.close()
 
 

@@ -156,7 +156,7 @@ def test_chain_collect_train_bench_against_hound_and_spot(
     manifest = json.loads((data / "manifest.json").read_text())
     assert manifest["robot"] == "jackal" and manifest["rows_done"] == 96
     assert manifest["controller"]["name"] == "vamos_sim_jackal.controller.make_controller"
-    train = ["--max-epochs", "4", "--hidden", "16", "--no-compare"]
+    train = ["--max-epochs", "60", "--hidden", "16", "--no-compare"]
     assert cli.main(["train-affordance", "--robot", "jackal", "--data", str(data), "--out",
                      str(model), *train]) == 0  # fmt: skip
     assert json.loads((model / "manifest.json").read_text())["robot"] == "jackal"
@@ -181,3 +181,9 @@ def test_chain_collect_train_bench_against_hound_and_spot(
     for robot, doc in results.items():
         assert doc["robot"] == robot and doc["runs"] == 1
         assert set(doc["with_modulation"]["causes"]) <= {"goal", "timeout", "fall", "stuck"}
+    # Re-ranked by their models, the two wheeled robots take the ramp at every planning step and
+    # drive onto it; the planner's first candidate (without modulation) is the stairs.
+    for robot in ("jackal", "hound"):
+        with_, without = results[robot]["with_modulation"], results[robot]["without_modulation"]
+        assert set(with_["chosen_routes"]) == {"ramp"} and with_["choices"] == {"ramp": 1}, robot
+        assert set(without["chosen_routes"]) == {"stairs"}, robot
