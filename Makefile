@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint format bench clean
+.PHONY: install demo test test-fast lint format bench clean
 
 # Idempotent: reinstalls only when pyproject.toml changes (the stamp is older than it). pip is not
 # quiet: the first install brings torch, JAX, MuJoCo, Ray (~3 GB; minutes), and says so.
@@ -22,6 +22,10 @@ demo: install
 
 test: install
 	$(PY) -m pytest -q
+
+# For development: the suite without the tests marked slow (over ~20 s each here).
+test-fast: install
+	$(PY) -m pytest -q -m "not slow"
 
 lint: install
 	$(VENV)/bin/ruff check vamos_sim tests scripts examples

@@ -388,13 +388,29 @@ def test_cli_count_10_interrupted_then_resumed(
     ]
 
 
+@pytest.mark.slow
 def test_demo_writes_a_set_previews_and_a_sheet(tmp_path: Path) -> None:
     from vamos_sim.demo import DemoConfig, run
 
     cfg = DemoConfig(
-        out=tmp_path / "demo", workers=1, progress=False, count=3, rollouts_per_terrain=3
+        out=tmp_path / "demo",
+        workers=1,
+        progress=False,
+        count=3,
+        rollouts_per_terrain=3,
+        nav_runs=1,
     )
     assert run(cfg) == 0
+    # The closed-loop stage: run 0 of seed 0 on cross-embodiment, Hound re-ranked by its model
+    # takes the ramp and reaches the goal; its planner's first candidates take the stairs.
+    nav = json.loads((tmp_path / "demo" / "nav" / "results.json").read_text())
+    hound = nav["hound"]
+    assert hound["with_modulation"]["success_rate"] == 1.0
+    assert hound["with_modulation"]["choices"] == {"ramp": 1}
+    assert hound["without_modulation"]["success_rate"] == 0.0
+    assert hound["without_modulation"]["choices"] == {"stairs": 1}
+    assert (tmp_path / "demo" / "nav" / "paths_cross-embodiment_hound.png").is_file()
+    assert set(nav["spot"]) >= {"with_modulation", "without_modulation"}
     assert len(load_set(tmp_path / "demo" / "terrains")) == 3
     previews = sorted((tmp_path / "demo" / "previews").glob("terrain_*.png"))
     assert [p.name for p in previews] == [f"terrain_{i:04d}.png" for i in range(3)]
