@@ -225,3 +225,31 @@ def test_a_behaviour_edit_in_robots_changes_that_robots_identity(
     assert after[changed] != before[changed]
     other = "spot" if changed == "hound" else "hound"
     assert after[other] == before[other]
+
+
+def test_a_closed_loop_driver_edit_changes_no_data_identity(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The nav drivers are robot code the rows never run: editing one leaves every identity."""
+    before = _identities()
+    module, old, new = "vamos_sim.robots.drivers", "yaw_gain: float = 2.0", "yaw_gain: float = 2.5"
+    real = code_identity._source(module)
+    assert real is not None and old in real
+    _with_sources(monkeypatch, lambda m, text: text.replace(old, new) if m == module else text)
+    try:
+        assert _identities() == before
+    finally:
+        monkeypatch.undo()
+        _forget("__no_module__")
+
+
+def test_the_specs_placement_values_are_in_the_identity() -> None:
+    from dataclasses import replace
+
+    from vamos_sim.data.rows import controller_identity
+
+    spec = get_robot("hound")
+    base = controller_identity(spec)["hash"]
+    assert controller_identity(replace(spec, rest_height=spec.rest_height + 0.01))["hash"] != base
+    assert controller_identity(replace(spec, settle_s=spec.settle_s + 0.1))["hash"] != base
+    assert controller_identity(replace(spec, description="reworded"))["hash"] == base

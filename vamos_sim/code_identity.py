@@ -33,32 +33,32 @@ from typing import Any
 _Key = tuple[str, str]
 
 
-def code_hash(*entries: Any, packages: Iterable[str] = ()) -> str:
+def code_hash(*entries: Any, packages: Iterable[str] = (), opaque: Iterable[Any] = ()) -> str:
     """sha256 of the definitions reachable from ``entries`` (module docstring).
 
     entries: functions, classes or bound/partial callables. packages: top-level package names
-    to follow besides ``vamos_sim`` and the entries' own."""
-    roots = {"vamos_sim", *packages}
-    start: list[_Key] = []
-    for e in entries:
-        key = _key_of(e)
-        roots.add(key[0].partition(".")[0])
-        start.append(key)
-    dumps = sorted({d for key in _reachable(start, frozenset(roots)) for d in _dumps(key)})
+    to follow besides ``vamos_sim`` and the entries' own. opaque: definitions neither hashed
+    nor followed (what a caller identifies otherwise, e.g. the robot registry, whose robots a
+    data set names by their own identity)."""
     h = hashlib.sha256()
-    for d in dumps:
+    for d in sorted({d for key in _walk(entries, packages, opaque) for d in _dumps(key)}):
         h.update(d.encode())
         h.update(b"\n")
     return h.hexdigest()
 
 
-def definitions(*entries: Any, packages: Iterable[str] = ()) -> list[str]:
+def definitions(
+    *entries: Any, packages: Iterable[str] = (), opaque: Iterable[Any] = ()
+) -> list[str]:
     """``module:name`` of every definition ``code_hash`` covers (for a reader asking why a
     hash changed)."""
-    roots = {"vamos_sim", *packages}
+    return sorted(f"{m}:{n}" for m, n in _walk(entries, packages, opaque))
+
+
+def _walk(entries: Iterable[Any], packages: Iterable[str], opaque: Iterable[Any]) -> set[_Key]:
     start = [_key_of(e) for e in entries]
-    roots |= {k[0].partition(".")[0] for k in start}
-    return sorted(f"{m}:{n}" for m, n in _reachable(start, frozenset(roots)))
+    roots = {"vamos_sim", *packages} | {k[0].partition(".")[0] for k in start}
+    return _reachable(start, frozenset(roots), frozenset(_key_of(o) for o in opaque))
 
 
 # --- entry points ------------------------------------------------------------------------------
@@ -78,12 +78,12 @@ def _key_of(obj: Any) -> _Key:
 # --- the walk ----------------------------------------------------------------------------------
 
 
-def _reachable(start: list[_Key], roots: frozenset[str]) -> set[_Key]:
+def _reachable(start: list[_Key], roots: frozenset[str], opaque: frozenset[_Key]) -> set[_Key]:
     seen: set[_Key] = set()
     todo = list(start)
     while todo:
         key = _resolve(*todo.pop(), roots)
-        if key is None or key in seen:
+        if key is None or key in seen or key in opaque:
             continue
         seen.add(key)
         todo.extend(_uses(key, roots))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -24,24 +25,42 @@ from vamos_sim.code_identity import code_hash
 from vamos_sim.data.labels import LabelConfig
 from vamos_sim.data.rollouts import concat_labels, label_rollouts, label_rollouts_batch
 from vamos_sim.data.sampling import heading_of_bin, sample_starts, travel_distance
-from vamos_sim.robots import RobotSpec, get_robot
+from vamos_sim.robots import RobotSpec, get_robot, robots
 from vamos_sim.sim import build_scene, initial_qpos, standable
 
 
 def controller_identity(spec: RobotSpec) -> dict[str, str]:
-    """Name and hash of the controller a robot's data describes: the factory's qualified name,
-    and a sha256 over what decides how it drives: the code reachable from the factory
-    (``vamos_sim.code_identity.code_hash``: syntax trees without docstrings, so a docstring or
-    comment edit, or a definition moved unchanged, leaves it as it was), the robot's MJCF in
-    canonical form (comments and layout dropped) and the factory's ``artifact_sha256`` if it has
-    one (a learned policy's ``policy_identity``: its weights' contents and action block)."""
+    """Name and hash of the robot a data set's rows describe: the controller factory's
+    qualified name, and a sha256 over what decides its rows: the code reachable from the
+    controller factory and the leg-fitting placement rule (``vamos_sim.code_identity.code_hash``:
+    syntax trees without docstrings, so a docstring or comment edit, or a definition moved
+    unchanged, leaves it as it was), the robot's MJCF in canonical form (comments and layout
+    dropped), the spec's values that place and command it (``_SPEC_FIELDS``) and the factory's
+    ``artifact_sha256`` if it has one (a learned policy's ``policy_identity``: its weights'
+    contents and action block). Not the spec's closed-loop parts (driver, camera, model)."""
     factory = spec.make_controller
     name = f"{factory.__module__}.{getattr(factory, '__qualname__', repr(factory))}"
+    code = [factory] + ([spec.fit_legs] if spec.fit_legs is not None else [])
+    values = {f: getattr(spec, f) for f in _SPEC_FIELDS}
     h = hashlib.sha256()
-    h.update(code_hash(factory).encode())
+    h.update(code_hash(*code).encode())
     h.update(_canonical_mjcf(spec.mjcf_path))
+    h.update(json.dumps(values, sort_keys=True, default=list).encode())
     h.update(str(getattr(factory, "artifact_sha256", "")).encode())
     return {"name": name, "hash": h.hexdigest()}
+
+
+#: The ``RobotSpec`` values that decide a robot's rows besides its controller and MJCF.
+_SPEC_FIELDS = (
+    "name",
+    "base_body",
+    "command_speed",
+    "rest_height",
+    "default_joint_pos",
+    "contact_points",
+    "placement_tilt",
+    "settle_s",
+)
 
 
 def _canonical_mjcf(path: str | Path) -> bytes:
@@ -51,12 +70,18 @@ def _canonical_mjcf(path: str | Path) -> bytes:
 
 @functools.cache
 def rows_code_hash() -> str:
-    """``code_hash`` of the code that decides a data set's rows besides its controller: the
-    rows of a terrain (``shard_rows``, ``terrain_rows``, ``terrain_starts``) and all they
-    reach (sampling, placement, the engine, the labels). Not ``collect.py``: how the work is
-    spread and reported does not change a row. A data set made by other code is another data
-    set (a resume would mix the two), even at the same package version."""
-    return code_hash(shard_rows, terrain_rows, terrain_starts)
+    """``code_hash`` of the code that decides a data set's rows besides its robot: the rows of a
+    terrain (``shard_rows``, ``terrain_rows``, ``terrain_starts``) and all they reach
+    (sampling, placement, the engine, the labels), the robot registry excepted (each robot is
+    named by ``controller_identity``, so a change to another robot, or to a robot's closed-loop
+    driver, is not a change of these rows). Not ``collect.py``: how the work is spread and
+    reported does not change a row. A data set made by other code is another data set (a
+    resume would mix the two), even at the same package version."""
+    return code_hash(shard_rows, terrain_rows, terrain_starts, opaque=_REGISTRY)
+
+
+#: The registry's look-ups: opaque to ``rows_code_hash`` (``controller_identity`` names robots).
+_REGISTRY = (get_robot, robots)
 
 
 def terrain_starts(
