@@ -86,6 +86,19 @@ TRAIN = ["--robot", "hound", "--data", "D", "--out", "OUT"]
         (["vlm-data", "--out", "OUT", "--robot", "spot"], ["pursuit", "rollouts"]),
         (["vlm-data", "--out", "SET"], ["terrain set", "--out"]),
         (["demo", "--out", "FILE"], ["FILE"]),
+        (["scenario", "export", "nope", "--out", "a.json"], ["unknown scenario 'nope'", "valid"]),
+        (["scenario", "export", "courses", "--out", "a.json"], ["'courses' is a suite"]),
+        (
+            ["scenario", "export", "course-long", "--out", "OUT"],
+            ["'OUT' must be", "ending in .json"],
+        ),
+        (["scenario", "export", "course-long", "--out", "FILE"], ["ending in .json"]),
+        (
+            ["scenario", "export", "course-long", "--seed", "-1", "--out", "a.json"],
+            ["--seed must be an integer >= 0, got -1"],
+        ),
+        (["scenario", "export", "--out", "a.json"], ["missing", "NAME"]),
+        (["bench", "--scenario", "nope.json"], ["scenario file 'nope.json': no such file"]),
         # A config's own checks name the option typed and its valid range, not the field.
         (
             ["vlm-data", "--out", "OUT", "--trajectories-per-terrain", "0"],

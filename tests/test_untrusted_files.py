@@ -117,6 +117,19 @@ def test_policy_weights_are_checked_and_named_by_their_contents(tmp_path: Path) 
         assert policy_identity(man | {"action": act | {key: value}}) != policy_identity(man)
 
 
+def test_a_pickled_scenario_heights_file_is_refused_without_running(
+    tmp_path: Path, marker: Path
+) -> None:
+    from vamos_sim.nav.scenario_file import read_scenario, write_scenario
+    from vamos_sim.nav.scenarios import get_scenario
+
+    out, npy = write_scenario(get_scenario("course-mounds", 0), tmp_path / "s.json")
+    np.save(npy, np.array([_Payload(marker)], dtype=object), allow_pickle=True)
+    with pytest.raises(ValueError, match="pickles are never loaded"):
+        read_scenario(out)
+    assert not marker.exists()
+
+
 def test_a_pickled_data_set_shard_is_refused_without_running(tmp_path: Path, marker: Path) -> None:
     from vamos_sim.data.dataset import COLUMNS, read_shard
 

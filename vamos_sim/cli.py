@@ -101,7 +101,13 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "vamos_sim.viz._cli_bench",
         "BenchVizConfig",
         "run_bench",
-        "closed-loop runs with and without modulation: --scenario S --robot R --runs N [--json]",
+        "closed-loop runs with and without modulation: --scenario S|F.json --robot R --runs N",
+    ),
+    "scenario export": (
+        "vamos_sim.nav._cli",
+        "ScenarioExportConfig",
+        "run_export",
+        "a built-in scenario as a file for bench --scenario: NAME --seed S --out FILE.json",
     ),
     "figures dataset": (
         "vamos_sim.viz._cli",

@@ -3,6 +3,9 @@
 Public API::
 
     get_scenario(name, seed), scenarios(), SCENARIOS, COURSES, Scenario, Route   scenes
+    check_scenario(sc, where)                                                    their checks
+    load_scenario(name_or_file, seed), read_scenario(path),                      scenario files
+    write_scenario(sc, path), proposer_for(sc, proposer)                         (JSON + .npy)
     ScriptedProposer, ScriptedProposerConfig, PaliGemmaProposer, Proposer,       the planner's
     PlannerView, Proposal                                                        part
     StateMachine, StateMachineConfig, Action                                     the paper's loop
@@ -30,7 +33,16 @@ from vamos_sim.nav.proposer import (
 )
 from vamos_sim.nav.rules import EpisodeConfig
 from vamos_sim.nav.runner import RunConfig, RunResult, run_batch
-from vamos_sim.nav.scenarios import COURSES, SCENARIOS, Route, Scenario, get_scenario, scenarios
+from vamos_sim.nav.scenario_file import load_scenario, proposer_for, read_scenario, write_scenario
+from vamos_sim.nav.scenarios import (
+    COURSES,
+    SCENARIOS,
+    Route,
+    Scenario,
+    check_scenario,
+    get_scenario,
+    scenarios,
+)
 from vamos_sim.nav.sensing import SensingConfig, camera_rig, elevation_map
 from vamos_sim.nav.statemachine import Action, StateMachine, StateMachineConfig
 
@@ -56,9 +68,14 @@ __all__ = [
     "StateMachineConfig",
     "by_mode",
     "camera_rig",
+    "check_scenario",
     "elevation_map",
     "get_scenario",
+    "load_scenario",
+    "proposer_for",
+    "read_scenario",
     "run_batch",
     "scenarios",
     "summarise",
+    "write_scenario",
 ]

@@ -1,6 +1,7 @@
 """``vamos-sim bench``: closed-loop benchmarks with and without modulation, in the same run.
 
     vamos-sim bench --scenario cross-embodiment --robot hound --runs 10 [--seed 0] [--json]
+    vamos-sim bench --scenario my-scene.json --robot hound --runs 10     a scenario file
     vamos-sim bench --all --out DIR [--runs 10]      markdown report, tables and plots
 
 Each invocation runs every run once per selection mode (with: the robot's affordance model
@@ -8,6 +9,12 @@ re-ranks the scripted planner's candidates; without: the planner's first candida
 seeds, all of them stepped together (``runner.run_batch``). ``--json`` makes the last line one
 object ``{"scenario", "robot", "runs", "seed", "with_modulation": {...},
 "without_modulation": {...}}`` (``metrics.summarise``).
+
+A ``--scenario`` value ending in ``.json`` is a scenario file (``nav.scenario_file``): its one
+scene, ``--seed`` seeding the runs only, and ``"scenario"`` in the JSON line is the file's
+``name`` (a file exported from a built-in gives the built-in's line, ``wall_s`` aside). Built-in
+names are built from ``--seed``. Either way the scene is checked and the scripted proposer set
+up from it (``scenario_file.load_scenario``, ``proposer_for``) before anything runs.
 """
 
 from __future__ import annotations
@@ -22,9 +29,9 @@ from typing import Any
 
 from vamos_sim.errors import UserError
 from vamos_sim.nav.metrics import by_mode, format_table, summarise
-from vamos_sim.nav.proposer import ScriptedProposer, ScriptedProposerConfig
 from vamos_sim.nav.runner import RunConfig, RunResult, run_batch
-from vamos_sim.nav.scenarios import COURSES, expand, get_scenario
+from vamos_sim.nav.scenario_file import is_scenario_file, load_scenario, proposer_for
+from vamos_sim.nav.scenarios import COURSES, Scenario, expand
 from vamos_sim.robots import BUILTIN_ROBOTS, check_robot
 
 log = logging.getLogger(__name__)
@@ -40,8 +47,6 @@ ALL: tuple[tuple[str, str], ...] = tuple(
 )
 """What ``--all`` runs: (scenario, robot), the built-in robots (the paper's report); a plugin
 robot runs with ``--scenario S --robot NAME --affordance DIR``."""
-TEMPERATURES = {"cross-embodiment": 0.3, "obstacle-filter": 1.0}
-"""The paper's sampling temperatures per experiment (navigation courses: 0.1)."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,13 +55,14 @@ class BenchConfig:
 
     scenario: str | None = None
     """Scenario or suite: ``cross-embodiment``, ``obstacle-filter``, ``courses`` or one course
-    (``course-corridor`` ...)."""
+    (``course-corridor`` ...); or a scenario file, a value ending in ``.json`` (``vamos-sim
+    scenario export`` writes one)."""
     robot: str = "hound"
     """A registered robot (``vamos-sim robots list``)."""
     runs: int = 10
     """Runs per selection mode (>= 1)."""
     seed: int = 0
-    """Seed of the scene and of the runs (starts, planner samples)."""
+    """Seed of the scene (a built-in's) and of the runs (starts, planner samples)."""
     json: bool = False
     """End with one JSON line of the results."""
     all: bool = False
@@ -74,20 +80,34 @@ class BenchConfig:
         RunConfig(runs=self.runs, seed=self.seed, timeout_s=self.timeout_s)  # the runs' checks
 
 
-def _check(cfg: BenchConfig) -> None:
+def scenes(value: str, seed: int) -> list[Scenario]:
+    """The scenarios a ``--scenario`` value stands for: a file's one, a built-in's, a suite's
+    (built from ``seed``), each checked and with a proposer (``proposer_for``); a bad file,
+    unknown name or route-less scene is a one-line ``UserError``."""
+    if is_scenario_file(value):
+        found = [load_scenario(value)]
+    else:
+        found = [load_scenario(name, seed) for name in expand(value)]
+    for sc in found:
+        proposer_for(sc)
+    return found
+
+
+def _check(cfg: BenchConfig) -> list[Scenario]:
+    """The options checked; the scenarios to run (none with ``--all``)."""
     if isinstance(cfg.runs, bool) or int(cfg.runs) != cfg.runs or cfg.runs < 1:
         raise UserError(f"--runs must be an integer >= 1, got {cfg.runs!r}.")
     if cfg.all == (cfg.scenario is not None):
-        raise UserError("give either --scenario NAME or --all --out DIR.")
+        raise UserError("give either --scenario NAME (or FILE.json) or --all --out DIR.")
     if cfg.all and cfg.out is None:
         raise UserError("--all writes a report: give --out DIR.")
-    if cfg.scenario is not None:
-        expand(cfg.scenario)
+    found = scenes(cfg.scenario, cfg.seed) if cfg.scenario is not None else []
     check_robot(cfg.robot)
+    return found
 
 
 def bench_one(
-    scenario: str,
+    scenario: str | Scenario,
     robot: str,
     *,
     runs: int,
@@ -95,20 +115,17 @@ def bench_one(
     affordance: str | None = None,
     timeout_s: float = 180.0,
 ) -> tuple[list[RunResult], dict[str, Any]]:
-    """Run one scenario (not a suite) for one robot in both modes; (results, summary by mode)."""
+    """Run one scenario (not a suite: a built-in's name, built from ``seed``, a file's path, or a
+    ``Scenario``) for one robot in both modes, the runs seeded by ``seed``; (results, summary by
+    mode)."""
     from vamos_sim import affordance as aff
 
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, seed)
+    prop = proposer_for(sc)
     model = aff.load(affordance if affordance is not None else robot, robot=robot)
-    sc = get_scenario(scenario, seed)
-    prop = ScriptedProposer(
-        ScriptedProposerConfig(temperature=TEMPERATURES.get(scenario, 0.1)),
-        mistake_rate=sc.mistake_rate,
-    )
     t0 = time.perf_counter()
     res = run_batch(sc, robot, prop, model, RunConfig(runs=runs, seed=seed, timeout_s=timeout_s))
-    log.info(
-        "%s / %s: %d runs x 2 modes in %.1f s", scenario, robot, runs, time.perf_counter() - t0
-    )
+    log.info("%s / %s: %d runs x 2 modes in %.1f s", sc.name, robot, runs, time.perf_counter() - t0)
     return res, by_mode(res)
 
 
@@ -116,7 +133,7 @@ def bench(cfg: BenchConfig) -> Iterator[str]:
     """What ``vamos-sim bench`` does, as the text it prints, each block when it is ready: with
     ``--all`` the report's path once it is written; else each scenario's table when its runs
     end, the wall time, and with ``--json`` one JSON line. The options are checked first."""
-    _check(cfg)
+    found = _check(cfg)
     if cfg.all:
         from vamos_sim.nav.report import write_report
 
@@ -127,13 +144,13 @@ def bench(cfg: BenchConfig) -> Iterator[str]:
         yield f"report: {cfg.out / 'report.md'}"
         return
     assert cfg.scenario is not None
-    names = expand(cfg.scenario)
     everything: list[RunResult] = []
     per: dict[str, Any] = {}
     t0 = time.perf_counter()
-    for name in names:
+    for sc in found:
+        name = sc.name
         res, summ = bench_one(
-            name,
+            sc,
             cfg.robot,
             runs=cfg.runs,
             seed=cfg.seed,
@@ -147,14 +164,14 @@ def bench(cfg: BenchConfig) -> Iterator[str]:
     yield f"wall time {wall:.1f} s"
     if cfg.json:
         doc: dict[str, Any] = {
-            "scenario": cfg.scenario,
+            "scenario": found[0].name if is_scenario_file(cfg.scenario) else cfg.scenario,
             "robot": cfg.robot,
             "runs": cfg.runs,
             "seed": cfg.seed,
         }
         for mode in ("with", "without"):
             doc[f"{mode}_modulation"] = summarise([r for r in everything if r.mode == mode])
-        if len(names) > 1:
+        if len(found) > 1:
             doc["scenarios"] = per
         doc["wall_s"] = round(wall, 1)
         yield json.dumps(doc)

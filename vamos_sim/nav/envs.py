@@ -3,12 +3,19 @@
     import gymnasium as gym
     env = gym.make("vamos_sim.nav.envs:vamos_sim/CrossEmbodiment-Hound-v0")   # or after
     import vamos_sim.nav.envs                                                   # (registers)
+    env = gym.make("vamos_sim/Nav-v0", scenario="my-scene.json", robot="hound",
+                   proposer="scripted")                     # any scenario: a name or a file
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(0)    # follow candidate 0
 
-Importing this module registers every scenario x robot as ``vamos_sim/<Scenario>-<Robot>-v0``
+Importing this module registers ``vamos_sim/Nav-v0`` (keyword arguments ``scenario``: a
+built-in name or a scenario file, a value ending in ``.json``, as ``bench --scenario`` takes;
+``robot``; ``proposer``: ``"scripted"``, the only one built yet; ``scene_seed``: a built-in's
+seed) and every built-in scenario x robot as ``vamos_sim/<Scenario>-<Robot>-v0``
 (``CrossEmbodiment``, ``ObstacleFilter``, ``CourseCorridor`` ...; ``Hound``, ``Spot``), the
-gymnasium convention; ``vamos_sim.nav`` itself does not import it.
+gymnasium convention; ``vamos_sim.nav`` itself does not import it. Both are :class:`NavEnv`;
+the scene and its proposer are ``bench``'s (``scenario_file.load_scenario``, ``proposer_for``:
+the scripted planner at the scene's temperature and mistake rate).
 
 Observation (a ``Dict``): ``goal`` (2,) the goal in normalised image coordinates (u / width,
 v / height; outside [0, 1] when out of view; clipped to [-4, 4]); ``candidates`` (P, 5, 2) the
@@ -56,9 +63,10 @@ from numpy.typing import NDArray
 
 from vamos_sim.nav.candidates import MAP_MARGIN_M, ground_candidates
 from vamos_sim.nav.episode import EpisodeBatch, run_rng, run_start
-from vamos_sim.nav.proposer import PATH_POINTS, Proposal, ScriptedProposer
+from vamos_sim.nav.proposer import PATH_POINTS, Proposal
 from vamos_sim.nav.rules import EpisodeConfig
-from vamos_sim.nav.scenarios import SCENARIOS, get_scenario
+from vamos_sim.nav.scenario_file import load_scenario, proposer_for
+from vamos_sim.nav.scenarios import SCENARIOS, Scenario
 from vamos_sim.nav.sensing import SensingConfig, elevation_map
 from vamos_sim.robots import get_robot, robots
 
@@ -91,25 +99,37 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
 
     def __init__(
         self,
-        scenario: str = "cross-embodiment",
-        robot: str = "hound",
+        scenario: str | Scenario,
+        robot: str,
         *,
-        scene_seed: int = 0,
+        proposer: str = "scripted",
+        scene_seed: int | None = None,
         timeout_s: float = 180.0,
         stuck_window_s: float = 8.0,
         stuck_m: float = 0.3,
     ) -> None:
-        """scenario, robot: registry names; scene_seed: the scene's seed (``reset(seed)`` seeds
-        the start jitter and the planner); timeout_s: episode time-out, seconds; stuck_window_s,
-        stuck_m: the stall test (``EpisodeConfig``)."""
-        self.scenario = get_scenario(scenario, scene_seed)
+        """scenario: a built-in name, a scenario file (``.json``) or a ``Scenario``; robot: a
+        registered robot; proposer: ``"scripted"`` (``scenario_file.proposer_for``); scene_seed:
+        a built-in's seed (default 0; a file is one scene: refused with one); ``reset(seed)``
+        seeds the start jitter and the planner; timeout_s: episode time-out, seconds;
+        stuck_window_s, stuck_m: the stall test (``EpisodeConfig``)."""
+        if scene_seed is not None and not (isinstance(scenario, str) and scenario in SCENARIOS):
+            raise ValueError(
+                f"scene_seed={scene_seed!r} builds a built-in scenario from a seed; "
+                f"{scenario if isinstance(scenario, str) else scenario.name!r} is one scene "
+                '(a file\'s "seed" key): drop scene_seed'
+            )
+        if isinstance(scenario, Scenario):
+            self.scenario = scenario
+        else:
+            self.scenario = load_scenario(scenario, 0 if scene_seed is None else scene_seed)
+        self.proposer = proposer_for(self.scenario, proposer)
         self.robot = robot
         self.timeout_s, self.stuck_window_s, self.stuck_m = timeout_s, stuck_window_s, stuck_m
         self.episode_config = EpisodeConfig(
             timeout_s=timeout_s, stuck_window_s=stuck_window_s, stuck_m=stuck_m, max_interventions=0
         )
         self.sensing = SensingConfig()
-        self.proposer = ScriptedProposer(mistake_rate=self.scenario.mistake_rate)
         self.batch = EpisodeBatch(
             self.scenario, get_robot(robot), self.episode_config, 1, num_threads=1
         )
@@ -269,14 +289,22 @@ def _camel(name: str) -> str:
     return "".join(p.capitalize() for p in name.split("-"))
 
 
+NAV_ID = "vamos_sim/Nav-v0"
+"""The id of every scenario, built-in or file: ``gym.make(NAV_ID, scenario=..., robot=...)``."""
+
+
 def env_ids() -> list[str]:
-    """Every registered id, ``vamos_sim/<Scenario>-<Robot>-v0``, for every registered robot."""
-    return [f"vamos_sim/{_camel(s)}-{_camel(r)}-v0" for s in SCENARIOS for r in robots()]
+    """Every registered id: ``NAV_ID``, then ``vamos_sim/<Scenario>-<Robot>-v0`` for every
+    built-in scenario and registered robot."""
+    return [NAV_ID] + [f"vamos_sim/{_camel(s)}-{_camel(r)}-v0" for s in SCENARIOS for r in robots()]
 
 
 def register_envs() -> None:
-    """Register every scenario x registered robot with gymnasium (idempotent; call it again
-    after ``vamos_sim.robots.reload_robots`` to add a newly installed plugin's)."""
+    """Register ``NAV_ID`` and every built-in scenario x registered robot with gymnasium
+    (idempotent; call it again after ``vamos_sim.robots.reload_robots`` to add a newly
+    installed plugin's)."""
+    if NAV_ID not in gym.registry:
+        gym.register(id=NAV_ID, entry_point="vamos_sim.nav.envs:NavEnv", max_episode_steps=500)
     for s in SCENARIOS:
         for r in robots():
             env_id = f"vamos_sim/{_camel(s)}-{_camel(r)}-v0"

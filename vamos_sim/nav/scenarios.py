@@ -15,12 +15,16 @@ Frames: world = terrain frame (metres, origin at the corner of cell (0, 0), x al
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NoReturn
 
 import numpy as np
 from numpy.typing import NDArray
 
+from vamos_sim.errors import UserError
+from vamos_sim.nav.rules import EpisodeConfig
 from vamos_sim.terrain import Terrain, cell_grid
 
 CELL = 0.05
@@ -72,6 +76,9 @@ class Scenario:
     """Per-run start jitter: (position m, yaw rad), uniform +-."""
     goal_tolerance_m: float = 0.8
     """A run succeeds when the base comes this close to the goal, metres."""
+    temperature: float = 0.1
+    """Sampling temperature of the scripted planner in this scene (the paper's: 0.1 navigation
+    courses, 0.3 the embodiment experiment, 1.0 the obstacle experiment)."""
 
     @property
     def goals(self) -> tuple[tuple[float, float], ...]:
@@ -158,6 +165,7 @@ def cross_embodiment(seed: int) -> Scenario:
         routes=tuple(routes),
         regions=regions,
         mistake_rate=0.0,
+        temperature=0.3,
     )
 
 
@@ -187,6 +195,7 @@ def obstacle_filter(seed: int) -> Scenario:
         routes=routes,
         regions={"straight": (6.0, 7.3, 3.0 + off, 7.0 + off)},
         mistake_rate=0.6,
+        temperature=1.0,
     )
 
 
@@ -390,4 +399,144 @@ def get_scenario(name: str, seed: int = 0) -> Scenario:
         raise ValueError(
             f"{name!r} is a suite of {', '.join(SUITES[name])}; build those one by one."
         )
-    return SCENARIOS[name](int(seed))
+    return check_scenario(SCENARIOS[name](int(seed)), f"scenario {name!r} (seed {int(seed)})")
+
+
+# --- the checks every scenario passes, built in or read from a file --------------------------
+
+STEP_M = 0.3
+"""The highest height step between two adjacent cells that :func:`check_scenario` counts as
+ground, metres: above the courses' 0.15 m risers, below their 0.6 m drops and 0.8 m walls."""
+FOOTPRINT_M = 0.3
+"""Radius around the start (its jitter added) that holds no step above ``STEP_M``, metres:
+about the half-width of the built-in robots."""
+
+
+def check_scenario(sc: Scenario, where: str) -> Scenario:
+    """``sc`` if it is a scene a run can start in, else a one-line ``UserError`` that begins with
+    ``where`` (``"scenario file 'x.json'"``) and names the field and the fix. Geometry only, and
+    robot-independent (whether a robot makes it is what the benchmark measures):
+
+    - the start and every goal (waypoints, then the goal) lie on the map, the loop's off-map
+      margin (``EpisodeConfig.off_map_margin_m``) inside its edges, the start its position
+      jitter further;
+    - **the start is not inside an obstacle**: no two adjacent cells within ``FOOTPRINT_M`` (plus
+      the jitter) of it differ by more than ``STEP_M``;
+    - **no goal is inside an obstacle**: its cell joins the start's through adjacent cells
+      that differ by at most ``STEP_M`` each (a goal inside or on top of a wall, or walled off,
+      does not);
+    - routes have (K >= 2, 2) finite points and a weight > 0, regions x0 < x1 and y0 < y1, and
+      ``track_m``, ``mistake_rate``, ``start_jitter``, ``goal_tolerance_m``, ``temperature`` their
+      ranges.
+    """
+    t = sc.terrain
+
+    def fail(message: str) -> NoReturn:
+        raise UserError(f"{where}: {message}")
+
+    checks = (
+        ("track_m", isinstance(sc.track_m, int) and 1 <= sc.track_m <= 5, "an integer in 1..5"),
+        ("mistake_rate", 0.0 <= sc.mistake_rate <= 1.0, "a probability in [0, 1]"),
+        ("goal_tolerance_m", 0.0 < sc.goal_tolerance_m < math.inf, "a distance > 0 (metres)"),
+        ("temperature", 0.0 < sc.temperature < math.inf, "a number > 0"),
+        (
+            "start_jitter",
+            len(sc.start_jitter) == 2 and all(0.0 <= v < math.inf for v in sc.start_jitter),
+            "[position m, yaw rad], each >= 0",
+        ),
+    )
+    for key, ok, rule in checks:
+        if not ok:
+            fail(f'"{key}" must be {rule}, got {getattr(sc, key)!r}; give one in that range')
+    for r in sc.routes:
+        p = np.asarray(r.points)
+        if p.ndim != 2 or p.shape[0] < 2 or p.shape[1] != 2 or not np.isfinite(p).all():
+            fail(
+                f'route {r.name!r}: "points" must be at least 2 finite [x, y] points (metres), '
+                f"got shape {p.shape}; give the polyline from near the start to the goal"
+            )
+        if not 0.0 < r.weight < math.inf:
+            fail(f'route {r.name!r}: "weight" must be a number > 0, got {r.weight!r}')
+    for name, (x0, x1, y0, y1) in sc.regions.items():
+        if not (x0 < x1 and y0 < y1):
+            fail(
+                f"region {name!r} must be [x0, x1, y0, y1] with x0 < x1 and y0 < y1 (metres), "
+                f"got {[x0, x1, y0, y1]}"
+            )
+    sx, sy = t.size
+    edge = EpisodeConfig().off_map_margin_m
+    jitter = float(sc.start_jitter[0])
+    goals = [(f"waypoints[{i}]", w) for i, w in enumerate(sc.waypoints)] + [("goal", sc.goal)]
+    for key, point, margin in [("start", sc.start[:2], edge + jitter)] + [
+        (k, p, edge) for k, p in goals
+    ]:
+        x, y = float(point[0]), float(point[1])
+        if not (margin <= x <= sx - margin and margin <= y <= sy - margin):
+            fail(
+                f'"{key}" ({x:g}, {y:g}) is off the map: the terrain spans 0..{sx:g} x 0..{sy:g} '
+                f"m and the point must lie {margin:g} m inside its edges (the loop's off-map "
+                "margin"
+                + (", plus the start's jitter" if key == "start" else "")
+                + "); move it onto the map"
+            )
+    step = _footprint_step(t, sc.start[:2], FOOTPRINT_M + jitter)
+    if step > STEP_M:
+        fail(
+            f'"start" ({sc.start[0]:g}, {sc.start[1]:g}) is inside an obstacle: a step of '
+            f"{step:.2f} m lies within {FOOTPRINT_M + jitter:g} m of it (the footprint and "
+            f"jitter; steps above {STEP_M:g} m are obstacles); move it onto open ground"
+        )
+    if goals:
+        component = _reachable(t, sc.start[:2])
+        for key, (x, y) in goals:
+            if not component[_cell(t, x, y)]:
+                fail(
+                    f'"{key}" ({x:g}, {y:g}) is inside an obstacle or walled off: no path from '
+                    f"the start over steps of at most {STEP_M:g} m reaches its cell; move it "
+                    "onto ground the start connects to"
+                )
+    return sc
+
+
+def _cell(t: Terrain, x: float, y: float) -> tuple[int, int]:
+    """(row, col) of the cell holding (x, y) metres."""
+    rows, cols = t.shape
+    r = min(max(int(y / t.cell_size), 0), rows - 1)
+    c = min(max(int(x / t.cell_size), 0), cols - 1)
+    return r, c
+
+
+def _footprint_step(t: Terrain, at: tuple[float, ...], radius: float) -> float:
+    """The largest height difference between two adjacent cells whose centres both lie within
+    ``radius`` metres of ``at``, metres (0 if none)."""
+    xs, ys = t.cell_centres()
+    near = (xs[None, :] - at[0]) ** 2 + (ys[:, None] - at[1]) ** 2 <= radius**2
+    h = t.heights.astype(np.float64)
+    steps = [
+        np.abs(np.diff(h, axis=a))[near[1:] & near[:-1] if a == 0 else near[:, 1:] & near[:, :-1]]
+        for a in (0, 1)
+    ]
+    return max((float(s.max()) for s in steps if s.size), default=0.0)
+
+
+def _reachable(t: Terrain, at: tuple[float, ...]) -> NDArray[np.bool_]:
+    """(rows, cols): the cells joined to the cell at ``at`` through adjacent cells whose heights
+    differ by at most ``STEP_M``."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    h = t.heights.astype(np.float64)
+    rows, cols = h.shape
+    idx = np.arange(rows * cols).reshape(rows, cols)
+    pairs = []
+    for a, b, dh in (
+        (idx[:, :-1], idx[:, 1:], np.diff(h, axis=1)),
+        (idx[:-1], idx[1:], np.diff(h, axis=0)),
+    ):
+        ok = np.abs(dh) <= STEP_M
+        pairs.append((a[ok], b[ok]))
+    i = np.concatenate([p[0] for p in pairs])
+    j = np.concatenate([p[1] for p in pairs])
+    graph = coo_matrix((np.ones(len(i), np.int8), (i, j)), shape=(rows * cols, rows * cols))
+    _, labels = connected_components(graph, directed=False)
+    return (labels == labels[idx[_cell(t, at[0], at[1])]]).reshape(rows, cols)

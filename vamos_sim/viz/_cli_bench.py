@@ -67,14 +67,14 @@ def run_bench(cfg: BenchVizConfig) -> int:
     check_options(cfg)
     rec = None
     if cfg.rerun or cfg.rerun_save is not None:
-        from vamos_sim.nav.scenarios import expand
+        from vamos_sim.nav.bench import scenes as bench_scenes
         from vamos_sim.viz.bench_rec import blueprint, scene_entity
 
         # The same checks bench does first, so that a bad option fails before a viewer opens.
         if cfg.all == (cfg.scenario is not None):
-            raise UserError("give either --scenario NAME or --all --out DIR.")
-        names = [cfg.scenario] if cfg.scenario is not None else []
-        scenes = [scene_entity(s, cfg.robot) for n in names for s in expand(n)]
+            raise UserError("give either --scenario NAME (or FILE.json) or --all --out DIR.")
+        found = bench_scenes(cfg.scenario, cfg.seed) if cfg.scenario is not None else []
+        scenes = [scene_entity(s.name, cfg.robot) for s in found]
         rec = open_recording(
             f"bench {cfg.scenario or 'all'} {cfg.robot}",
             spawn=cfg.rerun,
