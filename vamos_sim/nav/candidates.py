@@ -1,25 +1,49 @@
 """The candidates of a planning step, as both faces of the loop get them: the planner's pixel
-paths walked onto the ground and cut to the robot's elevation map.
+paths walked onto the ground and cut to the robot's elevation map, scored, and sampled again
+when none reaches the minimum score.
 
 ``bench`` (``runner.run_batch``) scores them with the robot's affordance model and picks one by
 its selection mode; the gymnasium env (``envs.NavEnv``) offers them to its agent. Both take them
-from :func:`ground_candidates`, so the two choose among the same world paths.
+from :func:`plan_step` (:func:`ground_candidates`, :func:`score`), so the two choose among the
+same world paths, scored by the same rule.
+
+**The score** is ``planner.rerank``'s with the goal given: the minimum affordance along the
+candidate from where the robot stands (the paper's) times its reach, the share of the route it
+implies that it covers (its points, then the straight line on to the current goal, over
+``rerank.REACH_M``, 6 m; the unknown remainder scores 0, as unknown cells do). A candidate cut
+short where it leaves the image, goes behind something or leaves the map scores what it covers
+times that share, so it cannot beat one that goes on over the same ground by being shorter.
+
+**The minimum** (``EpisodeConfig.min_score``, with modulation): when no candidate of a step
+reaches it, :func:`plan_step` samples again, ``resample_rounds`` times (:func:`resampled`: the
+scripted planner with more candidates, ``RESAMPLE_CANDIDATES``, at twice the temperature each
+round, up to 1.0 or the base's if higher; any other proposer: another draw); the step's
+candidates are those of the first round with one at the minimum (or of the last). If still none
+reaches it the caller decides ``episode.LOOK``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.nav.proposer import PlannerView, Proposal
-from vamos_sim.nav.sensing import SensingConfig, map_origin
+from vamos_sim.nav.proposer import PlannerView, Proposal, Proposer, ScriptedProposer
+from vamos_sim.nav.sensing import SensingConfig, elevation_map, map_origin
+from vamos_sim.planner import Affordance, RerankResult, rerank
 
 MAP_MARGIN_M = 1.0
 """Candidates are cut this far inside the elevation map's edge, metres (the affordance crop
 reaching past the map sees unknown cells there): ``RunConfig.map_margin_m``'s default and the
 gymnasium env's."""
+RESAMPLE_CANDIDATES = 8
+"""Candidates the scripted planner is asked for when a step samples again (at least its own
+count): the gymnasium env's ``MAX_CANDIDATES`` rows, so both faces see every one."""
+RESAMPLE_TEMPERATURE = 1.0
+"""The highest temperature a resampled scripted planner reaches (the paper's highest, the
+obstacle experiments'), unless its own is higher."""
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -90,3 +114,98 @@ def inside(
     ok = np.all((p >= margin) & (p <= size - margin), axis=1)
     n = len(ok) if ok.all() else max(1, int(np.argmin(ok)))
     return path[:n]
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class PlanningStep:
+    """One planning step's candidates (of the round it settled on) and their scores."""
+
+    candidates: Candidates
+    """The round's candidates (:func:`ground_candidates`)."""
+    scores: NDArray[np.float64] | None
+    """(len(candidates.world),) their scores in [0, 1] (module docstring); None when no
+    affordance was given."""
+    ranked: RerankResult | None
+    """The whole re-ranking (covered minima, reaches, point scores); None without candidates or
+    without an affordance."""
+    heights: NDArray[np.float32] | None
+    """(rows, cols) the elevation map scored on, metres (NaN: unknown); None when nothing was
+    scored."""
+    rounds: int
+    """Rounds of sampling again it took (0: the first proposal)."""
+    min_score: float
+    """The minimum it was held to (0: none)."""
+
+    @property
+    def usable(self) -> NDArray[np.bool_]:
+        """(len(candidates.world),) the candidates at the minimum score (all, without one)."""
+        n = len(self.candidates.world)
+        if self.scores is None or self.min_score <= 0:
+            return np.ones(n, dtype=bool)
+        return np.asarray(self.scores >= self.min_score)
+
+
+def score(
+    view: PlannerView,
+    cands: Candidates,
+    affordance: Affordance,
+    heights: NDArray[np.floating],
+) -> RerankResult:
+    """Score ``cands`` (at least one) on ``heights``, the elevation map at ``cands.origin``
+    (module docstring): each from where the robot stands, toward ``view.goal_world``."""
+    here = np.array([view.pose.x, view.pose.y])
+    paths = [np.vstack([here, w]) - cands.origin for w in cands.world]
+    goal = np.asarray(view.goal_world, dtype=np.float64) - cands.origin
+    return rerank(paths, affordance, heights, view.terrain.cell_size, mode="greedy", goal=goal)
+
+
+def resampled(proposer: Proposer, round_: int) -> Proposer:
+    """The proposer of sampling round ``round_`` (>= 1; module docstring)."""
+    if not isinstance(proposer, ScriptedProposer):
+        return proposer  # another draw from its own sampler
+    c = proposer.config
+    hottest = max(RESAMPLE_TEMPERATURE, c.temperature)
+    cfg = dataclasses.replace(
+        c,
+        num_candidates=max(c.num_candidates, RESAMPLE_CANDIDATES),
+        temperature=min(c.temperature * 2.0**round_, hottest),
+    )
+    return ScriptedProposer(cfg, mistake_rate=proposer.mistake_rate)
+
+
+def plan_step(
+    view: PlannerView,
+    proposer: Proposer,
+    rng: np.random.Generator,
+    *,
+    sensing: SensingConfig,
+    map_margin_m: float,
+    affordance: Affordance | None = None,
+    map_rng: np.random.Generator | None = None,
+    min_score: float = 0.0,
+    resample_rounds: int = 0,
+) -> PlanningStep:
+    """Propose, walk onto the ground, score (with ``affordance``; the elevation map drawn once,
+    with ``map_rng``, when there is something to score) and, while no candidate reaches
+    ``min_score`` (> 0), sample again up to ``resample_rounds`` times (module docstring)."""
+    heights: NDArray[np.float32] | None = None
+    for r in range(resample_rounds + 1 if min_score > 0 else 1):
+        prop = proposer if r == 0 else resampled(proposer, r)
+        cands = ground_candidates(view, prop.propose(view, rng), sensing, map_margin_m)
+        ranked = None
+        if affordance is not None and cands.world:
+            if heights is None:
+                here = np.array([view.pose.x, view.pose.y])
+                heights, _ = elevation_map(view.terrain, here, sensing, map_rng)
+            ranked = score(view, cands, affordance, heights)
+        step = PlanningStep(
+            candidates=cands,
+            scores=None if ranked is None else np.asarray(ranked.scores, dtype=np.float64),
+            ranked=ranked,
+            heights=heights,
+            rounds=r,
+            min_score=min_score if affordance is not None else 0.0,
+        )
+        if step.usable.any() or affordance is None:
+            return step
+    return step

@@ -15,7 +15,13 @@ predicates with the loop's own ``LabelConfig``).
 The decision of a planning step is the caller's. :meth:`EpisodeBatch.step` advances every
 episode by one control step; an episode whose state machine asks for a plan *waits* there (no
 physics, no time passes for it) with its :class:`~vamos_sim.nav.proposer.PlannerView`, until
-:meth:`EpisodeBatch.decide` gives it the chosen waypoints (or None: nothing usable). Given a
+:meth:`EpisodeBatch.decide` gives it the chosen waypoints, :data:`LOOK` (no candidate reached
+the minimum score, ``EpisodeConfig.min_score``, after sampling again: it turns to look, the
+state machine's looks, and plans again; once the stretch's looks are spent, a plan failure) or
+None (nothing usable: a plan failure, it holds and plans again). A run whose every candidate
+stays below the minimum thus looks, then holds; holding, it stalls (``stuck_window_s``), is put
+back and, after ``max_interventions``, ends ``stuck``: it never drives a path scored below the
+minimum. Given a
 ``decide`` callable, ``step`` asks it for every waiting episode at once and goes on in the same
 control step (``bench``: propose, score, pick; ``runner.run_batch``, a batch of many); without
 one, ``step`` returns the waiting episodes and the caller decides when it likes (the gymnasium
@@ -46,7 +52,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal, Protocol
+from typing import Final, Literal, Protocol
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,6 +72,11 @@ PATH_EVERY_S = 0.5
 """Seconds between samples of ``EpisodeResult.path`` (and the observers' poses)."""
 PUT_BACK_TURNS_DEG = (0.0, 30.0, -30.0, 60.0, -60.0, 90.0, -90.0, 180.0)
 """Headings tried when putting a robot back, degrees from facing the goal, in order."""
+LOOK: Final = "look"
+"""A planning step's decision when no candidate reached the minimum score (module docstring)."""
+Decision = NDArray[np.float64] | Literal["look"] | None
+"""What a planning step decides: (m, 2) world waypoints (metres) to track, :data:`LOOK`, or None
+(nothing usable)."""
 
 
 @dataclass(kw_only=True, eq=False)
@@ -84,6 +95,10 @@ class EpisodeResult:
     """First path-choice region the base entered (``Scenario.regions``), or ``none``."""
     plans: int = 0
     """Planning steps that chose a candidate."""
+    below_min: int = 0
+    """Planning steps at which no candidate reached the minimum score (:data:`LOOK`)."""
+    looks: int = 0
+    """Looks turned (the state machine's) after such steps."""
     events: list[tuple[float, str]] = field(default_factory=list)
     """(time, what) for interventions and the end."""
     path: list[tuple[float, float]] = field(default_factory=list)
@@ -92,9 +107,10 @@ class EpisodeResult:
 
 class Decide(Protocol):
     """A planning step's decision: episode ``k`` at run time ``t`` s sees ``view``; returns the
-    (m, 2) world waypoints to track (metres) or None (no usable candidate: hold, plan again)."""
+    (m, 2) world waypoints to track (metres), :data:`LOOK` (none reached the minimum score) or
+    None (no usable candidate: hold, plan again)."""
 
-    def __call__(self, k: int, t: float, view: PlannerView) -> NDArray[np.float64] | None: ...
+    def __call__(self, k: int, t: float, view: PlannerView) -> Decision: ...
 
 
 class PoseObserver(Protocol):
@@ -273,21 +289,31 @@ class EpisodeBatch:
         self._simulate(np.flatnonzero(acting & self.running))
         return np.flatnonzero(self.waiting)
 
-    def decide(self, k: int, waypoints: NDArray[np.float64] | None) -> None:
+    def decide(self, k: int, waypoints: Decision) -> None:
         """Episode ``k``'s plan at its planning step: (m, 2) world waypoints, metres, of which
-        it tracks the first ``Scenario.track_m``; None: no usable candidate (it holds for
-        ``StateMachineConfig.retry_s``, then plans again). It acts on it at the next step."""
+        it tracks the first ``Scenario.track_m``; :data:`LOOK`: no candidate reached the
+        minimum score (it turns to look, then plans again; its looks spent, as None); None: no
+        usable candidate (it holds for ``StateMachineConfig.retry_s``, then plans again). It
+        acts on it at the next step."""
         if not self.waiting[k]:
             raise ValueError(f"episode {k} is not at a planning step: nothing to decide")
-        sm, t = self.machines[k], float(self.t[k])
-        if waypoints is None:
+        sm, t, res = self.machines[k], float(self.t[k]), self.results[k]
+        q = self.qpos(k)
+        yaw, _, _ = euler(q)
+        if isinstance(waypoints, str):
+            if waypoints != LOOK:
+                raise ValueError(f"decide: give waypoints, {LOOK!r} or None, got {waypoints!r}")
+            res.below_min += 1
+            if sm.look(t, q[:2], yaw):
+                res.looks += 1
+            else:
+                sm.plan_failed(t)
+        elif waypoints is None:
             sm.plan_failed(t)
         else:
             sm.set_plan(t, waypoints)
-            self.results[k].plans = sm.plans
+            res.plans = sm.plans
         self.waiting[k], self._views[k] = False, None
-        q = self.qpos(k)
-        yaw, _, _ = euler(q)
         self._acted_on(k, sm.update(t, q[:2].copy(), yaw, True))
 
     def _sense(self, k: int) -> None:

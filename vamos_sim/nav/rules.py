@@ -1,7 +1,8 @@
 """The closed loop's termination rules, once for both faces (``episode.EpisodeBatch``): its
-config (:class:`EpisodeConfig`) and the failure tests of a whole batch (:func:`terminations`),
-written with ``vamos_sim.data.labels``' predicates (``fell``, ``stalled``, ``off_map``) and the
-loop's own ``LabelConfig`` (:attr:`EpisodeConfig.labels`), no threshold copied.
+config (:class:`EpisodeConfig`, with the minimum score a candidate needs to be executed) and
+the failure tests of a whole batch (:func:`terminations`), written with
+``vamos_sim.data.labels``' predicates (``fell``, ``stalled``, ``off_map``) and the loop's own
+``LabelConfig`` (:attr:`EpisodeConfig.labels`), no threshold copied.
 
 - **fall**: roll or pitch past ``fall_tilt_deg`` (45 deg); no vertical-speed test.
 - **off map**: the base within ``off_map_margin_m`` (0.3 m) of the terrain's edge (a fall).
@@ -56,6 +57,16 @@ class EpisodeConfig:
     loop's margin, tighter than the labels' 0.6 m (a run's robot may drive near the edge)."""
     replan_s: float = 20.0
     """Re-plan after this long on one plan, seconds."""
+    min_score: float = 0.0
+    """The least score (``planner.rerank``'s, in [0, 1]: the covered minimum times the reach)
+    a candidate needs to be executed, with modulation; when none reaches it the loop samples
+    again (``resample_rounds``), turns to look (the state machine's looks) and only then counts
+    a plan failure, so it never drives a path scored below it (``episode``'s module
+    docstring). 0: off (every candidate is usable, as before the minimum). Without modulation
+    (the planner's first candidate, the paper's baseline) it does not apply."""
+    resample_rounds: int = 2
+    """Times a planning step below ``min_score`` samples again (``candidates.plan_step``: more
+    candidates at a higher temperature) before it turns to look."""
 
     def __post_init__(self) -> None:
         for name in ("timeout_s", "stuck_window_s", "stuck_m", "replan_s"):
@@ -67,6 +78,18 @@ class EpisodeConfig:
             "max_interventions",
             "an integer >= 0",
             self.max_interventions,
+        )
+        check_field(
+            math.isfinite(self.min_score) and 0.0 <= self.min_score <= 1.0,
+            "min_score",
+            "a score in [0, 1]",
+            self.min_score,
+        )
+        check_field(
+            int(self.resample_rounds) == self.resample_rounds and self.resample_rounds >= 0,
+            "resample_rounds",
+            "an integer >= 0",
+            self.resample_rounds,
         )
         check_field(
             0 < self.fall_tilt_deg <= 180,

@@ -8,9 +8,14 @@ all ``runs x modes`` episodes in one :class:`~vamos_sim.nav.episode.EpisodeBatch
 step call per control step for all). The episode itself (settle, state machine, interventions,
 terminations, time-out) is ``episode.py``'s, shared with the gymnasium env; what is the
 runner's is the planning step's decision, :class:`Chooser`: propose, walk the candidates onto
-the ground (``candidates.ground_candidates``), score them with the affordance model, pick by
-mode. Progress (``vamos_sim.logs.progress``) counts simulated seconds over the batch: each run
-up to its time-out, a run that ends adding the rest of its time-out at once.
+the ground and score them with the affordance model (``candidates.plan_step``, the env's too:
+the covered minimum times the reach), pick by mode. With modulation a candidate below
+``RunConfig.min_score`` is never picked: when none reaches it the step samples again, then
+decides ``episode.LOOK`` (turn to look, then a plan failure); without modulation the minimum
+does not apply (the baseline is the planner's first candidate, whatever its score).
+
+Progress (``vamos_sim.logs.progress``) counts simulated seconds over the batch: each run up to
+its time-out, a run that ends adding the rest of its time-out at once.
 
 **Observers.** Inside ``with observe(obs):`` every ``run_batch`` tells ``obs`` (a
 :class:`RunObserver`) what it does: the batch's scene and jobs, each run's base pose every 0.5 s,
@@ -34,13 +39,13 @@ from numpy.typing import NDArray
 
 from vamos_sim.errors import check_field
 from vamos_sim.logs import progress
-from vamos_sim.nav.candidates import MAP_MARGIN_M, ground_candidates
-from vamos_sim.nav.episode import EpisodeBatch, EpisodeResult, run_rng, run_start
+from vamos_sim.nav.candidates import MAP_MARGIN_M, plan_step
+from vamos_sim.nav.episode import LOOK, Decision, EpisodeBatch, EpisodeResult, run_rng, run_start
 from vamos_sim.nav.proposer import PlannerView, Proposer
 from vamos_sim.nav.rules import EpisodeConfig
 from vamos_sim.nav.scenarios import Scenario
-from vamos_sim.nav.sensing import SensingConfig, elevation_map
-from vamos_sim.planner import Affordance, rerank
+from vamos_sim.nav.sensing import SensingConfig
+from vamos_sim.planner import Affordance
 from vamos_sim.robots import get_robot
 
 log = logging.getLogger(__name__)
@@ -91,12 +96,12 @@ class RunResult(EpisodeResult):
     mode: Selection
     """Selection mode."""
     offered: list[list[str]] = field(default_factory=list)
-    """Per planning step, the labels of the candidates offered."""
+    """Per planning step that chose a candidate, the labels of the candidates offered."""
     chosen: list[str] = field(default_factory=list)
-    """Per planning step, the label of the candidate chosen."""
+    """Per planning step that chose a candidate, the label of the candidate chosen."""
     scores: list[list[float]] = field(default_factory=list)
-    """Per planning step, the affordance score of each candidate (both modes: the model is
-    evaluated either way, only the choice differs)."""
+    """Per planning step that chose a candidate, the score of each candidate (``plan_step``'s;
+    both modes: the model is evaluated either way, only the choice differs)."""
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -114,7 +119,8 @@ class PlanStep:
     candidates: list[NDArray[np.float64]]
     """Per scored candidate, (k, 2) world (x, y) metres, from the robot's position."""
     scores: NDArray[np.float64]
-    """(len(candidates),) affordance score of each, in [0, 1]."""
+    """(len(candidates),) score of each, in [0, 1] (``candidates.plan_step``'s: the covered
+    minimum affordance times the reach)."""
     chosen: int
     """Index into ``candidates`` of the one taken (this run's selection mode)."""
     heights: NDArray[np.float32]
@@ -156,8 +162,9 @@ def observe(observer: RunObserver) -> Iterator[RunObserver]:
 
 class Chooser:
     """``bench``'s decision of a planning step (an ``episode.Decide``): propose, walk the
-    candidates onto the ground, score them with the affordance model, pick by each job's mode.
-    Records each step in the job's :class:`RunResult` and tells the observer."""
+    candidates onto the ground, score them with the affordance model (sampling again below the
+    minimum, with modulation), pick by each job's mode. Records each step that chose a candidate
+    in the job's :class:`RunResult` and tells the observer."""
 
     def __init__(
         self,
@@ -172,28 +179,37 @@ class Chooser:
         self.rngs = [run_rng(cfg.seed, r.run, "planner") for r in results]
         self.map_rngs = [run_rng(cfg.seed, r.run, "map") for r in results]
 
-    def __call__(self, k: int, t: float, view: PlannerView) -> NDArray[np.float64] | None:
-        """Job ``k``'s plan at run time ``t`` s: (m, 2) world waypoints, or None."""
+    def __call__(self, k: int, t: float, view: PlannerView) -> Decision:
+        """Job ``k``'s plan at run time ``t`` s: (m, 2) world waypoints, ``LOOK`` (with
+        modulation, none reached ``cfg.min_score`` after sampling again) or None (none reached
+        the ground; with a minimum, ``LOOK``)."""
         cfg, res = self.cfg, self.results[k]
-        cands = ground_candidates(
-            view, self.proposer.propose(view, self.rngs[k]), cfg.sensing, cfg.map_margin_m
+        # The minimum is modulation's: without it the baseline is the planner's first candidate
+        # whatever its score (the paper's), scored all the same for the record.
+        min_score = cfg.min_score if res.mode == "with" else 0.0
+        step = plan_step(
+            view,
+            self.proposer,
+            self.rngs[k],
+            sensing=cfg.sensing,
+            map_margin_m=cfg.map_margin_m,
+            affordance=self.affordance,
+            map_rng=self.map_rngs[k],
+            min_score=min_score,
+            resample_rounds=cfg.resample_rounds,
         )
-        if not cands.world:
-            return None
-        here = np.array([view.pose.x, view.pose.y])
-        heights, origin = elevation_map(view.terrain, here, cfg.sensing, self.map_rngs[k])
-        # Only what the map holds can be scored (rerank scores points off the map 0): each
-        # candidate is cut where it leaves the map, less a margin (ground_candidates); and scored
-        # from where the robot stands, since it drives that first stretch too.
-        paths = [np.vstack([here, w]) for w in cands.world]
-        cell = view.terrain.cell_size
-        rr = rerank([p - origin for p in paths], self.affordance, heights, cell, mode="greedy")
-        pick = rr.chosen if res.mode == "with" else 0
+        cands, rr = step.candidates, step.ranked
+        usable = step.usable
+        if rr is None or not usable.any():
+            return LOOK if min_score > 0 else None
+        pick = int(np.argmax(np.where(usable, rr.scores, -1.0))) if res.mode == "with" else 0
         labels = cands.labels
         res.offered.append(labels)
         res.chosen.append(labels[pick])
         res.scores.append([round(float(s), 4) for s in rr.scores])
         if self.observer is not None:
+            assert step.heights is not None
+            here = np.array([view.pose.x, view.pose.y])
             self.observer.plan(
                 k,
                 t,
@@ -202,11 +218,11 @@ class Chooser:
                     pixel_paths=cands.proposal.pixel_paths,
                     labels=cands.proposal.labels,
                     keep=cands.keep,
-                    candidates=paths,
+                    candidates=[np.vstack([here, w]) for w in cands.world],
                     scores=np.asarray(rr.scores, dtype=np.float64),
-                    chosen=int(pick),
-                    heights=heights,
-                    origin=np.asarray(origin, dtype=np.float64),
+                    chosen=pick,
+                    heights=step.heights,
+                    origin=np.asarray(cands.origin, dtype=np.float64),
                 ),
             )
         return cands.world[pick]

@@ -8,10 +8,20 @@ at the goal (``done``), or by the caller's time-out.
 
 Each control step the episode (``episode.py``) calls :meth:`StateMachine.update` with what the
 robot senses and gets an :class:`Action`: ``"plan"`` (the episode waits for its caller's
-decision, then calls :meth:`StateMachine.set_plan`, or :meth:`StateMachine.plan_failed` if no
-candidate survived), ``"rotate"`` (turn in place, sign of ``turn``), ``"track"`` (follow
-``waypoints``), ``"hold"`` (stand still: after a planning step that gave nothing, before the
-next) or ``"done"``.
+decision, then calls :meth:`StateMachine.set_plan`, :meth:`StateMachine.look` if no candidate
+reached the minimum score, or :meth:`StateMachine.plan_failed` if no candidate survived),
+``"rotate"`` (turn in place, sign of ``turn``: toward an unseen goal, or a look), ``"track"``
+(follow ``waypoints``), ``"hold"`` (stand still: after a planning step that gave nothing, before
+the next) or ``"done"``.
+
+**Looks.** When no candidate reaches the minimum score (``EpisodeConfig.min_score``) the loop
+turns to look before it counts a failure: the first look turns to ``look_deg`` past the goal's
+bearing on the goal's side, the second as far on the other side, each then planning again; once
+the ``looks`` of a stretch (since the last plan or put-back) are spent, :meth:`look` says so and
+the caller counts a plan failure. A look ends at its heading, after ``look_s``, or once the base
+has moved ``look_travel_m`` from where the looking began, whichever comes first: a robot that
+cannot turn in place (Hound, a car: its tightest turn carries it 0.43 m forward per 30 deg)
+looks only that far, since a look is a motion no candidate's score covers.
 """
 
 from __future__ import annotations
@@ -25,6 +35,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 Mode = Literal["plan", "rotate", "track", "hold", "done"]
+_LOOK_TOL = math.radians(3.0)
+"""A look has reached its heading within this, radians."""
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -48,11 +60,32 @@ class StateMachineConfig:
     retry_s: float = 1.0
     """After a planning step that gave no usable candidate, hold still this long before
     planning again, seconds."""
+    looks: int = 2
+    """Looks (module docstring) per stretch before a planning step below the minimum score is
+    a plan failure."""
+    look_deg: float = 30.0
+    """A look's heading past the goal's bearing, degrees (the goal stays in the 80 deg image)."""
+    look_s: float = 3.0
+    """Longest look, seconds."""
+    look_travel_m: float = 0.05
+    """Looks end once the base has moved this far from where the looking began, metres."""
 
     def __post_init__(self) -> None:
         if int(self.track_m) != self.track_m or not 1 <= self.track_m <= 5:
             raise ValueError(f"track_m must be an integer in [1, 5], got {self.track_m!r}.")
-        for name in ("replan_s", "reach_m", "waypoint_m", "goal_m", "approach_m", "retry_s"):
+        if int(self.looks) != self.looks or self.looks < 0:
+            raise ValueError(f"looks must be an integer >= 0, got {self.looks!r}.")
+        for name in (
+            "replan_s",
+            "reach_m",
+            "waypoint_m",
+            "goal_m",
+            "approach_m",
+            "retry_s",
+            "look_deg",
+            "look_s",
+            "look_travel_m",
+        ):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be a positive number, got {v!r}.")
@@ -89,6 +122,10 @@ class StateMachine:
         self.retry_until = -math.inf
         self.plans = 0
         self.reached: list[tuple[float, float]] = []  # tracked waypoints reached, in order
+        self.looks = 0  # looks taken this stretch
+        self._look: tuple[float, float] | None = None  # (target yaw rad, started at s)
+        self._look_from = np.zeros(2)  # where this stretch's looking began, metres
+        self._look_side = 1.0
 
     @property
     def goal(self) -> tuple[float, float]:
@@ -134,6 +171,13 @@ class StateMachine:
             if self.plan_index < len(self.plan) and t - self.plan_time < cfg.replan_s:
                 return Action("track", waypoints=self.plan[self.plan_index :])
             self.plan = None
+        if self._look is not None:
+            yaw_to, started = self._look
+            err = (yaw_to - yaw + math.pi) % (2 * math.pi) - math.pi
+            moved = math.hypot(*(xy - self._look_from))
+            if abs(err) > _LOOK_TOL and t - started < cfg.look_s and moved < cfg.look_travel_m:
+                return Action("rotate", turn=err)
+            self._look = None  # looked: plan again
         if t < self.retry_until:
             return Action("hold")
         if not (goal_in_view() if callable(goal_in_view) else goal_in_view):
@@ -149,13 +193,34 @@ class StateMachine:
         self.plan_index = 0
         self.plan_time = t
         self.plans += 1
+        self.looks, self._look = 0, None
 
     def plan_failed(self, t: float) -> None:
         """No usable candidate: hold still for ``retry_s``, then plan again."""
         self.plan = None
+        self._look = None
         self.retry_until = t + self.config.retry_s
+
+    def look(self, t: float, xy: NDArray[np.float64], yaw: float) -> bool:
+        """No candidate reached the minimum score: turn to look (the stretch's next look, module
+        docstring) and plan again when it ends, True; the stretch's looks are spent, False (the
+        caller counts a plan failure). xy: (2,) metres, world frame; yaw: radians."""
+        cfg = self.config
+        if self.looks >= cfg.looks:
+            return False
+        if self.looks == 0:
+            self._look_from = np.asarray(xy, dtype=np.float64)[:2].copy()
+            self._look_side = 1.0 if self.bearing(xy, yaw) >= 0 else -1.0
+        side = self._look_side if self.looks % 2 == 0 else -self._look_side
+        g = self.goal
+        to_goal = math.atan2(g[1] - xy[1], g[0] - xy[0])
+        self._look = (to_goal + side * math.radians(cfg.look_deg), t)
+        self.looks += 1
+        self.plan = None
+        return True
 
     def restart(self, t: float) -> None:
         """After an intervention (the robot was put back): forget the plan, plan afresh."""
         self.plan = None
         self.retry_until = -math.inf
+        self.looks, self._look = 0, None

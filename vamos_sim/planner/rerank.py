@@ -1,9 +1,28 @@
 """Re-ranking planner candidates by affordance (section "Affordance Conditional Modulation").
 
 Each candidate world path is densified (the release samples 20 points a segment), every point is
-scored by the affordance F at the path's heading there, a path's score is its minimum ("a path is
-blocked if even one of its elements is blocked"), and one path is chosen greedily (argmax) or by
-sampling from ``softmax(F / beta)``.
+scored by the affordance F at the path's heading there, a path's covered score is its minimum ("a
+path is blocked if even one of its elements is blocked"), and one path is chosen greedily (argmax)
+or by sampling from ``softmax(F / beta)``.
+
+**A candidate cut short** (where it leaves the image, goes behind something, or leaves the
+elevation map) is scored on what it leaves unknown as well as what it covers, when the goal is
+given (``rerank(..., goal=...)``; the closed loop always gives it). The rest of the way is taken
+as the straight line from the candidate's end to the goal, and scored as unknown cells are
+scored (0: the affordance gates a mostly unknown neighbourhood to 0); the path's score is the
+length-weighted mean of its covered part (scored by its minimum) and that unknown remainder,
+over the first ``reach_m`` metres (6 m) of the route the candidate implies (its own points, then
+the remainder)::
+
+    score = covered * reach,   reach = min(L, reach_m) / min(L + d, reach_m)   (:func:`reach`)
+
+with ``L`` the candidate's length from its first point and ``d`` the distance from its last
+point to the goal. A candidate that ends at the goal, or covers ``reach_m`` metres, has
+``reach = 1`` and scores as the paper's minimum; a shorter one scores its minimum times the
+share of the route it covers. So one that stops short cannot beat one that goes on over the same
+ground merely by being shorter: its minimum is at most as high as the longer one's on that
+ground would be, and its reach is lower (``tests/test_nav_loop_rules.py``). 6 m: the candidates
+of the built-in scenes are 3-7 m long (the 16 m map cut 1 m inside its edge leaves 7 m ahead).
 
 The affordance is anything with the signature of
 :meth:`vamos_sim.affordance.AffordanceModel.score` (:class:`Affordance`), so a trained model is
@@ -27,6 +46,9 @@ from numpy.typing import ArrayLike, NDArray
 
 RELEASE_POINTS_PER_SEGMENT = 20
 """Points sampled on each segment of a candidate by the released VAMOS re-ranker."""
+REACH_M = 6.0
+"""Metres of the route a candidate implies over which its reach is measured (:func:`reach`): a
+candidate this long, or one that ends at the goal, is full (module docstring)."""
 
 
 class Affordance(Protocol):
@@ -52,9 +74,16 @@ class RerankResult:
     chosen: int
     """Index of the chosen candidate."""
     scores: NDArray[np.float64]
-    """(P,) path scores: the minimum affordance along each densified path."""
+    """(P,) path scores, in [0, 1]: ``covered * reach`` (module docstring); without a goal,
+    ``covered``."""
+    covered: NDArray[np.float64]
+    """(P,) the minimum affordance along each densified path (the paper's path score)."""
+    reach: NDArray[np.float64]
+    """(P,) the share of its route each candidate covers, in [0, 1] (:func:`reach`; all 1
+    without a goal)."""
     bound_index: NDArray[np.int64]
-    """(P,) index, into the densified path, of the point that bounds each score (first argmin)."""
+    """(P,) index, into the densified path, of the point that bounds each covered score (first
+    argmin)."""
     bound_points: NDArray[np.float64]
     """(P, 2) metres, map frame: those bounding points."""
     probabilities: NDArray[np.float64] | None
@@ -98,6 +127,21 @@ def densify(
     pts = (p[:-1, None, :] + s[None, :, None] * seg[:, None, :]).reshape(-1, 2)
     hd = np.repeat(heading, n)
     return np.vstack([pts, p[-1:]]), np.append(hd, heading[-1])
+
+
+def reach(path: ArrayLike, goal: ArrayLike, reach_m: float = REACH_M) -> float:
+    """The share, in [0, 1], of the route a candidate implies that it covers (module docstring).
+
+    path: (k, 2) metres, its first point where the robot stands; goal: (2,) metres, the same
+    frame. With ``L`` the path's length and ``d`` the distance from its last point to the goal:
+    ``min(L, reach_m) / min(L + d, reach_m)``; 1 when both are 0 (at the goal already).
+    Hand-worked: a straight 3 m path toward a goal 10 m away, ``reach_m`` 6: 3 / 6 = 0.5; the
+    same path toward a goal 4 m away: 3 / 4; a 7 m path: 1."""
+    p = np.asarray(path, dtype=np.float64)[:, :2]
+    length = float(np.hypot(*np.diff(p, axis=0).T).sum()) if len(p) > 1 else 0.0
+    d = float(np.hypot(*(np.asarray(goal, dtype=np.float64)[:2] - p[-1])))
+    route = min(length + d, reach_m)
+    return 1.0 if route <= 0.0 else min(length, reach_m) / route
 
 
 def softmax_probabilities(scores: ArrayLike, beta: float) -> NDArray[np.float64]:
@@ -152,6 +196,8 @@ def rerank(
     beta: float = 0.1,
     rng: np.random.Generator | None = None,
     points_per_segment: int = RELEASE_POINTS_PER_SEGMENT,
+    goal: ArrayLike | None = None,
+    reach_m: float = REACH_M,
 ) -> RerankResult:
     """Score candidate paths by affordance and choose one.
 
@@ -163,6 +209,9 @@ def rerank(
     ``softmax(scores / beta)`` with ``rng``. beta: softmax temperature (> 0; the paper gives no
     value, 0.1 here). rng: required in softmax mode (no global random state).
     points_per_segment: densification (the release: 20).
+    goal: (2,) metres, the map's frame: score each candidate on what it leaves unknown on the
+    way there too (``covered * reach``, module docstring), its first point being where the robot
+    stands; None: the covered score alone (the paper's). reach_m: metres (> 0), :func:`reach`.
     """
     paths = _check_candidates(candidates)
     h = _check_map(heights, cell_size)
@@ -172,6 +221,13 @@ def rerank(
         raise ValueError(
             f"points_per_segment must be a positive integer, got {points_per_segment!r}."
         )
+    goal_xy: NDArray[np.float64] | None = None
+    if goal is not None:
+        goal_xy = np.asarray(goal, dtype=np.float64).reshape(-1)
+        if goal_xy.shape != (2,) or not np.all(np.isfinite(goal_xy)):
+            raise ValueError(f"goal must be a finite (x, y) in metres, got {goal!r}.")
+        if not (math.isfinite(reach_m) and reach_m > 0):
+            raise ValueError(f"reach_m must be a positive number of metres, got {reach_m!r}.")
     if mode == "softmax":
         if not (math.isfinite(beta) and beta > 0):
             raise ValueError(f"beta must be a positive temperature, got {beta!r}.")
@@ -205,7 +261,12 @@ def rerank(
         )
     per_path = np.split(f, np.cumsum(sizes)[:-1])
     bound_index = np.array([int(np.argmin(s)) for s in per_path], dtype=np.int64)
-    scores = np.array([s[i] for s, i in zip(per_path, bound_index, strict=True)])
+    covered = np.array([s[i] for s, i in zip(per_path, bound_index, strict=True)])
+    if goal_xy is None:
+        share = np.ones(len(paths))
+    else:
+        share = np.array([reach(p, goal_xy, reach_m) for p in paths])
+    scores = covered * share
     bound_points = np.stack([d[0][i] for d, i in zip(dense, bound_index, strict=True)])
 
     probabilities: NDArray[np.float64] | None = None
@@ -218,6 +279,8 @@ def rerank(
     return RerankResult(
         chosen=chosen,
         scores=scores,
+        covered=covered,
+        reach=share,
         bound_index=bound_index,
         bound_points=bound_points,
         probabilities=probabilities,
