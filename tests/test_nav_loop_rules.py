@@ -259,3 +259,88 @@ def test_every_candidate_blocked_never_drives_into_the_wall() -> None:
     # Without the minimum the best of the blocked candidates is driven: into the wall.
     res0, x0 = _run_wall(0.0)
     assert res0.plans >= 1 and res0.below_min == 0 and x0 > WALL_X - 1.0, (x0, res0.events)
+
+
+# --- the gymnasium env's mask ------------------------------------------------------------------
+
+
+def _gap_scene() -> Scenario:
+    """10 m x 8 m, the wall of :func:`_wall_scene` with a 1.5 m gap at y = 4.0-5.5 m; a route
+    straight into the wall and one through the gap."""
+    x = (np.arange(200) + 0.5) * CELL
+    y = (np.arange(160) + 0.5) * CELL
+    h = np.zeros((160, 200), np.float32)
+    h[np.ix_((y < 4.0) | (y >= 5.5), (x >= WALL_X) & (x < WALL_X + 0.5))] = 0.8
+    routes = (
+        Route(name="straight", points=np.array([[2.0, 3.0], [9.0, 3.0]])),
+        Route(name="gap", points=np.array([[2.0, 3.0], [4.5, 4.75], [6.0, 4.75], [9.0, 3.0]])),
+    )
+    return Scenario(
+        name="gap",
+        seed=0,
+        terrain=Terrain(h, CELL),
+        start=(2.0, 3.0, 0.0),
+        goal=(9.0, 3.0),
+        routes=routes,
+        start_jitter=(0.0, 0.0),
+    )
+
+
+def test_the_env_masks_out_the_candidates_below_the_minimum() -> None:
+    gym = pytest.importorskip("gymnasium")
+    import vamos_sim.nav.envs as envs
+
+    sc = _gap_scene()
+    # No minimum (the default): every candidate on the ground is offered, as before.
+    env = gym.make(envs.NAV_ID, scenario=sc, robot="hound", timeout_s=30.0)
+    obs, info = env.reset(seed=0)
+    n = len(info["labels"])
+    assert (
+        info["outcome"] == "plan"
+        and info["scores"] is None
+        and {"straight", "gap"} <= set(info["labels"])
+    )
+    assert obs["candidate_mask"].tolist() == [1] * n + [0] * (envs.MAX_CANDIDATES - n)
+    env.close()
+
+    env = gym.make(
+        envs.NAV_ID, scenario=sc, robot="hound", timeout_s=30.0, min_score=0.2,
+        affordance=WallAffordance(),
+    )  # fmt: skip
+    obs, info = env.reset(seed=0)
+    steps = 0
+    while info["outcome"] == "plan":
+        mask, scores, labels = obs["candidate_mask"], np.array(info["scores"]), info["labels"]
+        n = len(labels)
+        assert mask[:n].tolist() == (scores >= 0.2).astype(int).tolist() and mask[n:].sum() == 0
+        assert mask.any()  # a decision always has a row to take
+        if steps == 0:  # at the start: the wall's candidates masked out, the gap's offered
+            assert {labels[i] for i in np.flatnonzero(mask)} == {"gap"}
+            assert {labels[i] for i in np.flatnonzero(mask[:n] == 0)} == {"straight"}
+            bad = int(np.flatnonzero(mask[:n] == 0)[0])
+            t0 = env.unwrapped.t
+            with pytest.raises(ValueError, match=rf"action {bad} is masked out.*below min_score"):
+                env.step(bad)
+            assert env.unwrapped.t == t0  # nothing was stepped
+            env.action_space.seed(0)
+            assert {int(env.action_space.sample()) for _ in range(100)} == set(
+                np.flatnonzero(mask).tolist()
+            )
+        obs, _, _, _, info = env.step(int(np.flatnonzero(mask)[0]))
+        steps += 1
+    assert info["outcome"] == "goal" and steps >= 2  # through the gap
+    env.close()
+
+
+def test_the_env_with_every_candidate_below_the_minimum_offers_none_and_stays_put() -> None:
+    pytest.importorskip("gymnasium")
+    from vamos_sim.nav.envs import NavEnv
+
+    env = NavEnv(_wall_scene(), "hound", timeout_s=30.0, min_score=0.2, affordance=WallAffordance())
+    obs, info = env.reset(seed=0)
+    # No decision is offered: it looked, held and stalled (the env's first stall ends it).
+    assert info["outcome"] == "stuck" and obs["candidate_mask"].sum() == 0
+    res = env.batch.results[0]
+    assert res.plans == 0 and res.below_min >= 2 and res.looks >= 1
+    assert env.q[0] - 2.0 < 0.1
+    env.close()

@@ -25,19 +25,27 @@ around the robot on 0.25 m cells, metres relative to the ground under the robot 
 ``elevation_known`` (64, 64) 1 where known. Row = y, column = x of the world, the robot at the
 centre.
 
-``candidate_mask`` (P,) int8: 1 for each row holding a candidate, which are rows 0..n-1 (n >= 1
-at a decision: the scripted planner's samples whose pixel path reaches the ground ahead, in its
-order, at most P); 0 for the empty rows after them, and everywhere once the episode has ended
-(no decision pending). Nothing else filters it: every candidate the planner proposed and that
-can be walked onto the ground is offered, whatever an affordance model would score it.
+The candidates of a decision are rows 0..n-1 (n >= 1: the planner's samples whose pixel path
+reaches the ground ahead, in its order, at most P). ``candidate_mask`` (P,) int8: 1 for each row
+the agent may take; 0 for the empty rows after the candidates, everywhere once the episode has
+ended (no decision pending), and, with a minimum score (``min_score > 0``), for every candidate
+below it (**masked out**: its pixels are still in ``candidates``). The score is ``bench``'s
+(``candidates.plan_step``: the affordance model's minimum along the candidate times its reach,
+the share of the route to the goal it covers), by the robot's shipped model or ``affordance``;
+``info["scores"]`` holds it per row (None without a minimum). A decision always has a row at 1:
+when no candidate reaches the minimum after sampling again, the env does not ask the agent; the
+episode turns to look, then holds and plans again (``episode.LOOK``), as ``bench`` with
+modulation does, and may stall. With ``min_score = 0`` (the default) every candidate that can be
+walked onto the ground is offered, whatever an affordance model would score it.
 
 Action: ``Discrete(P)``, the row of the candidate to follow. An action outside the space
 (``99``, ``-1``, ``1.5``) or on a row whose mask entry is 0 raises ``ValueError`` naming the
 valid rows (nothing is stepped); with an all-zero mask (the episode has ended) the action is not
 used. ``env.action_space.sample()`` draws among the current candidates (the mask of the last
 observation); ``sample(mask=...)`` as in gymnasium. :meth:`NavEnv.step_path` gives a pixel path
-of one's own instead. The robot (its default controller, physics) then tracks the path's first m
-waypoints, re-plans after 20 s, rotates while the goal is out of view, until the next decision.
+of one's own instead (refused below the minimum score). The robot (its default controller,
+physics) then tracks the path's first m waypoints, re-plans after 20 s, rotates while the goal
+is out of view, until the next decision.
 Reward 1 on reaching the goal, -1 on a fall or a stall (no interventions here), else 0;
 ``truncated`` at the time-out.
 
@@ -49,7 +57,8 @@ and the agent's action decides it. The candidates are those ``bench`` scores
 the randomness is a run's: ``reset(seed=s)`` starts run 0 of seed ``s`` (its start jitter and
 planner samples drawn as ``bench --seed s`` draws its run 0's), each ``reset()`` after it the
 next run of that seed; so following candidate 0 at every decision reproduces ``bench``'s run
-without modulation on the same seed (with ``max_interventions = 0``).
+without modulation on the same seed (with ``max_interventions = 0`` and no minimum: the
+minimum is modulation's, and does not apply to ``bench`` without it).
 """
 
 from __future__ import annotations
@@ -61,13 +70,14 @@ import numpy as np
 from gymnasium import spaces
 from numpy.typing import NDArray
 
-from vamos_sim.nav.candidates import MAP_MARGIN_M, ground_candidates
-from vamos_sim.nav.episode import EpisodeBatch, run_rng, run_start
-from vamos_sim.nav.proposer import PATH_POINTS, Proposal
+from vamos_sim.nav.candidates import MAP_MARGIN_M, PlanningStep, plan_step
+from vamos_sim.nav.episode import LOOK, EpisodeBatch, run_rng, run_start
+from vamos_sim.nav.proposer import PATH_POINTS, PlannerView, Proposal
 from vamos_sim.nav.rules import EpisodeConfig
 from vamos_sim.nav.scenario_file import load_scenario, proposer_for
 from vamos_sim.nav.scenarios import SCENARIOS, Scenario
 from vamos_sim.nav.sensing import SensingConfig, elevation_map
+from vamos_sim.planner import Affordance
 from vamos_sim.robots import get_robot, robots
 
 MAX_CANDIDATES = 8
@@ -107,12 +117,17 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         timeout_s: float = 180.0,
         stuck_window_s: float = 8.0,
         stuck_m: float = 0.3,
+        min_score: float = 0.0,
+        affordance: str | Affordance | None = None,
     ) -> None:
         """scenario: a built-in name, a scenario file (``.json``) or a ``Scenario``; robot: a
         registered robot; proposer: ``"scripted"`` (``scenario_file.proposer_for``); scene_seed:
         a built-in's seed (default 0; a file is one scene: refused with one); ``reset(seed)``
         seeds the start jitter and the planner; timeout_s: episode time-out, seconds;
-        stuck_window_s, stuck_m: the stall test (``EpisodeConfig``)."""
+        stuck_window_s, stuck_m: the stall test (``EpisodeConfig``); min_score: the least score a
+        candidate needs to be offered (``EpisodeConfig.min_score``; 0: none, the module
+        docstring); affordance: what scores them when there is a minimum, a model directory or
+        an ``Affordance`` (default: the robot's shipped model)."""
         if scene_seed is not None and not (isinstance(scenario, str) and scenario in SCENARIOS):
             raise ValueError(
                 f"scene_seed={scene_seed!r} builds a built-in scenario from a seed; "
@@ -127,8 +142,20 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         self.robot = robot
         self.timeout_s, self.stuck_window_s, self.stuck_m = timeout_s, stuck_window_s, stuck_m
         self.episode_config = EpisodeConfig(
-            timeout_s=timeout_s, stuck_window_s=stuck_window_s, stuck_m=stuck_m, max_interventions=0
+            timeout_s=timeout_s,
+            stuck_window_s=stuck_window_s,
+            stuck_m=stuck_m,
+            max_interventions=0,
+            min_score=min_score,
         )
+        self.affordance: Affordance | None = None
+        if min_score > 0:
+            if affordance is None or isinstance(affordance, str):
+                from vamos_sim import affordance as aff
+
+                self.affordance = aff.load(affordance or robot, robot=robot)
+            else:
+                self.affordance = affordance
         self.sensing = SensingConfig()
         self.batch = EpisodeBatch(
             self.scenario, get_robot(robot), self.episode_config, 1, num_threads=1
@@ -149,6 +176,8 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         self._world: list[NDArray[np.float64]] = []
         self._labels: list[str] = []
         self._pixels: list[NDArray[np.float64]] = []
+        self._usable = np.zeros(0, dtype=bool)
+        self._scores: list[float] | None = None
         self._seed: int | None = None
         self._run = 0
 
@@ -166,9 +195,10 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
             self._run += 1
         start = run_start(self.scenario, self._seed, self._run)
         self._planner_rng = run_rng(self._seed, self._run, "planner")
+        self._map_rng = run_rng(self._seed, self._run, "map")
         self.batch.reset(start[None])
         outcome = self._advance()
-        return self._observe(), {"outcome": outcome, "labels": list(self._labels)}
+        return self._observe(), {"outcome": outcome, **self._info()}
 
     def step(
         self, action: int
@@ -181,11 +211,11 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
             )
         a = int(action)
         if self._world:
-            if a >= len(self._world):
-                rows = f"0..{len(self._world) - 1}" if len(self._world) > 1 else "0"
+            if a >= len(self._world) or not self._usable[a]:
                 raise ValueError(
-                    f"action {a} is masked out: candidate_mask[{a}] is 0 (rows {rows} hold this "
-                    "decision's candidates); give one of those, e.g. env.action_space.sample()"
+                    f"action {a} is masked out: candidate_mask[{a}] is 0 (rows "
+                    f"{_rows(self._usable)} hold this decision's candidates"
+                    f"{self._below_min(a)}); give one of those, e.g. env.action_space.sample()"
                 )
             self.batch.decide(0, self._world[a])
         outcome = self._advance()
@@ -197,7 +227,7 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
             reward,
             terminated,
             truncated,
-            {"outcome": outcome, "t": self.t, "labels": list(self._labels)},
+            {"outcome": outcome, "t": self.t, **self._info()},
         )
 
     def step_path(
@@ -205,16 +235,23 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
     ) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Follow a (k, 2) pixel path of one's own (pixels of the current image)."""
         path = np.asarray(pixel_path, dtype=np.float64)
-        proposal = Proposal(pixel_paths=[path], labels=["given"])
-        cands = ground_candidates(self.batch.view(0), proposal, self.sensing, MAP_MARGIN_M)
-        if not cands.world:
+        given = _Given(Proposal(pixel_paths=[path], labels=["given"]))
+        step = self._plan(self.batch.view(0), given, resample=False)
+        if not step.candidates.world:
             raise ValueError(
                 "step_path: the pixel path does not reach the ground ahead of the robot (fewer "
                 "than 2 of its points land on the terrain, leading away); give pixels of the "
                 "ground in the current image"
             )
+        if self._world and not step.usable[0]:
+            assert step.scores is not None
+            raise ValueError(
+                f"step_path: the path scores {step.scores[0]:.3f}, below min_score "
+                f"{self.episode_config.min_score} (it is not executed); give another, or a row "
+                "whose candidate_mask entry is 1"
+            )
         if self._world:  # at a decision: this path is the choice
-            self._world, self._labels, self._pixels = cands.world, ["given"], [path]
+            self._take(step)
         return self.step(0)
 
     def close(self) -> None:
@@ -234,24 +271,61 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
     def qv(self) -> NDArray[np.float64]:
         return self.batch.qvel(0)
 
+    def _plan(self, view: PlannerView, proposer: Any, *, resample: bool = True) -> PlanningStep:
+        """``bench``'s planning step (``candidates.plan_step``) on this env's proposer (or
+        ``proposer``), seeds, sensing and minimum."""
+        cfg = self.episode_config
+        return plan_step(
+            view,
+            proposer,
+            self._planner_rng,
+            sensing=self.sensing,
+            map_margin_m=MAP_MARGIN_M,
+            affordance=self.affordance,
+            map_rng=self._map_rng,
+            min_score=cfg.min_score,
+            resample_rounds=cfg.resample_rounds if resample else 0,
+        )
+
+    def _take(self, step: PlanningStep) -> None:
+        """The decision pending: ``step``'s candidates (the first ``MAX_CANDIDATES``)."""
+        cands, p = step.candidates, MAX_CANDIDATES
+        self._world, self._labels = cands.world[:p], cands.labels[:p]
+        self._pixels, self._usable = cands.pixel_paths[:p], step.usable[:p]
+        self._scores = (
+            None if step.scores is None else [round(float(s), 4) for s in step.scores[:p]]
+        )
+
     def _advance(self) -> str:
         """Simulate until the next decision; returns ``plan``, ``goal``, ``fall``, ``stuck`` or
-        ``timeout``. On ``plan``, ``self._world`` holds the candidates."""
+        ``timeout``. On ``plan``, ``self._world`` holds the candidates (at least one usable)."""
         batch = self.batch
         self._world = []  # no decision pending until one comes: the mask is all 0
         while batch.running[0]:
             if not len(batch.step()):
                 continue
-            view = batch.view(0)
-            prop = self.proposer.propose(view, self._planner_rng)
-            cands = ground_candidates(view, prop, self.sensing, MAP_MARGIN_M)
-            if cands.world:
-                self._world = cands.world[:MAX_CANDIDATES]
-                self._labels = cands.labels[:MAX_CANDIDATES]
-                self._pixels = cands.pixel_paths[:MAX_CANDIDATES]
+            step = self._plan(batch.view(0), self.proposer)
+            if step.candidates.world and step.usable[:MAX_CANDIDATES].any():
+                self._take(step)
                 return "plan"
-            batch.decide(0, None)
+            # Nothing to offer: none on the ground (a plan failure) or, with a minimum, none at
+            # it after sampling again (turn to look, then a plan failure), as bench decides.
+            batch.decide(0, LOOK if step.min_score > 0 else None)
         return batch.results[0].cause
+
+    def _info(self) -> dict[str, Any]:
+        pending = bool(self._world)
+        return {
+            "labels": list(self._labels),
+            "scores": list(self._scores) if pending and self._scores is not None else None,
+        }
+
+    def _below_min(self, a: int) -> str:
+        if a >= len(self._world) or self._scores is None:
+            return ""
+        return (
+            f"; row {a} scores {self._scores[a]}, below min_score {self.episode_config.min_score}"
+        )
 
     def _observe(self) -> dict[str, NDArray[Any]]:
         cam = self.rig.camera
@@ -263,7 +337,7 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         if self._world:
             for i, p in enumerate(self._pixels):
                 cands[i, : len(p)] = np.clip(p / size, 0.0, 1.0)
-                mask[i] = 1
+                mask[i] = int(self._usable[i])
         self._actions.current_mask = mask.copy()  # what sample() draws among
         t = self.scenario.terrain
         here = q[:2]
@@ -283,6 +357,24 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
             "elevation": np.clip(elev, -50.0, 50.0),
             "elevation_known": np.asarray(known, dtype=np.int8),
         }
+
+
+class _Given:
+    """A proposer of one given proposal (``step_path``)."""
+
+    def __init__(self, proposal: Proposal) -> None:
+        self.proposal = proposal
+
+    def propose(self, view: PlannerView, rng: np.random.Generator) -> Proposal:
+        return self.proposal
+
+
+def _rows(usable: NDArray[np.bool_]) -> str:
+    """The usable rows, ``0..n-1`` when they are the first n, else listed."""
+    rows = np.flatnonzero(usable).tolist()
+    if rows == list(range(len(rows))) and len(rows) > 1:
+        return f"0..{len(rows) - 1}"
+    return ", ".join(str(r) for r in rows)
 
 
 def _camel(name: str) -> str:
