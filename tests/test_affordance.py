@@ -159,6 +159,73 @@ def test_dense_map_equals_score_at_every_cell() -> None:
     )
 
 
+def test_dense_map_in_bands_blocks_and_threads_equals_score(monkeypatch) -> None:
+    """Headings off the bins (every sample at its own column offset), another cell size, blocks
+    whose last one is short, one and two threads (one heading on two: two bands of rows): all
+    ``score``."""
+    from vamos_sim.affordance import _dense
+
+    model = random_model(seed=3)
+    h = rough_map(37, 23, seed=2)
+    h[20:26, 3:9] = np.nan
+    a = np.array([0.3, 2.1, -1.0])
+    r, c, k = np.meshgrid(np.arange(37), np.arange(23), np.arange(3), indexing="ij")
+    p = np.column_stack([(c.ravel() + 0.5) * 0.07, (r.ravel() + 0.5) * 0.07])
+    s = model.score(h, 0.07, p, a[k.ravel()])
+    whole = model.dense(h, 0.07, headings=a)
+    np.testing.assert_allclose(whole[k.ravel(), r.ravel(), c.ravel()], s, atol=2e-6)
+    monkeypatch.setattr(_dense, "BLOCK_QUERIES", 100)  # blocks of 4 rows: 37 = 9 x 4 + 1
+    before = torch.get_num_threads()
+    try:
+        for threads in (1, 2):
+            torch.set_num_threads(threads)
+            np.testing.assert_allclose(model.dense(h, 0.07, headings=a), whole, atol=1e-6)
+            one = model.dense(h, 0.07, headings=a[1:2])  # 2 threads: rows 0..18, 18..37
+            assert torch.get_num_threads() == threads
+            np.testing.assert_allclose(one[0], whole[1], atol=1e-6)
+    finally:
+        torch.set_num_threads(before)
+    assert model.dense(h, 0.07, headings=[]).shape == (0, 37, 23)
+
+
+def test_dense_map_known_and_unknown_blocks_equal_score(monkeypatch) -> None:
+    """Blocks whose crops are all known take the shortcut (``Bm`` 1: half the operand), the
+    others (the map's edges, an unknown patch inside) the whole pass; both equal ``score``."""
+    from vamos_sim.affordance import _dense
+
+    model = random_model(seed=4)
+    h = rough_map(44, 40, seed=5)
+    h[30:33, 20:22] = np.nan
+    paths = {"known": 0, "whole": 0}
+    known, whole = _dense._scores_known, _dense._scores
+
+    def count_known(net, x, z0):
+        paths["known"] += x.shape[1]
+        return known(net, x, z0)
+
+    def count_whole(cfg, net, x, here):
+        paths["whole"] += x.shape[1]
+        return whole(cfg, net, x, here)
+
+    monkeypatch.setattr(_dense, "_scores_known", count_known)
+    monkeypatch.setattr(_dense, "_scores", count_whole)
+    monkeypatch.setattr(_dense, "BLOCK_QUERIES", 64)
+    dense = model.dense(h, 0.25)
+    assert paths["known"] > 0.1 * dense.size and paths["whole"] > 0.1 * dense.size, paths
+    r, c, k = np.meshgrid(np.arange(44), np.arange(40), np.arange(8), indexing="ij")
+    p = np.column_stack([(c.ravel() + 0.5) * 0.25, (r.ravel() + 0.5) * 0.25])
+    s = model.score(h, 0.25, p, HEADING_BINS[k.ravel()])
+    np.testing.assert_allclose(dense[k.ravel(), r.ravel(), c.ravel()], s, atol=2e-6)
+
+
+def test_dense_map_of_a_map_far_above_zero() -> None:
+    """The heights' level does not change the crop's relative heights (``rel``); the dense map
+    of a map 1,000 m up equals that of the map at 0 m to float32 rounding of the scores."""
+    model = random_model(seed=1)
+    h = rough_map(30, 30).astype(np.float64)
+    np.testing.assert_allclose(model.dense(h + 1000.0, 0.1), model.dense(h, 0.1), atol=2e-6)
+
+
 def test_onnx_matches_torch() -> None:
     model = random_model()
     x = np.random.default_rng(0).normal(size=(64, model.net.n_inputs)).astype(np.float32)

@@ -83,6 +83,22 @@ def test_turned_scenes_score_the_same(robot: str) -> None:
 
 
 @pytest.mark.parametrize("robot", ["spot", "hound"])
+def test_dense_map_equals_score(robot: str) -> None:
+    """The dense map (``model.dense``, one batched pass) of a random rough map with unknown
+    cells: the shipped model's ``score`` at every cell and heading bin, within 1e-4."""
+    model = _model(robot)
+    rng = np.random.default_rng(5)
+    h = np.cumsum(rng.normal(0, 0.04, (48, 44)), axis=1) + 0.15 * (rng.random((48, 44)) > 0.85)
+    h[30:38, 5:12] = np.nan
+    dense = model.dense(h, 0.1)
+    assert dense.shape == (8, 48, 44) and dense.std() > 0.02
+    r, c, k = np.meshgrid(np.arange(48), np.arange(44), np.arange(8), indexing="ij")
+    p = np.column_stack([(c.ravel() + 0.5) * 0.1, (r.ravel() + 0.5) * 0.1])
+    s = model.score(h, 0.1, p, np.arange(8)[k.ravel()] * math.pi / 4)
+    np.testing.assert_allclose(dense[k.ravel(), r.ravel(), c.ravel()], s, atol=1e-4)
+
+
+@pytest.mark.parametrize("robot", ["spot", "hound"])
 def test_manifest_records_what_it_describes(robot: str) -> None:
     m = _model(robot).manifest
     assert m["robot"] == robot and m["complete"]

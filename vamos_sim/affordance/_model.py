@@ -129,7 +129,8 @@ class AffordanceModel:
         """Affordance at every cell centre for each heading: (H, rows, cols) float32.
 
         headings: (H,) radians (default the 8 bins ``b * 45 deg``). Equals :meth:`score` at
-        the cell centres (within float32 rounding) at a fraction of its cost (``_dense.py``).
+        the cell centres (within float32 rounding) at a fraction of its cost: one batched
+        pass, the headings on ``torch.get_num_threads()`` worker threads (``_dense.py``).
         """
         from vamos_sim.affordance._dense import dense_map
 
