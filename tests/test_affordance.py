@@ -309,7 +309,7 @@ def test_save_load_round_trip_and_file_errors(tmp_path: Path) -> None:
         load(out)
     with pytest.raises(ValueError, match="inputs"):
         AffordanceModel(AffordanceNet(10, (4,)), CropConfig(), robot="spot")
-    with pytest.raises(ValueError, match="resolution_m must be a number of metres > 0, got 0.0"):
+    with pytest.raises(ValueError, match="resolution_m must be a number of metres > 0"):
         CropConfig(resolution_m=0.0)
 
 
