@@ -62,8 +62,11 @@ class EpisodeConfig:
     a candidate needs to be executed, with modulation; when none reaches it the loop samples
     again (``resample_rounds``), turns to look (the state machine's looks) and only then counts
     a plan failure, so it never drives a path scored below it (``episode``'s module
-    docstring). 0: off (every candidate is usable, as before the minimum). Without modulation
-    (the planner's first candidate, the paper's baseline) it does not apply."""
+    docstring). 0: off (every candidate is usable, as before the minimum), the default, from
+    the sweep in BENCHMARKS.md (``scripts/sweep_min_score.py``): any minimum stalls both robots
+    in the narrow corridor, whose every candidate the shipped models score about 0, though 0.05
+    lifts Hound's long course from 4/10 to 10/10. Without modulation (the planner's first
+    candidate, the paper's baseline) it does not apply."""
     resample_rounds: int = 2
     """Times a planning step below ``min_score`` samples again (``candidates.plan_step``: more
     candidates at a higher temperature) before it turns to look."""
