@@ -3,14 +3,14 @@
 At a fixed heading every cell-centre query reads its S crop samples at the *same* offsets (in
 cells) from itself, so the crops of a block of queries are S shifted copies of the map, and the
 first layer over all of them is one matrix product ``(hidden, 2 S) @ (2 S, queries)``: the
-MLP's ~7.5 GMAC of a 160 x 160 x 8 map run as ~150 cache-sized float32 products. Per heading
+MLP's ~7.5 GMAC of a 160 x 160 x 8 map run as ~100 float32 products. Per heading
 (:class:`_Heading`, its offsets built once) and strip of the map (:func:`_strip`) the operand
 is built by few, large operations, the bilinear reads made separable:
 
 1. the strip read at each distinct *column* offset of the samples (at the 8 bins at most 48
    for the 252 samples; off the bins every sample has its own): one ``lerp`` of two
    column-shifted views of the map each;
-2. per block of ~2,048 queries, each sample's rows of its column-read map (a contiguous run of
+2. per block of ~4,096 queries, each sample's rows of its column-read map (a contiguous run of
    memory) gathered at once (``index_select`` of a strided window view) and read between its
    two rows (one ``lerp`` with each sample's row fraction): the operand as the first layer
    takes it, ``Bh`` then ``Bm``.
@@ -52,9 +52,10 @@ if TYPE_CHECKING:
 HEADING_BINS: NDArray[np.float64] = np.arange(8, dtype=np.float64) * np.float64(math.pi / 4)
 """The 8 training heading bins, radians: bin b is b * 45 deg (0 = +x, counter-clockwise)."""
 
-BLOCK_QUERIES = 2048
+BLOCK_QUERIES = 4096
 """Queries per first-layer product (whole rows of a strip, at least one): its (2 S, queries)
-float32 operand, 4 MiB for the default crop, stays in cache between its build and its use."""
+float32 operand is 8 MiB for the default crop, and its ~25 operations cost little beside it
+(measured on 2 cores: 2,048 to 8,192 within 10% of each other, 512 2x slower)."""
 
 BAND_BYTES = 64 << 20
 """Most bytes of column-read maps (step 1 of the module doc) a worker holds at once: a map
