@@ -188,16 +188,6 @@ def test_condense_tyro_box() -> None:
     )
 
 
-@pytest.fixture(scope="module")
-def tiny_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from vamos_sim.terrain import TerrainSetConfig, generate_set
-
-    out = tmp_path_factory.mktemp("tiny") / "set"
-    generate_set(TerrainSetConfig(out=out, count=1, kinds=("ramp",), workers=1, progress=False))
-    assert json.loads((out / "manifest.json").read_text())["complete"]
-    return out
-
-
 @pytest.mark.parametrize(
     ("preset", "fragment"),
     [

@@ -4,22 +4,11 @@ for what it is, once."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import pytest
 
 from vamos_sim import cli
-
-
-@pytest.fixture(scope="module")
-def tiny_set(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from vamos_sim.terrain import TerrainSetConfig, generate_set
-
-    out = tmp_path_factory.mktemp("tiny") / "set"
-    generate_set(TerrainSetConfig(out=out, count=1, kinds=("ramp",), workers=1, progress=False))
-    assert json.loads((out / "manifest.json").read_text())["complete"]
-    return out
 
 
 def _one_line(capsys: pytest.CaptureFixture[str], code: int, *fragments: str) -> str:
