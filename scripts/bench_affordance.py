@@ -38,7 +38,7 @@ from vamos_sim.affordance.devdata import geometric_columns
 from vamos_sim.affordance.export import deploy_onnx_bytes, onnx_session, run_deploy
 from vamos_sim.affordance.train import TrainConfig, train_affordance
 from vamos_sim.planner import rerank
-from vamos_sim.terrain import generate, kinds
+from vamos_sim.terrain import PAPER_KINDS, generate
 
 
 def best_ms(fn: Callable[[], object], repeats: int) -> float:
@@ -128,7 +128,7 @@ def main() -> None:
     print(f"deployment graph (1, 21, 21) -> (21, 21, 8), onnxruntime: {deploy_ms:.2f} ms")
 
     if not args.no_train:
-        terrains = [generate(kind, seed=s) for s in range(4) for kind in kinds()]
+        terrains = [generate(kind, seed=s) for s in range(4) for kind in PAPER_KINDS]
         t0 = time.perf_counter()
         columns, terrain = geometric_columns(terrains, 300, seed=0)
         cfg = TrainConfig(max_epochs=10, patience=10, threads=args.threads)

@@ -32,7 +32,7 @@ from vamos_sim.affordance.model_dir import summary, write_model
 from vamos_sim.affordance.train import TrainConfig
 from vamos_sim.data.rows import controller_identity
 from vamos_sim.robots import get_robot
-from vamos_sim.terrain import Terrain, generate, kinds
+from vamos_sim.terrain import PAPER_KINDS, Terrain, generate
 
 
 class DevDataset:
@@ -71,7 +71,7 @@ def main() -> None:
     spec = {
         "robot": args.robot,
         "terrains": {
-            "kinds": list(kinds()),
+            "kinds": list(PAPER_KINDS),
             "per_kind": args.terrains_per_kind,
             "seed": args.terrain_seed,
         },
@@ -82,7 +82,7 @@ def main() -> None:
     terrains = [
         generate(k, seed=args.terrain_seed + s)
         for s in range(args.terrains_per_kind)
-        for k in kinds()
+        for k in PAPER_KINDS
     ]
     columns = None
     if args.labels_cache and args.labels_cache.exists():

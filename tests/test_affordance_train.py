@@ -18,6 +18,7 @@ import torch
 
 from vamos_sim import cli
 from vamos_sim.affordance import load, model_dir
+from vamos_sim.affordance._calibration import calibrate, fit_temperature, nll, prior_offset
 from vamos_sim.affordance.devdata import geometric_columns, geometric_success
 from vamos_sim.affordance.metrics import brier, calibration_error, report, roc_auc, summary
 from vamos_sim.affordance.train import (
@@ -28,7 +29,7 @@ from vamos_sim.affordance.train import (
     split_terrains,
     train_affordance,
 )
-from vamos_sim.terrain import Terrain, generate, kinds
+from vamos_sim.terrain import PAPER_KINDS, Terrain, generate
 
 FAST = TrainConfig(max_epochs=15, patience=4, hidden=(32, 32))
 
@@ -51,6 +52,40 @@ def test_metrics_hand_worked() -> None:
     assert s2["accuracy"] == pytest.approx(0.75) and s2["balanced_accuracy"] == pytest.approx(0.5)
     r = report(y, p, ["a", "a", "b", "b"])
     assert set(r["per_kind"]) == {"a", "b"} and r["per_kind"]["a"]["n"] == 2
+
+
+def test_calibration_hand_worked_and_a_known_temperature_recovered() -> None:
+    assert prior_offset(0.8) == pytest.approx(math.log(4.0))  # odds 0.8 / 0.2
+    assert prior_offset(1.0) == pytest.approx(math.log((1 - 1e-4) / 1e-4))  # clipped, finite
+    y = np.array([True, False])
+    assert nll(np.zeros(2), np.ones(2), y) == pytest.approx(math.log(2.0))
+    # A gate of 0.5 on a success at logit 0: p = 0.25; on a failure: 1 - 0.25.
+    assert nll(np.zeros(2), np.full(2, 0.5), y) == pytest.approx(
+        -(math.log(0.25) + math.log(0.75)) / 2
+    )
+    # Labels drawn from sigmoid(z / 2 + 0.5): the fit finds T = 2 given the offset 0.5.
+    rng = np.random.default_rng(0)
+    z = rng.normal(0.0, 4.0, 200_000)
+    labels = rng.random(len(z)) < 1.0 / (1.0 + np.exp(-(z / 2.0 + 0.5)))
+    gate = np.ones(len(z))
+    assert fit_temperature(z, gate, labels, offset=0.5) == pytest.approx(2.0, abs=0.03)
+    # calibrate: the offset is the training prior's log odds, T fitted on "val", ECE reported on
+    # every split, better after than before.
+    half = len(z) // 2
+    cal = calibrate(
+        {
+            "val": (z[:half], gate[:half], labels[:half]),
+            "test": (z[half:], gate[half:], labels[half:]),
+        },
+        success_rate=1.0 / (1.0 + math.exp(-0.5)),
+    )
+    assert cal.offset == pytest.approx(0.5) and cal.temperature == pytest.approx(2.0, abs=0.05)
+    assert cal.fit["fitted_on"] == "val" and cal.fit["ece_bins"] == 15
+    for split in ("val", "test"):
+        e = cal.fit["ece"][split]
+        assert e["calibrated"] < 0.01 < e["uncalibrated"], e
+    one_class = calibrate({"val": (z[:10], gate[:10], np.ones(10, bool))}, success_rate=0.9)
+    assert one_class.identity and one_class.fit["fitted_on"] is None
 
 
 def _columns(n: int = 8) -> dict[str, np.ndarray]:
@@ -84,7 +119,7 @@ def test_labelled_rows_and_start_fall() -> None:
 
 def test_split_is_by_terrain_and_stratified() -> None:
     t = np.repeat(np.arange(40), 5)
-    k = np.array([kinds()[i % 5] for i in range(40)])[t]
+    k = np.array([PAPER_KINDS[i % 5] for i in range(40)])[t]
     s = split_terrains(t, k, TrainConfig(seed=3))
     sets = [set(v.tolist()) for v in s.values()]
     assert (
@@ -92,7 +127,7 @@ def test_split_is_by_terrain_and_stratified() -> None:
     )
     assert set().union(*sets) == set(range(40))
     for part in ("val", "test"):  # 8 terrains a kind: round(8 * 0.15) = 1 of each kind
-        assert sorted(k[np.isin(t, s[part])][::5].tolist()) == sorted(kinds())
+        assert sorted(k[np.isin(t, s[part])][::5].tolist()) == sorted(PAPER_KINDS)
     assert {k: v.tolist() for k, v in s.items()} == {
         k: v.tolist() for k, v in split_terrains(t, k, TrainConfig(seed=3)).items()
     }
@@ -111,7 +146,7 @@ def test_geometric_rule_hand_worked() -> None:
 
 @pytest.fixture(scope="module")
 def learned() -> Any:
-    terrains = [generate(k, seed=s) for s in range(4) for k in kinds()]
+    terrains = [generate(k, seed=s) for s in range(4) for k in PAPER_KINDS]
     cols, terrain = geometric_columns(terrains, 300, seed=0, max_rise_m=0.06)
     return cols, terrain, train_affordance(cols, terrain, FAST, robot="hound")
 
@@ -121,7 +156,7 @@ def test_learning_happens_on_held_out_terrains(learned: Any) -> None:
     test = result.metrics["test"]
     assert result.metrics["rows"] == {"train": 3000, "val": 1500, "test": 1500}
     assert set(result.split["test"]).isdisjoint(result.split["train"])
-    assert set(test["per_kind"]) == set(kinds())
+    assert set(test["per_kind"]) == set(PAPER_KINDS)
     assert test["all"]["roc_auc"] >= 0.75, test["all"]  # 0.83 when written
     # Within a kind, where knowing the kind alone ranks nothing (ROC-AUC 0.5), the model ranks
     # by the geometry it sees (kinds whose test terrain holds both labels).
@@ -223,8 +258,18 @@ def test_train_command_writes_a_loadable_model(
         "model.onnx",
         "deploy_21x21.onnx",
         "metrics.json",
+        "README.md",
     }
+    cal = m["calibration"]
+    assert cal["fitted_on"] == "val" and cal["temperature"] > 0 and "test" in cal["ece"]
+    assert m["comparison"]["calibration"]["fitted_on"] == "val"
+    readme = (out / "README.md").read_text()
+    assert m["training_command"] in readme and f"T = {cal['temperature']:.4f}" in readme
+    for kind, s in m["test"]["per_kind"].items():  # the per-kind table, ROC-AUC column
+        auc = "-" if s["roc_auc"] is None else f"{s['roc_auc']:.3f}"
+        assert f"| {kind} | {s['n']} | {s['positive_rate']:.2f} | {auc} |" in readme
     model = load(out, robot="hound")
+    assert model.calibration.temperature == cal["temperature"]
     assert model.score(np.zeros((50, 50), np.float32), 0.1, [[2.0, 2.0]], [0.0]).shape == (1,)
     capsys.readouterr()
     assert cli.main([*argv, "--seed", "1"]) == 2  # another model is not replaced without --force

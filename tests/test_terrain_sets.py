@@ -319,7 +319,7 @@ def test_presets_are_found_from_any_working_directory(
         load_preset("odd")
     assert cli.main(["terrains", "generate", "--preset", "nope", "--out", "t"]) == 2
     err = capsys.readouterr().err
-    assert "known presets: broken, demo, mine, odd, paper_1000" in err
+    assert "known presets: affordance_mix, broken, demo, mine, odd, paper_1000" in err
     assert str(tmp_path / "terrains") in err and "presets" in err
 
 

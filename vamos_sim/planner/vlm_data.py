@@ -74,7 +74,7 @@ from vamos_sim.planner.trajectories import (
     unicycle_trajectories,
 )
 from vamos_sim.shards import Done, Shard, ShardedJob, ShardProblem, run_sharded
-from vamos_sim.terrain import Terrain, generate, kinds
+from vamos_sim.terrain import PAPER_KINDS, Terrain, generate, kinds
 
 __all__ = ["VlmDataConfig", "run", "tangent_yaw"]
 
@@ -129,7 +129,7 @@ class VlmDataConfig:
     robot: Literal["hound", "spot"] = "hound"
     """Robot whose rollouts are labelled (``source="rollouts"``; ``"pursuit"`` is Hound's)."""
     terrain_kinds: tuple[str, ...] = ()
-    """Terrain kinds, cycled over the terrains; empty = every registered kind."""
+    """Terrain kinds, cycled over the terrains; empty = the paper's five (``PAPER_KINDS``)."""
     terrains: int = 2
     """Number of terrains generated."""
     trajectories_per_terrain: int = 8
@@ -260,7 +260,7 @@ _NOTES = {
 
 
 def _terrain(cfg: VlmDataConfig, i: int) -> Terrain:
-    kind_list = cfg.terrain_kinds or kinds()
+    kind_list = cfg.terrain_kinds or PAPER_KINDS
     return generate(kind_list[i % len(kind_list)], seed=cfg.seed * 10_000 + i)
 
 

@@ -58,7 +58,7 @@ class GenerateArgs:
     created if missing."""
     preset: str = "paper_1000"
     """Preset: a name (looked up in ./terrains, then in the shipped terrains/ presets:
-    paper_1000, demo) or a path to a .json file; the options below override it."""
+    paper_1000, affordance_mix, demo) or a path to a .json file; the options below override it."""
     count: int | None = None
     """Number of terrains (preset paper_1000: 1000)."""
     seed: int | None = None

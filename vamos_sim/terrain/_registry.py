@@ -32,6 +32,11 @@ class TerrainKind(Generic[C]):
 
 _KINDS: dict[str, TerrainKind[Any]] = {}
 
+#: The paper's five kinds (appendix "Terrain Generation"), in registration order: what a terrain
+#: set holds unless it names its kinds (``paper_1000``; the feature kinds registered after them,
+#: steps, ditches, walls, boxes and clutter, are the ``affordance_mix`` preset's additions).
+PAPER_KINDS: tuple[str, ...] = ("stairs", "ramp", "wfc", "mounds", "irregular_stairs")
+
 
 def register(kind: TerrainKind[Any]) -> TerrainKind[Any]:
     """Add a kind to the registry (names are unique)."""

@@ -52,8 +52,7 @@ from vamos_sim.outputs import LOCK_NAME, RUN, Location, Prepared, location
 from vamos_sim.shards import Done, Shard, ShardedJob, ShardProblem, ShardReport, run_sharded
 from vamos_sim.terrain import _shards
 from vamos_sim.terrain._checks import check_difficulty
-from vamos_sim.terrain._registry import generate, make_config
-from vamos_sim.terrain._registry import kinds as registered_kinds
+from vamos_sim.terrain._registry import PAPER_KINDS, generate, make_config
 
 log = logging.getLogger(__name__)
 
@@ -80,8 +79,9 @@ class TerrainSetConfig:
     seed: int = 42
     """Set seed (>= 0). Terrain i's seed is derived from (seed, i) by ``terrain_seed``."""
     kinds: tuple[str, ...] | None = None
-    """Kinds in order; terrain i has kind ``kinds[i % len(kinds)]``. None: every registered kind
-    (the paper's five: stairs, ramp, wfc, mounds, irregular_stairs)."""
+    """Kinds in order; terrain i has kind ``kinds[i % len(kinds)]``. None: the paper's five
+    (``PAPER_KINDS``: stairs, ramp, wfc, mounds, irregular_stairs), not the feature kinds
+    registered after them (steps, ditches, walls, boxes, clutter: preset ``affordance_mix``)."""
     cell_size: float | None = None
     """Cell edge in metres given to every generator; None: each kind's default (paper: 0.05 m)."""
     difficulty: float | None = None
@@ -138,7 +138,7 @@ def _overrides(cfg: TerrainSetConfig) -> dict[str, Any]:
 def _kind_overrides(cfg: TerrainSetConfig) -> dict[str, dict[str, Any]]:
     """Overrides per kind of the set (JSON-ready); those of kinds the set does not have (a
     preset's, with ``--kinds`` narrowed) do not apply."""
-    kinds = registered_kinds() if cfg.kinds is None else tuple(cfg.kinds)
+    kinds = PAPER_KINDS if cfg.kinds is None else tuple(cfg.kinds)
     return {k: dict(v) for k, v in (cfg.kind_overrides or {}).items() if k in kinds}
 
 
@@ -174,7 +174,7 @@ def validate_config(cfg: TerrainSetConfig) -> tuple[str, ...]:
         check_difficulty(cfg.difficulty)
     if isinstance(cfg.kinds, str):
         raise ValueError(f"kinds must be a list of kind names, got the string {cfg.kinds!r}")
-    kinds = registered_kinds() if cfg.kinds is None else tuple(cfg.kinds)
+    kinds = PAPER_KINDS if cfg.kinds is None else tuple(cfg.kinds)
     if not kinds:
         raise ValueError("a terrain set needs at least one kind; no kinds were given or registered")
     dupes = sorted({k for k in kinds if kinds.count(k) > 1})
