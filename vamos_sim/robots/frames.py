@@ -23,8 +23,16 @@ def rotate_inverse(quat: NDArray[np.float64], vec: NDArray[np.float64]) -> NDArr
     """
     w = quat[:, :1]
     u = -quat[:, 1:]  # the conjugate rotates world -> body
-    t = 2.0 * np.cross(u, vec)
-    return vec + w * t + np.cross(u, t)
+    t = 2.0 * _cross(u, vec)
+    return vec + w * t + _cross(u, t)
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(N, 3) row-wise cross products: ``np.cross``'s arithmetic, in the same order, without its
+    per-call overhead (the controllers call it every control step)."""
+    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
+    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=1)
 
 
 def wrap_angle(a: NDArray[np.float64]) -> NDArray[np.float64]:

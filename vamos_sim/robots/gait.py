@@ -76,7 +76,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vamos_sim.robots.frames import yaw_of
-from vamos_sim.robots.gait_terrain import HeightMap, terrain_from_model
+from vamos_sim.robots.gait_terrain import HeightMap, Pose, terrain_from_model
 from vamos_sim.robots.spot import (
     HIP_POSITIONS,
     SPOT_STAND_POSE,
@@ -326,6 +326,22 @@ def tilt_matrix(roll: NDArray[np.float64], pitch: NDArray[np.float64]) -> NDArra
     )
 
 
+@dataclass(frozen=True, kw_only=True, eq=False)
+class _Motion:
+    """One control step's planar motion, level frame (``TrotGait._reference_motion``)."""
+
+    v_cmd: NDArray[np.float64]
+    """(N, 2) the rate-limited command, m/s."""
+    w_cmd: NDArray[np.float64]
+    """(N,) the clipped yaw-rate command, rad/s."""
+    v: NDArray[np.float64]
+    """(N, 2) the measured base velocity, m/s."""
+    v_ref: NDArray[np.float64]
+    """(N, 2) the stance's reference velocity (command plus feedback), m/s."""
+    w_ref: NDArray[np.float64]
+    """(N,) the stance's reference yaw rate, rad/s."""
+
+
 @dataclass
 class TrotGait:
     """Diagonal-pair trot with Raibert foot placement (``LocomotionPolicy``), batched.
@@ -414,7 +430,12 @@ class TrotGait:
             self._z_des[rows] = state.base_pos[rows, 2] + self.config.stance_preload_m
 
     def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
-        """command: (N, 3) body-frame (vx m/s, vy m/s, yaw rate rad/s) -> (N, 12) targets, rad."""
+        """command: (N, 3) body-frame (vx m/s, vy m/s, yaw rate rad/s) -> (N, 12) targets, rad.
+
+        One control step, in order: the body's attitude goal over the terrain, the reference
+        motion (command limits, velocity feedback), the legs' lift-offs and touchdowns, the foot
+        targets in the level frame (stance slides, swings aimed), then the joints (attitude
+        correction, leg IK)."""
         cfg = self.config
         cmd = np.asarray(command, dtype=np.float64)
         n = cmd.shape[0]
@@ -424,28 +445,57 @@ class TrotGait:
             self._feet = np.zeros((n, 4, 3))
             self._zero_rows(n)
             self.restart_rows(state, np.arange(n))
-        perceptive = self.terrain is not None
         standing = np.linalg.norm(cmd[:, :2], axis=1) < cfg.stand_speed
-        att_des = np.zeros((n, 2))
-        if perceptive:
-            yaw = yaw_of(state.base_quat)
-            self._walk_s = np.where(standing, 0.0, self._walk_s + cfg.control_dt)
-            blend = (
-                np.clip(self._walk_s / cfg.attitude_blend_s, 0.0, 1.0)
-                if cfg.attitude_blend_s > 0
-                else (~standing).astype(np.float64)
-            )
-            st = cfg.stand_attitude_gain
-            pitch_gain = st + blend * (cfg.terrain_attitude_gain - st)
-            roll_gain = st + blend * (cfg.terrain_roll_gain - st)
-            z_before = self._z_des.copy()
-            ground_rp = self._body_reference(state.base_pos, yaw)
-            att_des = np.column_stack([roll_gain, pitch_gain]) * ground_rp
-            # A standing body keeps its height: bending the legs to lower it slides the feet a
-            # little, enough to take a foot placed near a riser edge off the tread.
-            self._z_des[standing] = z_before[standing]
+        pose: Pose | None = None
+        att_des, ground_rp = np.zeros((n, 2)), None
+        if self.terrain is not None:
+            pose = self._hmap.pose(state.base_pos, yaw_of(state.base_quat))
+            att_des, ground_rp = self._attitude_goal(pose, standing)
+        motion = self._reference_motion(state, cmd, tilt, ground_rp)
+        phase = leg_phase(state.time_s, cfg)
+        stance = phase < cfg.duty_factor
+        feet = self._feet
+        self._phase_events(state, tilt, stance, standing, pose)
+        new = self._foot_targets(pose, motion, phase, stance, standing)
+        self._feet = new
+        return self._joint_targets(state, rp, att_des, new, feet, standing)
+
+    def _attitude_goal(
+        self, pose: Pose, standing: NDArray[np.bool_]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Perceptive: ((N, 2) roll / pitch the body aims for, (N, 2) roll / pitch of the
+        terrain under the feet); updates the body-height reference (held while standing) and
+        the walk clock of the attitude blend."""
+        cfg = self.config
+        self._walk_s = np.where(standing, 0.0, self._walk_s + cfg.control_dt)
+        blend = (
+            np.clip(self._walk_s / cfg.attitude_blend_s, 0.0, 1.0)
+            if cfg.attitude_blend_s > 0
+            else (~standing).astype(np.float64)
+        )
+        st = cfg.stand_attitude_gain
+        pitch_gain = st + blend * (cfg.terrain_attitude_gain - st)
+        roll_gain = st + blend * (cfg.terrain_roll_gain - st)
+        z_before = self._z_des.copy()
+        ground_rp = self._body_reference(pose)
+        att_des = np.column_stack([roll_gain, pitch_gain]) * ground_rp
+        # A standing body keeps its height: bending the legs to lower it slides the feet a
+        # little, enough to take a foot placed near a riser edge off the tread.
+        self._z_des[standing] = z_before[standing]
+        return att_des, ground_rp
+
+    def _reference_motion(
+        self,
+        state: LocomotionState,
+        cmd: NDArray[np.float64],
+        tilt: NDArray[np.float64],
+        ground_rp: NDArray[np.float64] | None,
+    ) -> _Motion:
+        """The command clipped and rate-limited (``_v_cmd``), the measured motion in the level
+        frame and the stance's reference motion with the velocity feedback (``_v_int``)."""
+        cfg = self.config
         v_goal, w_cmd = _clip_command(cmd, cfg)
-        if perceptive:
+        if ground_rp is not None:
             v_goal = _descent_limit(v_goal, ground_rp, cfg)
         v_cmd = self._v_cmd + _cap_norm(v_goal - self._v_cmd, cfg.max_accel * cfg.control_dt)
         # Soft start: above cruise_above_mps the speed grows at cruise_accel at most.
@@ -464,10 +514,20 @@ class TrotGait:
             self._v_int = np.clip(self._v_int + cfg.control_dt * (v_cmd - v), -lim, lim)
         v_ref = v_cmd + cfg.velocity_gain * (v_cmd - v) + ki * self._v_int
         w_ref = w_cmd + cfg.yaw_rate_gain * (w_cmd - w)
+        return _Motion(v_cmd=v_cmd, w_cmd=w_cmd, v=v, v_ref=v_ref, w_ref=w_ref)
 
-        phase = leg_phase(state.time_s, cfg)
-        stance = phase < cfg.duty_factor
+    def _phase_events(
+        self,
+        state: LocomotionState,
+        tilt: NDArray[np.float64],
+        stance: NDArray[np.bool_],
+        standing: NDArray[np.bool_],
+        pose: Pose | None,
+    ) -> None:
+        """Lift-off (the swing memory starts) and touchdown (the stance foot starts where the
+        foot really is, on the ground measured there) of the legs whose phase changed."""
         feet = self._feet
+        assert feet is not None
         lifting = ~stance & self._was_stance
         self._liftoff[:, lifting] = feet[:, lifting]
         self._amp[:, lifting] = 0.0
@@ -478,91 +538,127 @@ class TrotGait:
         landing = stance & ~self._was_stance
         if landing.any():
             actual = np.einsum("nij,nkj->nki", tilt, spot_foot_fk(state.joint_pos))
-            walking = ~standing if perceptive else np.ones(n, dtype=bool)
+            walking = ~standing if pose is not None else np.ones(len(feet), dtype=bool)
             land = walking[:, None] & landing[None, :]
             feet[land, :2] = actual[land, :2]
-            if perceptive:
-                g_act = self._hmap.height(state.base_pos, yaw, actual[:, :, :2])
+            if pose is not None:
+                g_act = self._hmap.height_at(pose, actual[:, :, :2])
                 self._ground[land] = g_act[land]
         self._was_stance = stance
 
+    def _foot_targets(
+        self,
+        pose: Pose | None,
+        motion: _Motion,
+        phase: NDArray[np.float64],
+        stance: NDArray[np.bool_],
+        standing: NDArray[np.bool_],
+    ) -> NDArray[np.float64]:
+        """(N, 4, 3) the next foot targets, level frame: stance feet slide backwards (and turn)
+        at the reference motion, swing feet follow their profile to the touchdown point."""
+        cfg = self.config
+        feet = self._feet
+        assert feet is not None
         dt = cfg.control_dt
-        # Stance: feet slide backwards (and turn) in the level frame at the reference motion.
         xy = feet[:, :, :2]
-        turn = np.stack([-xy[..., 1], xy[..., 0]], axis=-1) * w_ref[:, None, None]
-        moved = xy - dt * (v_ref[:, None, :] + turn)
-        # Swing: cycloid from lift-off to the Raibert point, lifted by the step height.
+        turn = np.stack([-xy[..., 1], xy[..., 0]], axis=-1) * motion.w_ref[:, None, None]
+        moved = xy - dt * (motion.v_ref[:, None, :] + turn)
+        target = self._raibert_targets(motion)
+        swing_s = (1.0 - cfg.duty_factor) * cfg.period_s
+        s_sw = np.clip((phase - cfg.duty_factor) * cfg.period_s / swing_s + dt / swing_s, 0.0, 1.0)
+        start = self._liftoff[:, :, :2]
+        swing = ~stance
+        new = feet.copy()
+        new[:, stance, :2] = moved[:, stance]
+        if pose is None:
+            # Targets are held for the next dt: aim at where the swing should be at its end.
+            horiz, height = swing_profile(s_sw)
+            swing_xy = start + horiz[None, :, None] * (target - start)
+            # Height: from the lift-off height to the nominal flat-ground one (the gait is
+            # blind), plus the step-height bump.
+            z0 = self._liftoff[:, :, 2]
+            ground = cfg.nominal_feet[None, :, 2]
+            swing_z = z0 + horiz[None, :] * (ground - z0) + cfg.step_height_m * height[None, :]
+            new[:, swing, :2] = swing_xy[:, swing]
+            new[:, swing, 2] = swing_z[:, swing]
+            return new
+        legs = np.flatnonzero(swing)
+        target[:, legs] = self._aim_touchdowns(pose, motion.v_cmd, s_sw, target, legs)
+        swing_z, h_frac = self._terrain_swing(pose, motion.v_cmd, s_sw, start, target, legs)
+        new[:, swing, :2] = start[:, legs] + h_frac[..., None] * (target[:, legs] - start[:, legs])
+        new[:, swing, 2] = swing_z
+        stance_z = self._ground + FOOT_RADIUS - self._z_des[:, None]
+        new[:, stance, 2] = stance_z[:, stance]
+        if standing.any():
+            # Standing: every foot holds its place under the body (no touchdown re-aim, so
+            # nothing ratchets), the body height and attitude follow the terrain; a later
+            # swing lifts off from here.
+            new[standing, :, :2] = feet[standing, :, :2]
+            new[standing, :, 2] = stance_z[standing]
+            self._liftoff[standing] = new[standing]
+            self._v_int[standing] = 0.0
+        return new
+
+    def _raibert_targets(self, motion: _Motion) -> NDArray[np.float64]:
+        """(N, 4, 2) Raibert touchdown points, level frame: the nominal feet turned by half a
+        stance of the yaw command, moved by half a stance of the command plus the placement
+        feedback on the velocity error, at most ``max_step_m`` from the nominal points."""
+        cfg = self.config
         t_stance = cfg.duty_factor * cfg.period_s
         nominal = cfg.nominal_feet
-        half_turn = 0.5 * t_stance * w_cmd
+        half_turn = 0.5 * t_stance * motion.w_cmd
         c, s = np.cos(half_turn)[:, None], np.sin(half_turn)[:, None]
         nom_x, nom_y = nominal[None, :, 0], nominal[None, :, 1]
         target = np.stack([c * nom_x - s * nom_y, s * nom_x + c * nom_y], axis=-1)
         gain = np.array([cfg.raibert_gain, cfg.raibert_gain_lateral])
-        offset = 0.5 * t_stance * v_cmd + gain * (v - v_cmd)
+        offset = 0.5 * t_stance * motion.v_cmd + gain * (motion.v - motion.v_cmd)
         target = target + offset[:, None, :] - nominal[None, :, :2]
         norm = np.linalg.norm(target, axis=-1, keepdims=True)
-        target = nominal[None, :, :2] + target * np.minimum(1.0, cfg.max_step_m / (norm + 1e-12))
-        swing_s = (1.0 - cfg.duty_factor) * cfg.period_s
-        s_sw = np.clip((phase - cfg.duty_factor) * cfg.period_s / swing_s + dt / swing_s, 0.0, 1.0)
-        if perceptive:
-            # The body moves on until touchdown: look where the foot will land in the world.
-            ahead = ((1.0 - s_sw) * swing_s)[None, :, None] * v_cmd[:, None, :]
-            swing_legs = np.flatnonzero(~stance)
-            sl = self._hmap.avoid_edges(
-                state.base_pos, yaw, target[:, swing_legs] + ahead[:, swing_legs]
-            )
-            # Late in a swing that steps down, or one whose re-aim would cross a riser, the
-            # touchdown point stays where it is in the world: re-aimed across an edge it would
-            # move the landing height by a whole step in one control step, and the foot would
-            # strike the tread at several m/s.
-            cand = self._hmap.world(state.base_pos, yaw, sl)
-            prev = self._aim[:, swing_legs]
-            height_at = self._hmap.terrain.height_at
-            jump = np.abs(height_at(cand) - height_at(prev)) > STEP_DETECT_M
-            late = (s_sw[swing_legs] >= AIM_FREEZE)[None, :] & (self._down[:, swing_legs] | jump)
-            keep = self._frozen[:, swing_legs] | late
-            self._aim[:, swing_legs] = np.where(keep[..., None], prev, cand)
-            self._frozen[:, swing_legs] = keep
-            target[:, swing_legs] = (
-                self._hmap.level(state.base_pos, yaw, self._aim[:, swing_legs])
-                - ahead[:, swing_legs]
-            )
-        # Targets are held for the next dt: aim at where the swing should be at its end.
-        horiz, height = swing_profile(s_sw)
-        start = self._liftoff[:, :, :2]
-        swing_xy = start + horiz[None, :, None] * (target - start)
-        # Height: from the lift-off height to the nominal flat-ground one (the gait is blind),
-        # plus the step-height bump.
-        z0 = self._liftoff[:, :, 2]
-        ground = nominal[None, :, 2]
-        swing_z = z0 + horiz[None, :] * (ground - z0) + cfg.step_height_m * height[None, :]
-        if perceptive:
-            swing_z[:, swing_legs], h_frac = self._terrain_swing(
-                state.base_pos, yaw, v_cmd, s_sw, start, target, swing_legs
-            )
-            swing_xy[:, swing_legs] = start[:, swing_legs] + h_frac[..., None] * (
-                target[:, swing_legs] - start[:, swing_legs]
-            )
+        return nominal[None, :, :2] + target * np.minimum(1.0, cfg.max_step_m / (norm + 1e-12))
 
-        new = feet.copy()
-        new[:, stance, :2] = moved[:, stance]
-        new[:, ~stance, :2] = swing_xy[:, ~stance]
-        new[:, ~stance, 2] = swing_z[:, ~stance]
-        if perceptive:
-            stance_z = self._ground + FOOT_RADIUS - self._z_des[:, None]
-            new[:, stance, 2] = stance_z[:, stance]
-            if standing.any():
-                # Standing: every foot holds its place under the body (no touchdown re-aim, so
-                # nothing ratchets), the body height and attitude follow the terrain; a later
-                # swing lifts off from here.
-                new[standing, :, :2] = feet[standing, :, :2]
-                new[standing, :, 2] = stance_z[standing]
-                self._liftoff[standing] = new[standing]
-                self._v_int[standing] = 0.0
-        self._feet = new
+    def _aim_touchdowns(
+        self,
+        pose: Pose,
+        v_cmd: NDArray[np.float64],
+        s_sw: NDArray[np.float64],
+        target: NDArray[np.float64],
+        legs: NDArray[np.intp],
+    ) -> NDArray[np.float64]:
+        """(N, L, 2) level-frame touchdown targets of the swing legs ``legs`` (L,) from their
+        Raibert points ``target[:, legs]``: moved off riser edges (``avoid_edges``), or kept
+        where they are in the world (``_aim``, ``_frozen``)."""
+        swing_s = (1.0 - self.config.duty_factor) * self.config.period_s
+        # The body moves on until touchdown: look where the foot will land in the world.
+        ahead = ((1.0 - s_sw) * swing_s)[None, :, None] * v_cmd[:, None, :]
+        sl = self._hmap.avoid_edges_at(pose, target[:, legs] + ahead[:, legs])
+        # Late in a swing that steps down, or one whose re-aim would cross a riser, the
+        # touchdown point stays where it is in the world: re-aimed across an edge it would
+        # move the landing height by a whole step in one control step, and the foot would
+        # strike the tread at several m/s.
+        cand = pose.world(sl)
+        prev = self._aim[:, legs]
+        height_at = self._hmap.terrain.height_at
+        jump = np.abs(height_at(cand) - height_at(prev)) > STEP_DETECT_M
+        late = (s_sw[legs] >= AIM_FREEZE)[None, :] & (self._down[:, legs] | jump)
+        keep = self._frozen[:, legs] | late
+        self._aim[:, legs] = np.where(keep[..., None], prev, cand)
+        self._frozen[:, legs] = keep
+        return np.asarray(pose.level(self._aim[:, legs]) - ahead[:, legs])
 
-        # Level frame -> base frame with the attitude correction, then the leg IK.
+    def _joint_targets(
+        self,
+        state: LocomotionState,
+        rp: NDArray[np.float64],
+        att_des: NDArray[np.float64],
+        new: NDArray[np.float64],
+        feet: NDArray[np.float64],
+        standing: NDArray[np.bool_],
+    ) -> NDArray[np.float64]:
+        """(N, 12) joint targets: the level-frame foot targets ``new`` (led by
+        ``target_lead_s`` over the previous ``feet``) turned into the base frame with the
+        attitude correction (``_att_int``), then the leg IK."""
+        cfg = self.config
+        dt = cfg.control_dt
         err = rp - att_des
         corr = rp - cfg.attitude_gain * err - cfg.attitude_rate_gain * state.ang_vel_body[:, :2]
         if cfg.attitude_integral_gain > 0:
@@ -574,7 +670,7 @@ class TrotGait:
         led = new + (cfg.target_lead_s / dt) * (new - feet)
         feet_b = np.einsum("nji,nkj->nki", rot, led)  # R^T p per foot
         joints = spot_foot_ik(feet_b)
-        if not perceptive:
+        if self.terrain is None:
             joints[standing] = np.asarray(SPOT_STAND_POSE)
         return joints
 
@@ -585,17 +681,15 @@ class TrotGait:
         assert self._map is not None, "perceptive step without a terrain"
         return self._map
 
-    def _body_reference(
-        self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64]
-    ) -> NDArray[np.float64]:
+    def _body_reference(self, pose: Pose) -> NDArray[np.float64]:
         """Update the body-height reference from the terrain under the nominal feet (each
-        averaged over +-0.1 m fore-aft); return the (N, 2) roll / pitch of that terrain (the
-        body follows a fraction of it)."""
+        averaged over +-0.1 m fore-aft) of the robots in ``pose``; return the (N, 2) roll /
+        pitch of that terrain (the body follows a fraction of it)."""
         cfg = self.config
         nominal = cfg.nominal_feet[:, :2]
         pts = nominal[None, :, None, :] + np.array([[-0.1, 0.0], [0.0, 0.0], [0.1, 0.0]])[None]
-        pts = np.broadcast_to(pts, (len(yaw), 4, 3, 2))
-        g = self._hmap.height(base_pos, yaw, pts).mean(axis=2)  # (N, 4): FL, FR, HL, HR
+        pts = np.broadcast_to(pts, (len(pose.cos), 4, 3, 2))
+        g = self._hmap.height_at(pose, pts).mean(axis=2)  # (N, 4): FL, FR, HL, HR
         z_target = g.mean(axis=1) + cfg.body_height_m
         step = cfg.body_height_rate * cfg.control_dt
         self._z_des = self._z_des + np.clip(z_target - self._z_des, -step, step)
@@ -607,8 +701,7 @@ class TrotGait:
 
     def _terrain_swing(
         self,
-        base_pos: NDArray[np.float64],
-        yaw: NDArray[np.float64],
+        pose: Pose,
         v_cmd: NDArray[np.float64],
         s_now: NDArray[np.float64],
         start: NDArray[np.float64],
@@ -629,7 +722,7 @@ class TrotGait:
         z_des = self._z_des[:, None]
         z0 = self._ground[:, legs] + FOOT_RADIUS - z_des
         ahead = ((1.0 - s_now) * swing_s)[None, :, None] * v_cmd[:, None, :]
-        z1 = self._hmap.height(base_pos, yaw, target + ahead) + FOOT_RADIUS - z_des
+        z1 = self._hmap.height_at(pose, target + ahead) + FOOT_RADIUS - z_des
         # A swing found to step down keeps its descent profile to touchdown (re-aimed targets
         # move across the edge and back; a late switch drops the foot fast).
         down = self._down[:, legs] | ((z0 - z1) > STEP_DETECT_M)
@@ -638,26 +731,28 @@ class TrotGait:
         z1 = z1 + DOWN_LAND_ABOVE_M * down
 
         def shape(s: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
-            """Swing progress s (N, L, K) -> (horizontal fraction, line fraction, bump
-            fraction), each (N, L, K): height = z0 + line (z1 - z0) + amp bump."""
+            """Swing progress s, (L, K) or (K,) (the same for every robot) -> (horizontal
+            fraction, line fraction, bump fraction), each (N, L, K): height = z0 + line (z1 -
+            z0) + amp bump."""
             plain_h, plain_b = swing_profile(s)
             lead, _ = swing_profile(np.clip(s / STEP_LEAD, 0.0, 1.0))
             u = np.clip(s / DOWN_RISE, 0.0, 1.0)
             rise = 0.5 * (1.0 - np.cos(np.pi * u))
             fall, _ = swing_profile(np.clip((s - DOWN_RISE) / (1.0 - DOWN_RISE), 0.0, 1.0))
             dn = down[..., None]
-            horiz = np.where(dn, lead, plain_h)
-            line = np.where(up[..., None], lead, np.where(dn, fall, plain_h))
-            bump = np.where(dn, np.where(s < DOWN_RISE, rise, 1.0 - fall), plain_b)
+            full = (*dn.shape[:2], s.shape[-1])
+            horiz = np.broadcast_to(np.where(dn, lead, plain_h), full)
+            line = np.broadcast_to(np.where(up[..., None], lead, np.where(dn, fall, plain_h)), full)
+            down_bump = np.where(s < DOWN_RISE, rise, 1.0 - fall)
+            bump = np.broadcast_to(np.where(dn, down_bump, plain_b), full)
             return horiz, line, bump
 
         s_k = np.linspace(0.15, 0.85, 8)
-        s_kb = np.broadcast_to(s_k, (*z0.shape, 8))
-        horiz_k, line_k, bump_k = shape(s_kb)
+        horiz_k, line_k, bump_k = shape(s_k)
         drift = np.clip(s_k[None, :] - s_now[:, None], 0.0, None) * swing_s  # (L, 8) seconds
         path = start[:, :, None, :] + horiz_k[..., None] * (target - start)[:, :, None]
         path = path + drift[None, :, :, None] * v_cmd[:, None, None, :]
-        g_k = self._hmap.height(base_pos, yaw, path, dilated=True)  # (N, L, 8)
+        g_k = self._hmap.height_at(pose, path, dilated=True)  # (N, L, 8)
         # Terrain poking above the lift-off -> touchdown line needs the bump to clear it.
         base_k = z0[..., None] + line_k * (z1 - z0)[..., None]
         excess = g_k + FOOT_RADIUS - z_des[..., None] - base_k
@@ -666,7 +761,7 @@ class TrotGait:
         amp = np.clip(np.maximum(amp, cfg.step_height_m), 0.0, cfg.max_swing_apex_m)
         amp = np.maximum(self._amp[:, legs], amp)
         self._amp[:, legs] = amp
-        horiz, line, bump = (a[..., 0] for a in shape(np.broadcast_to(s_now, z0.shape)[..., None]))
+        horiz, line, bump = (a[..., 0] for a in shape(s_now[:, None]))
         return z0 + line * (z1 - z0) + amp * bump, horiz
 
 

@@ -77,31 +77,29 @@ class HeightMap:
         span = maximum_filter(h, size=k, mode="nearest") - minimum_filter(h, size=k, mode="nearest")
         object.__setattr__(self, "flat", span < self.edge_drop_m)
 
+    def pose(self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64]) -> Pose:
+        """The level frames of N robots at ``base_pos`` (N, 3) with ``yaw`` (N,), derived once
+        (a control step samples the map several times with the same frames)."""
+        return Pose(
+            cos=np.cos(yaw),
+            sin=np.sin(yaw),
+            x=base_pos[:, 0] - self.origin[0],
+            y=base_pos[:, 1] - self.origin[1],
+        )
+
     def world(
         self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], xy: NDArray[np.float64]
     ) -> NDArray[np.float64]:
         """Level-frame points ``xy`` (N, ..., 2) of robots at ``base_pos`` (N, 3) with ``yaw``
         (N,) -> (N, ..., 2) terrain-frame points, metres."""
-        c, s = np.cos(yaw), np.sin(yaw)
-        shape = (-1,) + (1,) * (xy.ndim - 2)
-        c, s = c.reshape(shape), s.reshape(shape)
-        bx = base_pos[:, 0].reshape(shape) - self.origin[0]
-        by = base_pos[:, 1].reshape(shape) - self.origin[1]
-        wx = bx + c * xy[..., 0] - s * xy[..., 1]
-        wy = by + s * xy[..., 0] + c * xy[..., 1]
-        return np.stack([wx, wy], axis=-1)
+        return self.pose(base_pos, yaw).world(xy)
 
     def level(
         self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], w: NDArray[np.float64]
     ) -> NDArray[np.float64]:
         """The inverse of ``world``: terrain-frame points ``w`` (N, ..., 2) -> (N, ..., 2)
         level-frame points of robots at ``base_pos`` (N, 3) with ``yaw`` (N,), metres."""
-        c, s = np.cos(yaw), np.sin(yaw)
-        shape = (-1,) + (1,) * (w.ndim - 2)
-        c, s = c.reshape(shape), s.reshape(shape)
-        dx = w[..., 0] - (base_pos[:, 0].reshape(shape) - self.origin[0])
-        dy = w[..., 1] - (base_pos[:, 1].reshape(shape) - self.origin[1])
-        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+        return self.pose(base_pos, yaw).level(w)
 
     def height(
         self,
@@ -113,8 +111,14 @@ class HeightMap:
     ) -> NDArray[np.float64]:
         """(N, ...) ground height, world z, metres, under level-frame points ``xy`` (N, ..., 2)
         (bilinear; ``dilated``: the highest ground within a foot radius)."""
+        return self.height_at(self.pose(base_pos, yaw), xy, dilated=dilated)
+
+    def height_at(
+        self, pose: Pose, xy: NDArray[np.float64], *, dilated: bool = False
+    ) -> NDArray[np.float64]:
+        """``height`` for robots in ``pose`` (``HeightMap.pose``)."""
         ter = self.dilated if dilated else self.terrain
-        return ter.height_at(self.world(base_pos, yaw, xy))
+        return ter.height_at(pose.world(xy))
 
     def avoid_edges(
         self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64], target: NDArray[np.float64]
@@ -122,24 +126,102 @@ class HeightMap:
         """(N, L, 2) level-frame touchdown points, moved along x (the heading) by the smallest
         shift in -0.12..0.12 m (0.02 m steps) that lands on a ``flat`` cell with room for the
         shank (``shank_slope``); a point with no such cell in reach stays where it is."""
+        return self.avoid_edges_at(self.pose(base_pos, yaw), target)
+
+    def avoid_edges_at(self, pose: Pose, target: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``avoid_edges`` for robots in ``pose``. The shifts are tried in two rounds: the
+        smallest for every point, then all of them for the points it does not suit (most
+        touchdowns need none: the same points as trying all at once, at a fraction of the
+        samples)."""
         shifts = np.linspace(-0.12, 0.12, 13)
         shifts = shifts[np.argsort(np.abs(shifts), kind="stable")]
-        pts = np.repeat(target[:, :, None, :], len(shifts), axis=2)
-        pts[..., 0] += shifts
-        w = self.world(base_pos, yaw, pts)
+        out = target.copy()
+        first_ok = self._landing_ok(pose, _shifted(target[:, :, None, :], shifts[:1]))[..., 0]
+        n_idx, l_idx = np.nonzero(~first_ok)
+        shift = np.full(first_ok.shape, shifts[0])
+        if len(n_idx):
+            pts = _shifted(target[n_idx, l_idx][:, None, :], shifts)
+            ok = self._landing_ok(pose.rows(n_idx, 1), pts)  # (M, 13)
+            first = np.argmax(ok, axis=-1)  # the smallest shift that is flat (0 if none)
+            shift[n_idx, l_idx] = np.where(ok.any(axis=-1), shifts[first], 0.0)
+        out[..., 0] += shift
+        return out
+
+    def _landing_ok(self, pose: Pose, pts: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """(M, ..., K) whether level-frame touchdown points ``pts`` (M, ..., K, 2) of the robots
+        in ``pose`` land on a ``flat`` cell with room for the shank."""
+        w = pose.world(pts)
         rows, cols = self.flat.shape
         cell = self.terrain.cell_size
         ci = np.clip(np.floor(w[..., 0] / cell).astype(np.intp), 0, cols - 1)
         ri = np.clip(np.floor(w[..., 1] / cell).astype(np.intp), 0, rows - 1)
-        ok = self.flat[ri, ci]  # (N, L, 13)
+        ok = self.flat[ri, ci]
         if self.shank_slope > 0:
             back = np.arange(1, SHANK_SAMPLES + 1) * (SHANK_REACH_M / SHANK_SAMPLES)
             behind = np.repeat(pts[..., None, :], len(back), axis=-2)
             behind[..., 0] -= back
-            rise = self.dilated.height_at(self.world(base_pos, yaw, behind))
+            rise = self.dilated.height_at(pose.world(behind))
             rise -= self.terrain.height_at(w)[..., None]
             ok &= np.all(rise <= self.shank_slope * back, axis=-1)
-        first = np.argmax(ok, axis=-1)  # the smallest shift that is flat (0 if none)
-        out = target.copy()
-        out[..., 0] += np.where(ok.any(axis=-1), shifts[first], 0.0)
-        return out
+        return ok
+
+
+def _shifted(points: NDArray[np.float64], shifts: NDArray[np.float64]) -> NDArray[np.float64]:
+    """(..., K, 2) copies of the (..., 1, 2) ``points`` moved along x by each of ``shifts`` (K,)."""
+    out = np.repeat(points, len(shifts), axis=-2)
+    out[..., 0] += shifts
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class Pose:
+    """The level frames of N robots (``HeightMap.pose``): each robot's yaw and base position,
+    terrain frame, as the sampling needs them."""
+
+    cos: NDArray[np.float64]
+    """(N,) cosine of the yaw."""
+    sin: NDArray[np.float64]
+    """(N,) sine of the yaw."""
+    x: NDArray[np.float64]
+    """(N,) base x, terrain frame, metres."""
+    y: NDArray[np.float64]
+    """(N,) base y, terrain frame, metres."""
+
+    def rows(self, rows: NDArray[np.intp], extra_dims: int = 0) -> Pose:
+        """The frames of robots ``rows`` (M,), with ``extra_dims`` trailing axes of size 1 (a
+        pose for points shaped (M, K..., 2) whose robots differ along M)."""
+        shape = (-1,) + (1,) * extra_dims
+        return Pose(
+            cos=self.cos[rows].reshape(shape),
+            sin=self.sin[rows].reshape(shape),
+            x=self.x[rows].reshape(shape),
+            y=self.y[rows].reshape(shape),
+        )
+
+    def world(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Level-frame points ``xy`` (N, ..., 2) -> (N, ..., 2) terrain-frame points, metres."""
+        c, s, bx, by = self._shaped(xy.ndim)
+        wx = bx + c * xy[..., 0] - s * xy[..., 1]
+        wy = by + s * xy[..., 0] + c * xy[..., 1]
+        return np.stack([wx, wy], axis=-1)
+
+    def level(self, w: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Terrain-frame points ``w`` (N, ..., 2) -> (N, ..., 2) level-frame points, metres."""
+        c, s, bx, by = self._shaped(w.ndim)
+        dx = w[..., 0] - bx
+        dy = w[..., 1] - by
+        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+
+    def _shaped(self, ndim: int) -> tuple[NDArray[np.float64], ...]:
+        """cos, sin, x, y broadcastable against the (N, ...) coordinates of (N, ..., 2) points
+        (of ``ndim`` dimensions)."""
+        extra = ndim - 1 - self.cos.ndim
+        if extra == 0:
+            return self.cos, self.sin, self.x, self.y
+        shape = self.cos.shape + (1,) * extra
+        return (
+            self.cos.reshape(shape),
+            self.sin.reshape(shape),
+            self.x.reshape(shape),
+            self.y.reshape(shape),
+        )
