@@ -285,3 +285,54 @@ def test_backends_do_not_import_the_engine() -> None:
         } | {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
         assert "vamos_sim.sim.engine" not in imported, name
         assert "vamos_sim.sim" not in imported, name
+
+
+def test_pipelined_halves_equal_the_serial_batch() -> None:
+    """On two threads a controller that forks (Spot's default, the learned policy on the
+    perceptive trot) runs as two pipelined halves, each with its own fork: every row, early
+    stops included, is bit-identical to the whole batch stepped serially on one thread."""
+    from vamos_sim.robots import get_robot
+    from vamos_sim.sim import build_scene, initial_qpos
+    from vamos_sim.sim.engine import PIPELINE_MIN_ROWS
+
+    spec, ter = get_robot("spot"), step_up(0.1, at_x=2.5, size=4.0)
+    model = build_scene(ter, spec)
+    n = 2 * PIPELINE_MIN_ROWS + 3
+    xy = np.column_stack([np.linspace(1.2, 2.2, n), np.linspace(1.0, 3.0, n)])
+    h = np.linspace(-0.6, 0.6, n)
+    q = np.asarray(initial_qpos(model, ter, spec, xy[:, 0], xy[:, 1], h)).reshape(n, model.nq)
+    cmd = spec.command_speed * np.column_stack([np.cos(h), np.sin(h)])
+    s0 = make_initial_state(model, q)
+
+    def stop(k: int, rows: np.ndarray, traj: Trajectory) -> np.ndarray:
+        return (rows % 7 == 0) & (k >= 12) | (rows % 5 == 1) & (k >= 30)
+
+    forks: list[object] = []
+
+    class Counting:
+        def __init__(self) -> None:
+            self.inner = spec.make_controller(model)
+            self.control_dt = self.inner.control_dt
+
+        def reset(self, qpos, commands) -> None:  # type: ignore[no-untyped-def]
+            self.inner.reset(qpos, commands)
+
+        def __call__(self, qpos, qvel, time_s):  # type: ignore[no-untyped-def]
+            return self.inner(qpos, qvel, time_s)
+
+        def fork(self):  # type: ignore[no-untyped-def]
+            forks.append(1)
+            return self.inner.fork()
+
+    runs = {}
+    for threads in (1, 2):
+        runs[threads] = simulate(
+            model, s0, Counting(), cmd, horizon_s=0.5, base_body="base",
+            num_threads=threads, stop_fn=stop,
+        )  # fmt: skip
+    assert len(forks) == 2  # the two-thread run only
+    one, two = runs[1], runs[2]
+    for name in ("base_pos", "base_quat", "base_linvel", "num_steps", "valid", "final_state"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name), err_msg=name)
+    assert one.env_steps == two.env_steps
+    assert (one.num_steps[::7] == 12).all() and one.num_steps.max() == 50

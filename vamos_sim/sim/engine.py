@@ -27,6 +27,7 @@ import logging
 import math
 import os
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -41,6 +42,7 @@ from vamos_sim.sim.state import MAX_ABS_STATE, Rows, StateLayout, StepResult, st
 __all__ = [
     "BACKENDS",
     "MAX_ABS_STATE",
+    "PIPELINE_MIN_ROWS",
     "PhysicsBackend",
     "StateLayout",
     "StopFn",
@@ -224,6 +226,12 @@ def simulate(
 
     The controller is always called on all N rows (its per-environment state stays aligned);
     rows of stopped or diverged environments hold their last state and their controls are unused.
+    On a native backend of two threads or more, a controller that can ``fork`` (a fresh
+    controller of the same kind) and at least ``2 * PIPELINE_MIN_ROWS`` environments, the
+    batch runs as two halves, each with its own controller (``controller`` itself is then not
+    reset), pipelined: one half's controller is evaluated while the other half's physics runs
+    on the worker threads. Each row's controls and physics are those of the whole batch: a
+    controller's rows are independent of one another (``tests/test_engine.py`` checks it).
     """
     states = np.array(initial_state, dtype=np.float64, ndmin=2)
     lay = state_layout(model)
@@ -239,83 +247,22 @@ def simulate(
     if not (math.isfinite(horizon_s) and horizon_s > 0):
         raise ValueError(f"horizon_s must be a finite number of seconds > 0, got {horizon_s!r}.")
     control_dt = float(controller.control_dt)
-    nsub = substeps(model, control_dt)
     horizon = max(1, round(horizon_s / control_dt))
-    qadr, vadr = free_joint_addresses(model, base_body)
-
-    pos = np.full((n, horizon + 1, 3), np.nan)
-    quat = np.full((n, horizon + 1, 4), np.nan)
-    linvel = np.full((n, horizon + 1, 3), np.nan)
-    traj = Trajectory(
-        control_dt=control_dt,
-        base_pos=pos,
-        base_quat=quat,
-        base_linvel=linvel,
-        num_steps=np.zeros(n, dtype=np.int64),
-        valid=np.ones(n, dtype=bool),
-        final_state=states,
-        env_steps=0,
-    )
-
-    def record(rows: NDArray[np.int64], k: int) -> None:
-        q = states[rows, lay.qpos]
-        pos[rows, k] = q[:, qadr : qadr + 3]
-        quat[rows, k] = q[:, qadr + 3 : qadr + 7]
-        linvel[rows, k] = states[rows, lay.qvel][:, vadr : vadr + 3]
-
-    everyone = np.arange(n, dtype=np.int64)
-    record(everyone, 0)
-    active = np.ones(n, dtype=bool)
-    controller.reset(states[:, lay.qpos].copy(), cmd.copy())
-
+    run = _Rollout(model, states, base_body, control_dt, horizon, stop_fn)
     own = isinstance(backend, str)
     phys: PhysicsBackend = (
         make_backend(backend, model, num_threads=num_threads, max_batch=n)
         if isinstance(backend, str)
         else backend
     )
-    warm = np.zeros((n, model.nv))
-    env_steps = 0
-    rows = everyone
     try:
-        for k in range(1, horizon + 1):
-            ctrl = np.asarray(
-                controller(
-                    states[:, lay.qpos].copy(), states[:, lay.qvel].copy(), (k - 1) * control_dt
-                ),
-                dtype=np.float64,
-            )
-            if ctrl.shape != (n, model.nu):
-                raise ValueError(
-                    f"controller returned controls of shape {ctrl.shape}, expected "
-                    f"(N={n}, nu={model.nu})."
-                )
-            every = len(rows) == n
-            u = ctrl if every else ctrl[rows]
-            new, new_warm, ok = phys.step(
-                states if every else states[rows], warm if every else warm[rows], u, nsub
-            )
-            env_steps += len(rows) * nsub
-            ok &= np.isfinite(u).all(axis=1)
-            if ok.all():
-                good = rows
-                states[good] = new
-                warm[good] = new_warm
-            else:
-                good, bad = rows[ok], rows[~ok]
-                states[good] = new[ok]
-                warm[good] = new_warm[ok]
-                traj.valid[bad] = False
-                active[bad] = False
-                log.debug("step %d: %d environment(s) diverged: %s", k, len(bad), bad[:8])
-            traj.num_steps[good] = k
-            record(good, k)
-            if stop_fn is not None and len(good):
-                active[good[stop_fn(k, good, traj)]] = False
-            if len(good) < len(rows) or stop_fn is not None:
-                rows = np.flatnonzero(active)
-                if not len(rows):
-                    break
+        lanes = _lanes(controller, phys, n)
+        for lane in lanes:
+            lane.controller.reset(states[lane.rows, lay.qpos].copy(), cmd[lane.rows].copy())
+        if len(lanes) == 1:
+            _run_serial(run, lanes[0], phys)
+        else:
+            _run_pipelined(run, lanes, phys)
     finally:
         if own:
             phys.close()
@@ -323,7 +270,173 @@ def simulate(
         "simulated %d envs x %d control steps (%d physics steps, %d invalid)",
         n,
         horizon,
-        env_steps,
-        int((~traj.valid).sum()),
+        run.env_steps,
+        int((~run.traj.valid).sum()),
     )
-    return replace(traj, env_steps=env_steps)
+    return replace(run.traj, env_steps=run.env_steps)
+
+
+#: Fewest environments per half of a pipelined batch (``simulate``): with fewer, the halves'
+#: controllers would cost more per environment than the overlap wins (and a small batch's
+#: policy network may round differently from a large one's).
+PIPELINE_MIN_ROWS = 16
+
+
+@dataclass(eq=False)
+class _Lane:
+    """Environments ``rows`` (sorted batch indices) under one controller; ``active``: those
+    still simulated."""
+
+    rows: NDArray[np.int64]
+    controller: BatchController
+    active: NDArray[np.int64]
+
+
+def _lanes(controller: BatchController, phys: PhysicsBackend, n: int) -> list[_Lane]:
+    """One lane of all rows, or two halves (``simulate``'s pipelining) where it applies."""
+    everyone = np.arange(n, dtype=np.int64)
+    fork = getattr(controller, "fork", None)
+    threads = int(getattr(phys, "num_threads", 1))
+    native = getattr(phys, "name", None) == "native"
+    if not native or threads < 2 or n < 2 * PIPELINE_MIN_ROWS or fork is None:
+        return [_Lane(everyone, controller, everyone)]
+    forks = [fork(), fork()]
+    if any(f is None for f in forks):
+        return [_Lane(everyone, controller, everyone)]
+    halves = (everyone[: n // 2], everyone[n // 2 :])
+    return [_Lane(h, f, h) for h, f in zip(halves, forks, strict=True)]
+
+
+class _Rollout:
+    """The arrays of one ``simulate`` call: states, warm starts, the trajectory so far."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        states: NDArray[np.float64],
+        base_body: str,
+        control_dt: float,
+        horizon: int,
+        stop_fn: StopFn | None,
+    ) -> None:
+        n = len(states)
+        self.model, self.states, self.horizon, self.stop_fn = model, states, horizon, stop_fn
+        self.lay = state_layout(model)
+        self.nsub = substeps(model, control_dt)
+        self.qadr, self.vadr = free_joint_addresses(model, base_body)
+        self.warm = np.zeros((n, model.nv))
+        self.env_steps = 0
+        self.traj = Trajectory(
+            control_dt=control_dt,
+            base_pos=np.full((n, horizon + 1, 3), np.nan),
+            base_quat=np.full((n, horizon + 1, 4), np.nan),
+            base_linvel=np.full((n, horizon + 1, 3), np.nan),
+            num_steps=np.zeros(n, dtype=np.int64),
+            valid=np.ones(n, dtype=bool),
+            final_state=states,
+            env_steps=0,
+        )
+        self.record(np.arange(n, dtype=np.int64), 0)
+
+    def record(self, rows: NDArray[np.int64], k: int) -> None:
+        """Row ``k`` of the trajectory of environments ``rows`` from their current states."""
+        lay, qadr, vadr, t = self.lay, self.qadr, self.vadr, self.traj
+        q = self.states[rows, lay.qpos]
+        t.base_pos[rows, k] = q[:, qadr : qadr + 3]
+        t.base_quat[rows, k] = q[:, qadr + 3 : qadr + 7]
+        t.base_linvel[rows, k] = self.states[rows, lay.qvel][:, vadr : vadr + 3]
+
+    def controls(self, lane: _Lane, k: int) -> NDArray[np.float64]:
+        """(len(lane.active), nu) the controls of step ``k`` (1-based) of the lane's active
+        rows: its controller evaluated on all of the lane's rows."""
+        lay, s = self.lay, self.states[lane.rows]
+        ctrl = np.asarray(
+            lane.controller(
+                s[:, lay.qpos].copy(), s[:, lay.qvel].copy(), (k - 1) * self.traj.control_dt
+            ),
+            dtype=np.float64,
+        )
+        if ctrl.shape != (len(lane.rows), self.model.nu):
+            raise ValueError(
+                f"controller returned controls of shape {ctrl.shape}, expected "
+                f"(N={len(lane.rows)}, nu={self.model.nu})."
+            )
+        if len(lane.active) == len(lane.rows):
+            return ctrl
+        return ctrl[np.searchsorted(lane.rows, lane.active)]
+
+    def physics_inputs(self, lane: _Lane) -> tuple[Rows, Rows]:
+        """(states, warm starts) of the lane's active rows (copies: the physics may run while
+        the other lane's results are written)."""
+        return self.states[lane.active], self.warm[lane.active]
+
+    def advance(self, lane: _Lane, k: int, u: NDArray[np.float64], result: StepResult) -> None:
+        """Take step ``k``'s physics ``result`` for the lane's active rows (controls ``u``):
+        states, divergence, the trajectory row, early stops (``lane.active`` shrinks)."""
+        rows = lane.active
+        new, new_warm, ok = result
+        self.env_steps += len(rows) * self.nsub
+        ok &= np.isfinite(u).all(axis=1)
+        traj = self.traj
+        if ok.all():
+            good = rows
+            self.states[good] = new
+            self.warm[good] = new_warm
+        else:
+            good, bad = rows[ok], rows[~ok]
+            self.states[good] = new[ok]
+            self.warm[good] = new_warm[ok]
+            traj.valid[bad] = False
+            log.debug("step %d: %d environment(s) diverged: %s", k, len(bad), bad[:8])
+        traj.num_steps[good] = k
+        self.record(good, k)
+        if self.stop_fn is not None and len(good):
+            good = good[~self.stop_fn(k, good, traj)]
+        lane.active = good
+
+
+def _run_serial(run: _Rollout, lane: _Lane, phys: PhysicsBackend) -> None:
+    """Control step after control step: the controller, then the physics, on the main thread."""
+    n = len(lane.rows)
+    for k in range(1, run.horizon + 1):
+        u = run.controls(lane, k)
+        if len(lane.active) == n:
+            result = phys.step(run.states, run.warm, u, run.nsub)
+        else:
+            result = phys.step(*run.physics_inputs(lane), u, run.nsub)
+        run.advance(lane, k, u, result)
+        if not len(lane.active):
+            break
+
+
+def _run_pipelined(run: _Rollout, lanes: list[_Lane], phys: PhysicsBackend) -> None:
+    """Two lanes, their steps interleaved: while one lane's physics runs (one physics step at
+    a time, on a helper thread and the backend's workers), the main thread evaluates the other
+    lane's controller and takes its previous physics result."""
+    pending: list[tuple[Future[StepResult], NDArray[np.float64], int] | None] = [None, None]
+    with ThreadPoolExecutor(1, thread_name_prefix="vamos-physics") as lane_thread:
+
+        def finish(i: int) -> None:
+            job = pending[i]
+            if job is not None:
+                future, u, k = job
+                run.advance(lanes[i], k, u, future.result())
+                pending[i] = None
+
+        try:
+            for k in range(1, run.horizon + 1):
+                for i, lane in enumerate(lanes):
+                    finish(i)
+                    if not len(lane.active):
+                        continue
+                    u = run.controls(lane, k)
+                    states, warm = run.physics_inputs(lane)
+                    pending[i] = (lane_thread.submit(phys.step, states, warm, u, run.nsub), u, k)
+                if all(p is None for p in pending):
+                    break
+            for i in range(len(lanes)):
+                finish(i)
+        finally:
+            for job in pending:
+                if job is not None:
+                    job[0].cancel()
