@@ -27,6 +27,7 @@ from vamos_sim.planner.vlm_data import VlmDataConfig
 from vamos_sim.planner.vlm_data import run as vlm_run
 from vamos_sim.terrain import TerrainSetConfig, generate_set
 from vamos_sim.terrain._sets import MANIFEST_FORMAT as SET_FORMAT
+from vamos_sim.viz._cli_probe import FORMAT as PROBE_FORMAT
 
 #: Command line (after ``--out DIR``) of each command that writes a directory, small and fast.
 COMMANDS = {
@@ -61,6 +62,10 @@ def outputs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     vlm_run(
         VlmDataConfig(out=made[VLM_FORMAT], source="unicycle", terrains=1, images=False, seed=3)
     )
+    made[PROBE_FORMAT] = probe = root / "probe"
+    probe.mkdir()
+    write_manifest(probe, PROBE_FORMAT, 1, complete=True, settings={"robot": "hound"})
+    (probe / "report.json").write_text("{}")
     made["vamos-sim demo"] = demo = root / "demo"
     demo.mkdir()
     write_manifest(demo, "vamos-sim demo", 1)

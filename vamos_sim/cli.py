@@ -97,6 +97,13 @@ COMMANDS: dict[str, tuple[str, str, str, str]] = {
         "run_affordance_map",
         "dense affordance maps of a scene, models side by side: --out map.png [--robot ...]",
     ),
+    "affordance-probe": (
+        "vamos_sim.viz._cli_probe",
+        "AffordanceProbeConfig",
+        "run_affordance_probe",
+        "an affordance model against its robot's rollouts on primitive scenes (steps, ledges, "
+        "walls, ditches, slopes, stairs): --robot R [--affordance DIR] [--json] [--out DIR]",
+    ),
     "bench": (
         "vamos_sim.viz._cli_bench",
         "BenchVizConfig",

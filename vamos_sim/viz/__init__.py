@@ -9,7 +9,7 @@ imports it. Public API::
     record_dataset(rec, DIR, terrains)    a data set's rollouts, rolled out again from its rows
     BenchRecorder(rec)                    closed-loop runs (with nav.runner.observe)
     dataset_figure, success_table_figure, path_choice_figure, training_figure,
-    affordance_figure                     PNG figures beside the data (vamos_sim.viz.figures)
+    affordance_figure, probe_figure       PNG figures beside the data (vamos_sim.viz.figures)
 
 The rerun SDK is imported only when a recording is opened.
 """
@@ -21,6 +21,7 @@ from vamos_sim.viz.figures import (
     affordance_figure,
     dataset_figure,
     path_choice_figure,
+    probe_figure,
     success_table_figure,
     training_figure,
 )
@@ -33,6 +34,7 @@ __all__ = [
     "dataset_figure",
     "open_recording",
     "path_choice_figure",
+    "probe_figure",
     "record_dataset",
     "record_terrain",
     "success_table_figure",

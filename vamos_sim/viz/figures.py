@@ -17,6 +17,8 @@ that says so (and how to make one), a run without a per-iteration log is an erro
                                        curriculum level and falls per iteration (``train.log``)
 ``affordance_figure(OUT, models)``     the robots' dense affordance maps of one scene side by
                                        side (the paper's Spot vs Hound figure)
+``probe_figure(report, OUT)``          ``OUT/probes.png`` of ``affordance-probe``: score and
+                                       truth against distance, one panel per probed feature
 =====================================  ========================================================
 """
 
@@ -371,3 +373,63 @@ def affordance_figure(
     save_figure(out, scene, maps, "min", missing=missing, dpi=DPI)
     log.info("wrote %s", out)
     return out, missing
+
+
+# -- the affordance probe suite ---------------------------------------------------------------
+
+PROBES_PNG = "probes.png"
+
+
+def probe_figure(report: dict[str, Any], out: Path) -> Path:
+    """Score and truth against distance, one panel per probed feature: for each heading the
+    model's score (line) and the rollouts' success rate (open markers; borderline probes
+    grey-filled), the 0.5 decision line, and the horizon's reach along the face's normal at
+    heading 0 (dotted). ``report``: ``ProbeReport.to_dict()`` (``vamos-sim affordance-probe``'s
+    ``report.json``)."""
+    probes = report["probes"]
+    features = list(dict.fromkeys(p["feature"] for p in probes))
+    headings = sorted({p["heading_deg"] for p in probes})
+    ncols = min(len(features), 9)
+    nrows = -(-len(features) // ncols)
+    plt = _plt()
+    fig, axes = plt.subplots(
+        nrows, ncols, figsize=(1.9 * ncols + 0.6, 1.7 * nrows + 0.9), squeeze=False,
+        sharex=True, sharey=True, constrained_layout=True,
+    )  # fmt: skip
+    colours = plt.get_cmap("viridis")(np.linspace(0.0, 0.85, max(len(headings), 1)))
+    reach = float(report["summary"]["reach_m"])
+    for ax, name in zip(axes.ravel(), features, strict=False):
+        for h, c in zip(headings, colours, strict=True):
+            ps = sorted(
+                (p for p in probes if p["feature"] == name and p["heading_deg"] == h),
+                key=lambda p: p["distance_m"],
+            )
+            d = [p["distance_m"] for p in ps]
+            ax.plot(d, [p["score"] for p in ps], "-", color=c, lw=1.2, label=f"{h:g} deg")
+            for p in ps:
+                if p["truth"] is None:
+                    continue
+                face = "0.6" if p["status"] == "borderline" else "none"
+                ax.plot(p["distance_m"], p["truth"], "o", ms=3.5, mfc=face, mec=c, mew=0.9)
+        ax.axhline(0.5, color="0.6", lw=0.6)
+        ax.axvline(reach, color="0.6", lw=0.6, ls=":")
+        o = report["summary"]["by_feature"].get(name, {})
+        a = o.get("agreement")
+        ax.set_title(f"{name}" + ("" if a is None else f"  {a:.2f}"), fontsize=7)
+        ax.tick_params(labelsize=6)
+        ax.set_ylim(-0.05, 1.05)
+    for ax in axes.ravel()[len(features) :]:
+        ax.axis("off")
+    for ax in axes[-1]:
+        ax.set_xlabel("distance to face (m)", fontsize=7)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("score / success", fontsize=7)
+    axes[0, 0].legend(fontsize=6, loc="lower right", title="line: score, o: truth",
+                      title_fontsize=6)  # fmt: skip
+    o = report["summary"]["overall"]
+    fig.suptitle(
+        f"{report['robot']}: affordance probes, agreement {o['agree']}/{o['probes']} scored "
+        f"(title: per feature)",
+        fontsize=9,
+    )
+    return _save(fig, out)
