@@ -7,6 +7,7 @@ ONNX against torch); a random-weight network where only the arithmetic is under 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from pathlib import Path
 
@@ -15,6 +16,7 @@ import pytest
 import torch
 
 from vamos_sim.affordance import HEADING_BINS, AffordanceModel, CropConfig, load
+from vamos_sim.affordance._calibration import Calibration
 from vamos_sim.affordance._crop import box_kernel, crop_inputs, prepare_map
 from vamos_sim.affordance._net import AffordanceNet
 from vamos_sim.affordance.export import (
@@ -311,6 +313,66 @@ def test_save_load_round_trip_and_file_errors(tmp_path: Path) -> None:
         AffordanceModel(AffordanceNet(10, (4,)), CropConfig(), robot="spot")
     with pytest.raises(ValueError, match="resolution_m must be a number of metres > 0"):
         CropConfig(resolution_m=0.0)
+
+
+def test_calibration_is_applied_alike_by_score_dense_and_both_onnx_graphs() -> None:
+    """A model with a temperature and an offset: ``score`` is ``sigmoid(z / T + b) x gate`` of
+    the trained network's logit z (worked here from the raw network), and ``dense``, the per-query
+    ONNX graph and the deployment graph give the same numbers."""
+    raw = random_model()
+    cal = Calibration(temperature=2.5, offset=0.7)
+    model = AffordanceModel(raw.net, raw.crop, robot="hound", calibration=cal)
+    h = rough_map(40, 36)
+    h[5:12, 20:30] = np.nan
+    r, c, k = np.meshgrid(np.arange(40), np.arange(36), np.arange(8), indexing="ij")
+    p = np.column_stack([(c.ravel() + 0.5) * 0.1, (r.ravel() + 0.5) * 0.1])
+    a = HEADING_BINS[k.ravel()]
+    x, g = crop_inputs(raw.crop, prepare_map(raw.crop, h, 0.1), 0.1, p, a)
+    with torch.no_grad():
+        z = raw.net(torch.from_numpy(x)).numpy().astype(np.float64)
+    s = model.score(h, 0.1, p, a)
+    np.testing.assert_allclose(s, g / (1.0 + np.exp(-(z / 2.5 + 0.7))), atol=1e-6)
+    assert np.abs(s - raw.score(h, 0.1, p, a)).max() > 0.05  # it did change the scores
+    dense = model.dense(h, 0.1)
+    np.testing.assert_allclose(dense[k.ravel(), r.ravel(), c.ravel()], s, atol=2e-6)
+    np.testing.assert_allclose(model.score(h, 0.1, p, a, backend="onnx"), s, atol=1e-5)
+    z_onnx = onnx_session(query_onnx_bytes(model)).run(None, {"inputs": x[:64]})[0]
+    np.testing.assert_allclose(z_onnx, z[:64] / 2.5 + 0.7, atol=1e-5)  # calibrated logits
+    small = rough_map(21, 21, seed=3)
+    sess = onnx_session(deploy_onnx_bytes(model))
+    rr, cc, kk = np.meshgrid(np.arange(21), np.arange(21), np.arange(8), indexing="ij")
+    q = np.column_stack([(cc.ravel() + 0.5) * 0.25, (rr.ravel() + 0.5) * 0.25])
+    s_small = model.score(small, 0.25, q, HEADING_BINS[kk.ravel()])
+    out = run_deploy(sess, small[None].astype(np.float32))
+    np.testing.assert_allclose(out.ravel(), s_small, atol=5e-5)
+
+
+def test_calibration_round_trips_and_a_model_without_one_loads_uncalibrated(
+    tmp_path: Path,
+) -> None:
+    """``save`` writes the weights as trained (the same bytes with or without a calibration) and
+    the calibration in the manifest; a manifest without ``calibration`` (a model from before it)
+    loads as T = 1, offset 0 and scores what it scored then."""
+    raw = random_model()
+    cal = Calibration(temperature=0.8, offset=-0.3, fit={"fitted_on": "val"})
+    model = AffordanceModel(raw.net, raw.crop, robot="hound", calibration=cal)
+    a_dir, b_dir = model.save(tmp_path / "cal", complete=True), raw.save(tmp_path / "raw")
+    assert (a_dir / "weights.npz").read_bytes() == (b_dir / "weights.npz").read_bytes()
+    back = load(a_dir)
+    assert (back.calibration.temperature, back.calibration.offset) == (0.8, -0.3)
+    assert back.calibration.fit == {"fitted_on": "val"}
+    h, p, a = rough_map(), np.array([[2.0, 2.0], [3.0, 1.5]]), np.array([0.4, 2.0])
+    np.testing.assert_array_equal(back.score(h, 0.1, p, a), model.score(h, 0.1, p, a))
+    manifest = json.loads((b_dir / "manifest.json").read_text())
+    del manifest["calibration"]
+    (b_dir / "manifest.json").write_text(json.dumps(manifest))
+    old = load(b_dir)
+    assert old.calibration.identity
+    np.testing.assert_array_equal(old.score(h, 0.1, p, a), raw.score(h, 0.1, p, a))
+    manifest["calibration"] = {"temperature": 0.0, "offset": 0.0}
+    (b_dir / "manifest.json").write_text(json.dumps(manifest))
+    with pytest.raises(ValueError, match="temperature > 0"):
+        load(b_dir)
 
 
 def test_box_filter_hand_worked() -> None:

@@ -10,11 +10,18 @@ Why 0.5 m before stairs: the default data sets start rollouts on the generated t
 flats or on the staircase itself, so a first riser more than ~1 m ahead occurs in almost no
 training row (2 of ~2,000 stairs rows in a Hound development set); there the model
 extrapolates, and it is optimistic (see the report in BENCHMARKS.md).
+
+The held-out metrics are recomputed, not read (issue 26, item 4; slow): each shipped model's
+committed data set, its terrains generated again from their preset and seed, the recorded test
+split, scored through ``score``: the ROC-AUC its manifest states, overall and per kind, and the
+calibrated score's ECE <= 0.05.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -102,9 +109,107 @@ def test_dense_map_equals_score(robot: str) -> None:
 def test_manifest_records_what_it_describes(robot: str) -> None:
     m = _model(robot).manifest
     assert m["robot"] == robot and m["complete"]
-    for key in ("training_command", "seed", "data_manifest_sha256", "controller", "test"):
+    keys = ("training_command", "seed", "data_manifest_sha256", "controller", "test", "calibration")
+    for key in keys:
         assert key in m, key
-    assert m["test"]["all"]["roc_auc"] >= 0.90, m["test"]["all"]
+    assert m["calibration"]["fitted_on"] == "val" and m["calibration"]["temperature"] > 0
+
+
+REPO = Path(__file__).resolve().parents[1]
+DATASETS = {"hound": "hound_paper1000", "spot": "spot_policy_paper1000"}
+"""The committed data set each shipped model is trained on (``tests/test_datasets_shipped.py``)."""
+AUC_TOLERANCE = 0.002
+"""How far below its manifest's ROC-AUC a recomputed one may come out (the same model, rows and
+terrains give the same number; this leaves room for float32 summation order only)."""
+ECE_MAX = 0.05
+"""Issue 26's bar on the calibrated score's ECE on the test split."""
+
+
+def _terrain_set_for(data: Path, tmp: Path, made: dict[str, Path]) -> Path:
+    """The terrain set the data set's rows refer to, generated afresh into ``tmp``: its preset
+    (tried first: the one named like the directory ``collect`` was given, from the data set's
+    ``run.json``; then the other shipped presets) with the preset's seed, until one has the
+    content hash the data set's manifest records. ``made``: the sets made so far, by preset."""
+    from vamos_sim.data.dataset import terrain_set_hash
+    from vamos_sim.terrain import generate_set, preset_config
+
+    want = json.loads((data / "manifest.json").read_text())["terrain_set"]["hash"]
+    run = json.loads((data / "run.json").read_text()) if (data / "run.json").is_file() else {}
+    named = Path(str((run.get("terrain_set") or {}).get("path", ""))).name
+    presets = sorted(p.stem for p in (REPO / "terrains").glob("*.json"))
+    for name in sorted(presets, key=lambda n: n != named):
+        if name not in made:
+            out = tmp / name
+            generate_set(preset_config(name, out=out, workers=2, progress=False))
+            made[name] = out
+        if terrain_set_hash(json.loads((made[name] / "manifest.json").read_text())) == want:
+            return made[name]
+    pytest.fail(f"no shipped preset ({', '.join(presets)}) regenerates {data}'s terrain set")
+
+
+Sets = tuple[Path, dict[str, Path]]
+
+
+@pytest.fixture(scope="module")
+def terrain_sets(tmp_path_factory: pytest.TempPathFactory) -> Sets:
+    """A scratch directory and the terrain sets generated in it so far (shared by the robots)."""
+    return tmp_path_factory.mktemp("terrains"), {}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("robot", ["hound", "spot"])
+def test_held_out_roc_auc_recomputed(
+    robot: str, terrain_sets: tuple[Path, dict[str, Path]]
+) -> None:
+    """The shipped model, on its committed data set's held-out test terrains (the split its
+    ``metrics.json`` records, which ``split_terrains`` gives again), regenerated from their preset
+    and seed: ``score`` (the deployed, calibrated path) reaches the ROC-AUC its manifest states,
+    overall and per kind, within ``AUC_TOLERANCE``, and an ECE of at most ``ECE_MAX``."""
+    from vamos_sim.affordance.metrics import calibration_error, roc_auc
+    from vamos_sim.affordance.train import TrainConfig, labelled_rows, split_terrains
+    from vamos_sim.data import load_dataset
+
+    model = _model(robot)
+    data = REPO / "datasets" / DATASETS[robot]
+    if not (data / "manifest.json").is_file():
+        pytest.skip(f"no committed {robot} data set")
+    ds = load_dataset(data, terrains=_terrain_set_for(data, *terrain_sets))  # checks the hash
+    model_dir = get_robot(robot).affordance_model
+    assert model_dir is not None
+    recorded = json.loads((model_dir / "metrics.json").read_text())["split"]
+    train = model.manifest["settings"]["train"]
+    cfg = TrainConfig(
+        seed=train["seed"], val_fraction=train["val_fraction"], test_fraction=train["test_fraction"]
+    )
+    cols = ds.columns
+    rows = np.flatnonzero(labelled_rows(cols, train["start_fall"]))
+    terrain = np.asarray(cols["terrain_index"], dtype=np.int64)[rows]
+    kind = np.asarray(cols["kind"]).astype(str)[rows]
+    split = split_terrains(terrain, kind, cfg)
+    assert {k: v.tolist() for k, v in split.items()} == recorded  # the recorded split, again
+
+    test_rows = rows[np.isin(terrain, recorded["test"])]
+    y = np.asarray(cols["success"], dtype=bool)[test_rows] & (
+        np.asarray(cols["cause"]).astype(str)[test_rows] == "timeout"
+    )
+    p = np.empty(len(test_rows))
+    t_of = np.asarray(cols["terrain_index"], dtype=np.int64)[test_rows]
+    for t in np.unique(t_of):
+        sel = np.flatnonzero(t_of == t)
+        ter = ds.terrain(int(t))
+        pts = np.column_stack([cols["x"][test_rows[sel]], cols["y"][test_rows[sel]]])
+        p[sel] = model.score(ter.heights, ter.cell_size, pts, cols["heading"][test_rows[sel]])
+    stated = model.manifest["test"]
+    assert len(y) == stated["all"]["n"]
+    auc = roc_auc(y, p)
+    assert auc >= stated["all"]["roc_auc"] - AUC_TOLERANCE, (auc, stated["all"]["roc_auc"])
+    assert auc >= 0.90  # [affordance]'s bar for every shipped model
+    k_of = np.asarray(cols["kind"]).astype(str)[test_rows]
+    for k, s in stated["per_kind"].items():
+        if s["roc_auc"] is not None:
+            got = roc_auc(y[k_of == k], p[k_of == k])
+            assert got >= s["roc_auc"] - AUC_TOLERANCE, (k, got, s["roc_auc"])
+    assert calibration_error(y, p) <= ECE_MAX
 
 
 def test_spot_default_data_and_model_name_the_shipped_policy() -> None:

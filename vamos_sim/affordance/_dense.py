@@ -110,7 +110,8 @@ def _heading(cfg: CropConfig, heading: float, cell_size: float) -> _Heading:
 
 @dataclass(frozen=True)
 class _Net:
-    """The MLP's arrays as the dense pass uses them (detached, queries along columns)."""
+    """The MLP's arrays as the dense pass uses them (``AffordanceModel.layers``: detached and
+    calibrated; queries along columns)."""
 
     w_first: torch.Tensor
     """(hidden, 2 S): ``[w_rel / height_scale | w_known]``, the first layer on ``(Bh - z0 Bm,
@@ -132,18 +133,18 @@ class _Net:
     def of(cls, model: AffordanceModel) -> _Net:
         cfg = model.crop
         order = torch.from_numpy(_sample_order(cfg))
-        lin = model.net.linears()
-        w = lin[0].weight.detach()
+        layers = model.layers()  # calibrated: the last layer's output is the calibrated logit
+        w = layers[0][0]
         w_rel, w_known = w[:, : cfg.n_samples] / cfg.height_scale_m, w[:, cfg.n_samples :]
         w_rel, w_known = w_rel[:, order].contiguous(), w_known[:, order].contiguous()
-        b_first = lin[0].bias.detach()[:, None]
+        b_first = layers[0][1][:, None]
         return cls(
             w_first=torch.cat([w_rel, w_known], 1).contiguous(),
             b_first=b_first,
             w_rel=w_rel,
             rel_sum=w_rel.sum(1),
             b_known=b_first + w_known.sum(1, keepdim=True),
-            rest=[(m.weight.detach().contiguous(), m.bias.detach()[:, None]) for m in lin[1:]],
+            rest=[(w.contiguous(), b[:, None]) for w, b in layers[1:]],
             n_footprint=int(cfg.footprint().sum()),
         )
 

@@ -2,9 +2,16 @@
 
 A model directory holds ``manifest.json`` (format ``"vamos-sim affordance model"``, version 1:
 the robot, the crop geometry, the architecture, how it was trained and its test metrics) and
-``weights.npz`` (the MLP's arrays ``w0, b0, w1, b1, ...``); ``model.onnx`` (per-query network)
-and ``deploy_21x21.onnx`` (the deployment stack's value-map graph, ``_export.py``) sit beside
-them when exported.
+``weights.npz`` (the MLP's arrays ``w0, b0, w1, b1, ...``, as trained); ``model.onnx`` (per-query
+network) and ``deploy_21x21.onnx`` (the deployment stack's value-map graph, ``export.py``) sit
+beside them when exported.
+
+The deployed score is ``sigmoid(logit / T + offset) x gate``: the manifest's ``calibration``
+(``_calibration.py``: the temperature T fitted on the validation split, the offset the
+class-balanced batches' prior shift). :meth:`AffordanceModel.layers` is the one place that applies
+it (folded into the last layer's weight and bias); ``score`` (torch and ONNX), ``dense`` and both
+ONNX exports read the network through it, so they agree. A manifest without ``calibration`` (a
+model trained before it existed) loads as T = 1, offset 0: the scores it gave before.
 """
 
 from __future__ import annotations
@@ -18,9 +25,11 @@ from typing import Any, Literal
 
 import numpy as np
 import torch
+import torch.nn.functional as F
 from numpy.typing import ArrayLike, NDArray
 
 from vamos_sim._resources import resource
+from vamos_sim.affordance._calibration import Calibration
 from vamos_sim.affordance._crop import (
     CropConfig,
     check_map,
@@ -66,6 +75,7 @@ class AffordanceModel:
         robot: str,
         objective: Literal["classification", "regression"] = "classification",
         manifest: Mapping[str, Any] | None = None,
+        calibration: Calibration | None = None,
     ) -> None:
         if net.n_inputs != 2 * crop.n_samples:
             raise ValueError(
@@ -77,7 +87,29 @@ class AffordanceModel:
         self.robot = robot
         self.objective = objective
         self.manifest: dict[str, Any] = dict(manifest or {})
+        self.calibration = calibration or Calibration()
+        """How logits become probabilities (module doc); the identity for an uncalibrated one."""
         self._onnx: Any = None
+
+    def layers(self) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """The network as deployed: each linear layer's (weight (out, in), bias (out,)), detached,
+        ReLU between them; the last one's (1, hidden) weight and (1,) bias are the trained ones
+        divided by the temperature, plus the offset to the bias (``Calibration``), so that its
+        output is the calibrated logit. The one place calibration is applied (module doc); for an
+        uncalibrated model, the trained tensors themselves."""
+        out = [(m.weight.detach(), m.bias.detach()) for m in self.net.linears()]
+        cal = self.calibration
+        if not cal.identity:
+            w, b = out[-1]
+            out[-1] = (w / cal.temperature, b / cal.temperature + cal.offset)
+        return out
+
+    def deployed_net(self) -> AffordanceNet:
+        """A copy of the network with :meth:`layers`' weights (what the ONNX exports hold)."""
+        arrays = {}
+        for i, (w, b) in enumerate(self.layers()):
+            arrays[f"w{i}"], arrays[f"b{i}"] = w.numpy(), b.numpy()
+        return AffordanceNet.from_arrays(arrays)
 
     def score(
         self,
@@ -108,7 +140,7 @@ class AffordanceModel:
     def _probabilities(self, x: NDArray[np.float32], backend: Backend) -> NDArray[np.float64]:
         if backend == "torch":
             with torch.no_grad(), _threads_for(len(x)):
-                z = self.net(torch.from_numpy(x)).numpy()
+                z = _forward(self.layers(), torch.from_numpy(x)).numpy()
         elif backend == "onnx":
             z = self.onnx_session().run(None, {"inputs": x})[0].reshape(-1)
         else:
@@ -116,7 +148,8 @@ class AffordanceModel:
         return np.asarray(1.0 / (1.0 + np.exp(-z.astype(np.float64))))
 
     def onnx_session(self) -> Any:
-        """An onnxruntime session of the per-query network (exported in memory, then cached)."""
+        """An onnxruntime session of the per-query network (exported in memory, then cached:
+        the weights and calibration of its first call)."""
         if self._onnx is None:
             from vamos_sim.affordance.export import onnx_session, query_onnx_bytes
 
@@ -157,7 +190,17 @@ class AffordanceModel:
             "crop": self.crop.to_dict(),
             "hidden": list(self.net.hidden),
             "inputs": "rel (S) then known (S), forward-major over F x L samples",
+            "calibration": self.calibration.to_dict(),
         }
+
+
+def _forward(layers: list[tuple[torch.Tensor, torch.Tensor]], x: torch.Tensor) -> torch.Tensor:
+    """(N, 2 S) inputs -> (N,) logits through ``AffordanceModel.layers`` (ReLU between)."""
+    for i, (w, b) in enumerate(layers):
+        x = F.linear(x, w, b)
+        if i < len(layers) - 1:
+            x = torch.relu(x)
+    return x.squeeze(-1)
 
 
 SMALL_BATCH = 8192
@@ -242,6 +285,7 @@ def load(name_or_path: str | os.PathLike[str], *, robot: str | None = None) -> A
             arrays = {k: z[k] for k in z.files}
         net = AffordanceNet.from_arrays(arrays)
         crop = CropConfig(**manifest["crop"])
+        calibration = Calibration.of_manifest(manifest)
     except (OSError, KeyError, ValueError, TypeError) as e:
         raise OutputError(f"{str(path)!r}: cannot read the model ({e}).") from e
     return AffordanceModel(
@@ -250,4 +294,5 @@ def load(name_or_path: str | os.PathLike[str], *, robot: str | None = None) -> A
         robot=str(manifest["robot"]),
         objective=manifest.get("objective", "classification"),
         manifest=manifest,
+        calibration=calibration,
     )

@@ -3,8 +3,9 @@
 Two graphs:
 
 - **Per query** (:func:`export_query_onnx`, ``model.onnx``): input ``inputs`` (N, 2 S) float32,
-  the crop inputs of ``_crop.crop_inputs``; output ``logits`` (N,). ``score(..., backend="onnx")``
-  runs it (torch and ONNX agree within 1e-5).
+  the crop inputs of ``_crop.crop_inputs``; output ``logits`` (N,), the *calibrated* logits
+  (``sigmoid(logits) x gate`` is the score). ``score(..., backend="onnx")`` runs it (torch and
+  ONNX agree within 1e-5).
 - **Deployment value map** (:func:`export_deploy_onnx`, ``deploy_21x21.onnx``): the form the
   released VAMOS deployment stack's value-map node loads (onnxruntime, first input, first
   output). Input ``heights`` (1, 21, 21) float32 metres, a robot-centred map on 0.25 m cells in
@@ -18,6 +19,10 @@ Two graphs:
   rounding: the same arithmetic, with the first layer folded into one convolution kernel per
   heading (every cell reads its crop samples at the same offsets; ``_dense`` does the same with
   slices).
+
+Both read the network through ``AffordanceModel.layers`` (``deployed_net``): the manifest's
+calibration (temperature and offset) is folded into their last layer, as ``score`` and ``dense``
+apply it.
 """
 
 from __future__ import annotations
@@ -81,9 +86,10 @@ def _to_bytes(
 
 
 def query_onnx_bytes(model: AffordanceModel) -> bytes:
-    """The per-query network as ONNX bytes (input ``inputs`` (N, 2 S), output ``logits`` (N,))."""
+    """The per-query network as ONNX bytes (input ``inputs`` (N, 2 S), output ``logits`` (N,),
+    calibrated)."""
     example = torch.zeros((2, model.net.n_inputs), dtype=torch.float32)
-    return _to_bytes(model.net, example, ("inputs", "logits"), dynamic=True)
+    return _to_bytes(model.deployed_net(), example, ("inputs", "logits"), dynamic=True)
 
 
 def export_query_onnx(model: AffordanceModel, path: str | os.PathLike[str]) -> Path:
@@ -102,7 +108,7 @@ def _folded_kernels(
     (tx0, ty0): the tap offset, in cells, of kernel element (0, 0) from the query's cell).
     """
     cfg = model.crop
-    w1 = model.net.linears()[0].weight.detach().numpy().astype(np.float64)
+    w1 = model.layers()[0][0].numpy().astype(np.float64)
     s_n = cfg.n_samples
     w_rel, w_known = w1[:, :s_n] / cfg.height_scale_m, w1[:, s_n:]
     off = world_offsets(cfg, np.array([heading]))[0] / cell  # (S, 2) cells
@@ -134,7 +140,7 @@ class DeployGraph(nn.Module):
     ) -> None:
         super().__init__()
         cfg = model.crop
-        lin = model.net.linears()
+        lin = model.deployed_net().linears()  # calibrated
         self.size, self.hidden = size, lin[0].weight.shape[0]
         self.known_min, self.known_span = cfg.known_min, cfg.known_full - cfg.known_min
         self.n_fp = float(cfg.footprint().sum())

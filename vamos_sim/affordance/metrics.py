@@ -12,8 +12,10 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.stats import rankdata
 
-ECE_BINS = 10
-"""Equal-width probability bins of the expected calibration error."""
+ECE_BINS = 15
+"""Equal-width probability bins of the expected calibration error: 15, the choice of Guo et al.
+2017 (temperature scaling) and of most reports since (10 before 2026-12-18: on the shipped
+models the two differ by < 0.002)."""
 
 
 def roc_auc(y: ArrayLike, p: ArrayLike) -> float:

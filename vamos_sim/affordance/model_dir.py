@@ -3,11 +3,13 @@
 :func:`summary` and draws the training curve).
 
 Writes ``--out DIR`` (an output of format ``"vamos-sim affordance model"``): ``weights.npz``,
-``manifest.json`` (robot, crop, architecture, training command, seed, the data set manifest's
-hash, the controller, test metrics, and with ``--compare`` the other objective's test metrics
-on the same split), ``metrics.json`` (validation and test reports, per kind, the split and the
-per-epoch history), ``model.onnx`` and ``deploy_21x21.onnx`` (``export``); the command line
-adds ``training_curve.png``.
+``manifest.json`` (robot, crop, architecture, calibration (temperature, offset, ECE before and
+after: ``_calibration``), training command, seed, the data set manifest's hash, the controller,
+test metrics, and with ``--compare`` the other objective's test metrics on the same split),
+``metrics.json`` (validation and test reports, per kind, the split and the per-epoch history),
+``model.onnx`` and ``deploy_21x21.onnx`` (``export``, calibrated), ``README.md`` (``_readme``:
+the command, the data set, the metrics per kind, the calibration); the command line adds
+``training_curve.png``. A ``NOTES.md`` beside them is nobody's: kept by ``--force``.
 
 A re-run into a finished model of the same robot, data set and settings has nothing to do and
 says so (exit 0); an unfinished one is trained again from the start (training keeps no
@@ -32,6 +34,7 @@ import tyro
 
 from vamos_sim._changes import describe_changes
 from vamos_sim.affordance._model import FORMAT, FORMAT_VERSION, WEIGHTS
+from vamos_sim.affordance._readme import model_readme
 from vamos_sim.affordance.export import export_deploy_onnx, export_query_onnx
 from vamos_sim.affordance.metrics import json_ready
 from vamos_sim.affordance.train import (
@@ -42,12 +45,25 @@ from vamos_sim.affordance.train import (
     train_on_examples,
 )
 from vamos_sim.errors import UserError
-from vamos_sim.outputs import prepare_output, remove_owned, write_json, write_manifest
+from vamos_sim.outputs import (
+    atomic_write,
+    prepare_output,
+    remove_owned,
+    write_json,
+    write_manifest,
+)
 from vamos_sim.robots import check_robot
 
 log = logging.getLogger(__name__)
 
-OWNED = (WEIGHTS, "metrics.json", "model.onnx", "deploy_21x21.onnx", "training_curve.png")
+OWNED = (
+    WEIGHTS,
+    "metrics.json",
+    "model.onnx",
+    "deploy_21x21.onnx",
+    "README.md",
+    "training_curve.png",
+)
 """Files a model directory holds besides its manifest (the last: the curve drawn from
 ``metrics.json`` by the command, ``vamos_sim/viz/_cli_train.py``, and ``figures training``)."""
 
@@ -182,7 +198,11 @@ def write_model(
             terrain=ds.terrain,
             warn_split=False,  # the same split: said once, above
         )
-        comparison = {"objective": other.model.objective, "test": _test_summary(other)}
+        comparison = {
+            "objective": other.model.objective,
+            "test": _test_summary(other),
+            "calibration": other.model.calibration.to_dict(),
+        }
 
     model = result.model
     export_query_onnx(model, out / "model.onnx")
@@ -191,26 +211,26 @@ def write_model(
         out / "metrics.json",
         json_ready({"metrics": result.metrics, "split": result.split, "history": result.history}),
     )
-    model.save(
-        out,
-        **json_ready(
-            {
-                "complete": True,
-                "settings": settings,
-                "training_command": command,
-                "seed": train.seed,
-                "data_manifest_sha256": settings["data_manifest_sha256"],
-                "data_manifest": {k: v for k, v in manifest.items() if k != "shards"},
-                "controller": {
-                    k: manifest.get(k)
-                    for k in ("controller", "controller_id", "controller_hash")
-                    if k in manifest
-                },
-                "data_counts": manifest.get("counts"),
-                "test": _test_summary(result),
-                "comparison": comparison,
-                "crop_s": round(build_s, 2),
-            }
-        ),
+    fields = json_ready(
+        {
+            "complete": True,
+            "settings": settings,
+            "training_command": command,
+            "seed": train.seed,
+            "data_manifest_sha256": settings["data_manifest_sha256"],
+            "data_manifest": {k: v for k, v in manifest.items() if k != "shards"},
+            "controller": {
+                k: manifest.get(k)
+                for k in ("controller", "controller_id", "controller_hash")
+                if k in manifest
+            },
+            "data_counts": manifest.get("counts"),
+            "test": _test_summary(result),
+            "comparison": comparison,
+            "crop_s": round(build_s, 2),
+        }
     )
+    readme = model_readme(json_ready({**fields, **model.describe()}), json_ready(result.metrics))
+    atomic_write(out / "README.md", readme.encode("utf-8"))
+    model.save(out, **fields)
     return result

@@ -27,8 +27,13 @@ The input is the data set's rollout columns plus a terrain accessor (``ds.column
 - **Distillation** (``teachers`` > 0): ``teachers`` models trained first, then the one that
   ships on the sigmoid of their mean logit for each augmented batch (the labels still pick the
   batches and the stopping epoch); the teachers' and their ensemble's ROC-AUC are reported.
-- **Metrics** (``metrics.report``) of the deployed score, ``sigmoid(logit) x gate``, on the
-  validation and test terrains, overall and per kind.
+- **Calibration** (``_calibration``): the offset of the class-balanced batches' prior shift
+  (log odds of the training rows' success rate; classification only), then a temperature T
+  fitted on the validation rows by NLL; the model carries both (``AffordanceModel.
+  calibration``), its ``metrics["calibration"]`` the ECE before and after on each split. The
+  weights are the trained ones: calibration changes no weight and draws no random number.
+- **Metrics** (``metrics.report``) of the deployed score, ``sigmoid(logit / T + offset) x
+  gate``, on the validation and test terrains, overall and per kind.
 """
 
 from __future__ import annotations
@@ -48,6 +53,7 @@ import torch.nn.functional as F
 from numpy.typing import NDArray
 from torch import nn
 
+from vamos_sim.affordance._calibration import Calibration, calibrate
 from vamos_sim.affordance._crop import CropConfig, crop_inputs, prepare_map
 from vamos_sim.affordance._features import _DiffNet
 from vamos_sim.affordance._model import AffordanceModel
@@ -363,10 +369,20 @@ def balanced_loss(net: nn.Module, ex: Examples, objective: str) -> float:
         return float(torch.stack(parts).mean())
 
 
-def scores(net: nn.Module, ex: Examples) -> NDArray[np.float64]:
-    """The deployed score of each row: sigmoid(logit) x gate."""
+def logits(net: nn.Module, ex: Examples) -> NDArray[np.float64]:
+    """(N,) the network's logit of each row, float64."""
     with torch.no_grad():
-        z = net(torch.from_numpy(ex.x)).numpy().astype(np.float64)
+        return np.asarray(net(torch.from_numpy(ex.x)).numpy(), dtype=np.float64)
+
+
+def scores(
+    net: nn.Module, ex: Examples, calibration: Calibration | None = None
+) -> NDArray[np.float64]:
+    """The deployed score of each row: sigmoid(calibrated logit) x gate (uncalibrated without
+    ``calibration``)."""
+    z = logits(net, ex)
+    if calibration is not None:
+        z = calibration.logits(z)
     return np.asarray(1.0 / (1.0 + np.exp(-z)) * ex.gate)
 
 
@@ -377,9 +393,10 @@ class TrainResult:
     model: AffordanceModel
     """The model (best validation epoch)."""
     metrics: dict[str, Any]
-    """``{"val": report, "test": report}`` (``metrics.report``; a split without rows has none),
-    row counts, epochs, and ``stopped_on``: the rows early stopping watched (``"val"``, or
-    ``"train"`` when there were no validation terrains)."""
+    """``{"val": report, "test": report}`` (``metrics.report`` of the calibrated score; a split
+    without rows has none), row counts, epochs, ``stopped_on``: the rows early stopping watched
+    (``"val"``, or ``"train"`` when there were no validation terrains), and ``calibration``
+    (``Calibration.to_dict``: T, offset, ECE before and after)."""
     split: dict[str, list[int]]
     """Terrain indices of each split."""
     history: list[dict[str, float]]
@@ -444,14 +461,31 @@ def train_on_examples(
             for name, p in (("val", parts["val"]), ("test", parts["test"]))
             if len(p.success)
         }
+    calibration = calibrate(
+        {
+            name: (logits(net, parts[name]), parts[name].gate, parts[name].success)
+            for name in ("val", "test")
+        },
+        success_rate=float(parts["train"].success.mean()),
+        prior_shift=cfg.objective == "classification",  # _calibration's module doc
+    )
+    log.info(
+        "calibration: temperature %.4f, offset %.4f (%s)",
+        calibration.temperature,
+        calibration.offset,
+        calibration.fit.get("fitted_on") or calibration.fit.get("note"),
+    )
     for name in ("val", "test"):
         part = parts[name]
         if len(part.success):
-            metrics[name] = report(part.success, scores(net, part), part.kind)
+            metrics[name] = report(part.success, scores(net, part, calibration), part.kind)
     metrics["rows"] = {k: len(v.success) for k, v in parts.items()}
     metrics["epochs"] = len(history)
     metrics["stopped_on"] = stopped_on
-    model = AffordanceModel(net, cfg.crop, robot=robot, objective=cfg.objective)
+    metrics["calibration"] = calibration.to_dict()
+    model = AffordanceModel(
+        net, cfg.crop, robot=robot, objective=cfg.objective, calibration=calibration
+    )
     return TrainResult(
         model=model,
         metrics=metrics,
