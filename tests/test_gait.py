@@ -397,3 +397,16 @@ def test_height_map_samples_and_moves_touchdowns_off_riser_edges() -> None:
     np.testing.assert_allclose(h, [[0.15 * 0.3, 0.0]], atol=1e-6)
     hd = hm.height(base[:1], yaw[:1], np.array([[[0.45, 0.0], [0.40, 0.0]]]), dilated=True)
     np.testing.assert_allclose(hd, [[0.075, 0.0]], atol=1e-6)
+
+
+def test_bilinear_sampler_equals_terrain_height_at() -> None:
+    """``gait_terrain.Bilinear`` (the trot's and the height scan's sampler) gives
+    ``Terrain.height_at``'s heights bit for bit, inside the grid and clamped outside it."""
+    from vamos_sim.robots.gait_terrain import Bilinear
+
+    rng = np.random.default_rng(3)
+    ter = Terrain((rng.normal(size=(37, 53)) * 0.2).astype(np.float32), 0.05)
+    pts = rng.uniform(-0.5, 3.2, size=(64, 9, 2))
+    pts[0, 0] = [0.0, 0.0]
+    pts[0, 1] = [53 * 0.05, 37 * 0.05]
+    np.testing.assert_array_equal(Bilinear(ter).height_at(pts), ter.height_at(pts))

@@ -45,3 +45,17 @@ def quat_from_matrix(rot: NDArray[np.float64]) -> NDArray[np.float64]:
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot, dtype=np.float64).ravel())
     return q if q[0] >= 0 else -q
+
+
+def clip(a: NDArray[np.float64], lo: object, hi: object) -> NDArray[np.float64]:
+    """``np.clip(a, lo, hi)``, the same values (NaN stays NaN), without its per-call overhead
+    (a few microseconds, which the controllers pay dozens of times per control step)."""
+    return np.minimum(np.maximum(a, lo), hi)  # type: ignore[call-overload, no-any-return]
+
+
+def stack_last(arrays: list[NDArray[np.float64]]) -> NDArray[np.float64]:
+    """``np.stack(arrays, axis=-1)`` of same-shaped float arrays, without its overhead."""
+    out = np.empty((*np.shape(arrays[0]), len(arrays)))
+    for i, a in enumerate(arrays):
+        out[..., i] = a
+    return out

@@ -75,7 +75,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.robots.frames import yaw_of
+from vamos_sim.robots.frames import clip, stack_last, yaw_of
 from vamos_sim.robots.gait_terrain import HeightMap, Pose, terrain_from_model
 from vamos_sim.robots.spot import (
     HIP_POSITIONS,
@@ -307,7 +307,7 @@ def roll_pitch(projected_gravity: NDArray[np.float64]) -> NDArray[np.float64]:
     down (a positive rotation about the base y axis).
     """
     g = np.asarray(projected_gravity, dtype=np.float64)
-    pitch = np.arcsin(np.clip(g[:, 0], -1.0, 1.0))
+    pitch = np.arcsin(clip(g[:, 0], -1.0, 1.0))
     roll = np.arctan2(-g[:, 1], -g[:, 2])
     return np.column_stack([roll, pitch])
 
@@ -316,14 +316,11 @@ def tilt_matrix(roll: NDArray[np.float64], pitch: NDArray[np.float64]) -> NDArra
     """(N,) roll, (N,) pitch, rad -> (N, 3, 3) ``R_y(pitch) @ R_x(roll)`` (base -> level frame)."""
     cr, sr, cp, sp = np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch)
     zero = np.zeros_like(roll)
-    return np.stack(
-        [
-            np.stack([cp, sp * sr, sp * cr], axis=-1),
-            np.stack([zero, cr, -sr], axis=-1),
-            np.stack([-sp, cp * sr, cp * cr], axis=-1),
-        ],
-        axis=-2,
-    )
+    rot = np.empty((*np.shape(roll), 3, 3))
+    rot[..., 0, 0], rot[..., 0, 1], rot[..., 0, 2] = cp, sp * sr, sp * cr
+    rot[..., 1, 0], rot[..., 1, 1], rot[..., 1, 2] = zero, cr, -sr
+    rot[..., 2, 0], rot[..., 2, 1], rot[..., 2, 2] = -sp, cp * sr, cp * cr
+    return rot
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
@@ -473,7 +470,7 @@ class TrotGait:
         cfg = self.config
         self._walk_s = np.where(standing, 0.0, self._walk_s + cfg.control_dt)
         blend = (
-            np.clip(self._walk_s / cfg.attitude_blend_s, 0.0, 1.0)
+            clip(self._walk_s / cfg.attitude_blend_s, 0.0, 1.0)
             if cfg.attitude_blend_s > 0
             else (~standing).astype(np.float64)
         )
@@ -515,7 +512,7 @@ class TrotGait:
         ki = cfg.velocity_integral_gain
         if ki > 0:
             lim = 0.5 * cfg.max_speed_mps / ki
-            self._v_int = np.clip(self._v_int + cfg.control_dt * (v_cmd - v), -lim, lim)
+            self._v_int = clip(self._v_int + cfg.control_dt * (v_cmd - v), -lim, lim)
         v_ref = v_cmd + cfg.velocity_gain * (v_cmd - v) + ki * self._v_int
         w_ref = w_cmd + cfg.yaw_rate_gain * (w_cmd - w)
         return _Motion(v_cmd=v_cmd, w_cmd=w_cmd, v=v, v_ref=v_ref, w_ref=w_ref)
@@ -565,11 +562,11 @@ class TrotGait:
         assert feet is not None
         dt = cfg.control_dt
         xy = feet[:, :, :2]
-        turn = np.stack([-xy[..., 1], xy[..., 0]], axis=-1) * motion.w_ref[:, None, None]
+        turn = stack_last([-xy[..., 1], xy[..., 0]]) * motion.w_ref[:, None, None]
         moved = xy - dt * (motion.v_ref[:, None, :] + turn)
         target = self._raibert_targets(motion)
         swing_s = (1.0 - cfg.duty_factor) * cfg.period_s
-        s_sw = np.clip((phase - cfg.duty_factor) * cfg.period_s / swing_s + dt / swing_s, 0.0, 1.0)
+        s_sw = clip((phase - cfg.duty_factor) * cfg.period_s / swing_s + dt / swing_s, 0.0, 1.0)
         start = self._liftoff[:, :, :2]
         swing = ~stance
         new = feet.copy()
@@ -613,7 +610,7 @@ class TrotGait:
         half_turn = 0.5 * t_stance * motion.w_cmd
         c, s = np.cos(half_turn)[:, None], np.sin(half_turn)[:, None]
         nom_x, nom_y = nominal[None, :, 0], nominal[None, :, 1]
-        target = np.stack([c * nom_x - s * nom_y, s * nom_x + c * nom_y], axis=-1)
+        target = stack_last([c * nom_x - s * nom_y, s * nom_x + c * nom_y])
         gain = np.array([cfg.raibert_gain, cfg.raibert_gain_lateral])
         offset = 0.5 * t_stance * motion.v_cmd + gain * (motion.v - motion.v_cmd)
         target = target + offset[:, None, :] - nominal[None, :, :2]
@@ -641,7 +638,7 @@ class TrotGait:
         # strike the tread at several m/s.
         cand = pose.world(sl)
         prev = self._aim[:, legs]
-        height_at = self._hmap.terrain.height_at
+        height_at = self._hmap.ground.height_at
         jump = np.abs(height_at(cand) - height_at(prev)) > STEP_DETECT_M
         late = (s_sw[legs] >= AIM_FREEZE)[None, :] & (self._down[:, legs] | jump)
         keep = self._frozen[:, legs] | late
@@ -667,7 +664,7 @@ class TrotGait:
         corr = rp - cfg.attitude_gain * err - cfg.attitude_rate_gain * state.ang_vel_body[:, :2]
         if cfg.attitude_integral_gain > 0:
             lim = 0.4 / cfg.attitude_integral_gain
-            self._att_int = np.clip(self._att_int + dt * err, -lim, lim)
+            self._att_int = clip(self._att_int + dt * err, -lim, lim)
             corr = corr - cfg.attitude_integral_gain * self._att_int
         rot = tilt_matrix(corr[:, 0], corr[:, 1])
         # Lead the planned foot motion (not the attitude correction) to cancel the damping lag.
@@ -696,7 +693,7 @@ class TrotGait:
         g = self._hmap.height_at(pose, pts).mean(axis=2)  # (N, 4): FL, FR, HL, HR
         z_target = g.mean(axis=1) + cfg.body_height_m
         step = cfg.body_height_rate * cfg.control_dt
-        self._z_des = self._z_des + np.clip(z_target - self._z_des, -step, step)
+        self._z_des = self._z_des + clip(z_target - self._z_des, -step, step)
         dx = nominal[0, 0] - nominal[2, 0]
         dy = nominal[0, 1] - nominal[1, 1]
         slope_x = 0.5 * (g[:, 0] + g[:, 1] - g[:, 2] - g[:, 3]) / dx
@@ -739,10 +736,10 @@ class TrotGait:
             fraction, line fraction, bump fraction), each (N, L, K): height = z0 + line (z1 -
             z0) + amp bump."""
             plain_h, plain_b = swing_profile(s)
-            lead, _ = swing_profile(np.clip(s / STEP_LEAD, 0.0, 1.0))
-            u = np.clip(s / DOWN_RISE, 0.0, 1.0)
+            lead, _ = swing_profile(clip(s / STEP_LEAD, 0.0, 1.0))
+            u = clip(s / DOWN_RISE, 0.0, 1.0)
             rise = 0.5 * (1.0 - np.cos(np.pi * u))
-            fall, _ = swing_profile(np.clip((s - DOWN_RISE) / (1.0 - DOWN_RISE), 0.0, 1.0))
+            fall, _ = swing_profile(clip((s - DOWN_RISE) / (1.0 - DOWN_RISE), 0.0, 1.0))
             dn = down[..., None]
             full = (*dn.shape[:2], s.shape[-1])
             horiz = np.broadcast_to(np.where(dn, lead, plain_h), full)
@@ -753,7 +750,7 @@ class TrotGait:
 
         s_k = np.linspace(0.15, 0.85, 8)
         horiz_k, line_k, bump_k = shape(s_k)
-        drift = np.clip(s_k[None, :] - s_now[:, None], 0.0, None) * swing_s  # (L, 8) seconds
+        drift = np.maximum(s_k[None, :] - s_now[:, None], 0.0) * swing_s  # (L, 8) seconds
         path = start[:, :, None, :] + horiz_k[..., None] * (target - start)[:, :, None]
         path = path + drift[None, :, :, None] * v_cmd[:, None, None, :]
         g_k = self._hmap.height_at(pose, path, dilated=True)  # (N, L, 8)
@@ -762,7 +759,7 @@ class TrotGait:
         excess = g_k + FOOT_RADIUS - z_des[..., None] - base_k
         need = np.where(excess > 0.01, excess + cfg.swing_clearance_m, 0.0)
         amp = (need / np.maximum(bump_k, 0.05)).max(axis=-1)
-        amp = np.clip(np.maximum(amp, cfg.step_height_m), 0.0, cfg.max_swing_apex_m)
+        amp = clip(np.maximum(amp, cfg.step_height_m), 0.0, cfg.max_swing_apex_m)
         amp = np.maximum(self._amp[:, legs], amp)
         self._amp[:, legs] = amp
         horiz, line, bump = (a[..., 0] for a in shape(s_now[:, None]))
@@ -780,7 +777,7 @@ def _descent_limit(
     slope_x, slope_y = -np.tan(ground_rp[:, 1]), np.tan(ground_rp[:, 0])
     along = (slope_x * v[:, 0] + slope_y * v[:, 1]) / np.maximum(speed, 1e-12)
     lo, hi = cfg.descent_slope
-    f = np.clip((-along - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
+    f = clip((-along - lo) / max(hi - lo, 1e-12), 0.0, 1.0)
     return _cap_norm(v, cfg.max_speed_mps + f * (cfg.descent_speed_mps - cfg.max_speed_mps))
 
 
@@ -795,7 +792,7 @@ def _clip_command(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """(N, 3) command -> ((N, 2) planar velocity, (N,) yaw rate), clipped to the config limits."""
     v = _cap_norm(cmd[:, :2], cfg.max_speed_mps)
-    return v, np.clip(cmd[:, 2], -cfg.max_yaw_rate, cfg.max_yaw_rate)
+    return v, clip(cmd[:, 2], -cfg.max_yaw_rate, cfg.max_yaw_rate)
 
 
 def make_trot_controller(

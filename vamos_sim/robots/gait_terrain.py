@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.ndimage import maximum_filter, minimum_filter
 
+from vamos_sim.robots.frames import clip, stack_last
 from vamos_sim.terrain import Terrain, heights_from_model
 
 #: How far behind a touchdown point the shank test looks, metres, and in how many samples.
@@ -39,6 +40,33 @@ def terrain_from_model(
     origin_x = float(pos[0]) - radius_x - 0.5 * cell
     origin_y = float(pos[1]) - float(model.hfield_size[hid, 1]) - 0.5 * cell
     return Terrain(heights.astype(np.float32), cell), (origin_x, origin_y)
+
+
+class Bilinear:
+    """``Terrain.height_at`` of one terrain, its arithmetic in the same order (the same
+    heights, bit for bit: ``tests/test_gait.py`` checks it), without its per-call checks and
+    with the grid flattened once: the perceptive trot and the policy's height scan sample
+    several times per control step."""
+
+    def __init__(self, terrain: Terrain) -> None:
+        self.rows, self.cols = terrain.shape
+        self.cell = float(terrain.cell_size)
+        self.flat = np.ascontiguousarray(terrain.heights).ravel()
+
+    def height_at(self, points: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(..., 2) float64 terrain-frame points, metres -> (...) bilinear heights, metres
+        (clamped to the edge cells outside the grid)."""
+        rows, cols, cell = self.rows, self.cols, self.cell
+        u = np.minimum(np.maximum(points[..., 0] / cell - 0.5, 0.0), cols - 1.0)
+        v = np.minimum(np.maximum(points[..., 1] / cell - 0.5, 0.0), rows - 1.0)
+        c0 = np.minimum(u.astype(np.intp), cols - 2)
+        r0 = np.minimum(v.astype(np.intp), rows - 2)
+        fu, fv = u - c0, v - r0
+        h, i = self.flat, r0 * cols + c0
+        h00, h01 = h.take(i), h.take(i + 1)
+        h10, h11 = h.take(i + cols), h.take(i + cols + 1)
+        gu = 1 - fu
+        return np.asarray((h00 * gu + h01 * fu) * (1 - fv) + (h10 * gu + h11 * fu) * fv)
 
 
 @dataclass(frozen=True, eq=False, kw_only=True)
@@ -65,6 +93,10 @@ class HeightMap:
     """Highest ground within ``foot_radius_m`` (whole cells, at least one) of each cell."""
     flat: NDArray[np.bool_] = field(init=False)
     """(rows, cols) cells with no riser within ``edge_margin_m``."""
+    ground: Bilinear = field(init=False)
+    """``terrain``'s heights, sampled."""
+    ground_dilated: Bilinear = field(init=False)
+    """``dilated``'s heights, sampled."""
 
     def __post_init__(self) -> None:
         h = self.terrain.heights
@@ -76,6 +108,8 @@ class HeightMap:
         k = 1 + 2 * max(1, round(self.edge_margin_m / cell))
         span = maximum_filter(h, size=k, mode="nearest") - minimum_filter(h, size=k, mode="nearest")
         object.__setattr__(self, "flat", span < self.edge_drop_m)
+        object.__setattr__(self, "ground", Bilinear(self.terrain))
+        object.__setattr__(self, "ground_dilated", Bilinear(self.dilated))
 
     def pose(self, base_pos: NDArray[np.float64], yaw: NDArray[np.float64]) -> Pose:
         """The level frames of N robots at ``base_pos`` (N, 3) with ``yaw`` (N,), derived once
@@ -117,7 +151,7 @@ class HeightMap:
         self, pose: Pose, xy: NDArray[np.float64], *, dilated: bool = False
     ) -> NDArray[np.float64]:
         """``height`` for robots in ``pose`` (``HeightMap.pose``)."""
-        ter = self.dilated if dilated else self.terrain
+        ter = self.ground_dilated if dilated else self.ground
         return ter.height_at(pose.world(xy))
 
     def avoid_edges(
@@ -153,15 +187,15 @@ class HeightMap:
         w = pose.world(pts)
         rows, cols = self.flat.shape
         cell = self.terrain.cell_size
-        ci = np.clip(np.floor(w[..., 0] / cell).astype(np.intp), 0, cols - 1)
-        ri = np.clip(np.floor(w[..., 1] / cell).astype(np.intp), 0, rows - 1)
+        ci = clip(np.floor(w[..., 0] / cell).astype(np.intp), 0, cols - 1)
+        ri = clip(np.floor(w[..., 1] / cell).astype(np.intp), 0, rows - 1)
         ok = self.flat[ri, ci]
         if self.shank_slope > 0:
             back = np.arange(1, SHANK_SAMPLES + 1) * (SHANK_REACH_M / SHANK_SAMPLES)
             behind = np.repeat(pts[..., None, :], len(back), axis=-2)
             behind[..., 0] -= back
-            rise = self.dilated.height_at(pose.world(behind))
-            rise -= self.terrain.height_at(w)[..., None]
+            rise = self.ground_dilated.height_at(pose.world(behind))
+            rise -= self.ground.height_at(w)[..., None]
             ok &= np.all(rise <= self.shank_slope * back, axis=-1)
         return ok
 
@@ -203,14 +237,14 @@ class Pose:
         c, s, bx, by = self._shaped(xy.ndim)
         wx = bx + c * xy[..., 0] - s * xy[..., 1]
         wy = by + s * xy[..., 0] + c * xy[..., 1]
-        return np.stack([wx, wy], axis=-1)
+        return stack_last([wx, wy])
 
     def level(self, w: NDArray[np.float64]) -> NDArray[np.float64]:
         """Terrain-frame points ``w`` (N, ..., 2) -> (N, ..., 2) level-frame points, metres."""
         c, s, bx, by = self._shaped(w.ndim)
         dx = w[..., 0] - bx
         dy = w[..., 1] - by
-        return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
+        return stack_last([c * dx + s * dy, -s * dx + c * dy])
 
     def _shaped(self, ndim: int) -> tuple[NDArray[np.float64], ...]:
         """cos, sin, x, y broadcastable against the (N, ...) coordinates of (N, ..., 2) points

@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 from vamos_sim._resources import resource
 from vamos_sim.robots.actor import build_actor, read_weights
 from vamos_sim.robots.gait import make_trot_controller
-from vamos_sim.robots.gait_terrain import terrain_from_model
+from vamos_sim.robots.gait_terrain import Bilinear, terrain_from_model
 from vamos_sim.robots.observations import base_yaw, check_layout, height_scan, policy_observation
 from vamos_sim.robots.residual import (
     NUM_ACTIONS,
@@ -136,6 +136,7 @@ class ResidualTrotPolicy:
     ) -> None:
         self.actor = actor
         self.terrain, self.origin = terrain, origin
+        self._ground = Bilinear(terrain)
         self.action_scale, self.action_clip = float(action_scale), float(action_clip)
         self.command_scale = command_scale
         self.policy_every = int(policy_every)
@@ -174,7 +175,7 @@ class ResidualTrotPolicy:
     def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, 3) body-frame command -> (N, 12) joint targets, rad."""
         if self._k % self.policy_every == 0:
-            ground = height_scan(self.terrain, self.origin, state.base_pos, base_yaw(state))
+            ground = height_scan(self._ground, self.origin, state.base_pos, base_yaw(state))
             obs = policy_observation(state, command, self._last, self.trot.phase, ground)
             import torch
 

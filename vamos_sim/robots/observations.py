@@ -14,7 +14,8 @@ import json
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.robots.frames import yaw_of
+from vamos_sim.robots.frames import clip, stack_last, yaw_of
+from vamos_sim.robots.gait_terrain import Bilinear
 from vamos_sim.robots.spot import SPOT_REST_POSE, LocomotionState
 from vamos_sim.terrain import Terrain
 
@@ -79,17 +80,18 @@ def scan_points() -> NDArray[np.float64]:
 
 
 def height_scan(
-    terrain: Terrain,
+    terrain: Terrain | Bilinear,
     origin: tuple[float, float],
     base_pos: NDArray[np.float64],
     yaw: NDArray[np.float64],
 ) -> NDArray[np.float64]:
-    """(N, P) ground heights, world z, metres, under the scan points of N bases."""
+    """(N, P) ground heights, world z, metres, under the scan points of N bases (``terrain``:
+    the ground, or its ``Bilinear`` sampler, the same heights at less cost per call)."""
     pts = scan_points()
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     wx = base_pos[:, 0:1] - origin[0] + c * pts[:, 0] - s * pts[:, 1]
     wy = base_pos[:, 1:2] - origin[1] + s * pts[:, 0] + c * pts[:, 1]
-    return terrain.height_at(np.stack([wx, wy], axis=-1))
+    return terrain.height_at(stack_last([wx, wy]))
 
 
 def policy_observation(
@@ -111,7 +113,7 @@ def policy_observation(
     """
     n = len(command)
     rest = np.asarray(SPOT_REST_POSE)
-    heights = np.clip(state.base_pos[:, 2:3] - HEIGHT_OFFSET_M - ground, -1.0, 1.0)
+    heights = clip(state.base_pos[:, 2:3] - HEIGHT_OFFSET_M - ground, -1.0, 1.0)
     terms = {
         "base_lin_vel": state.lin_vel_body,
         "base_ang_vel": state.ang_vel_body,

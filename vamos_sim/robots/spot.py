@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from vamos_sim.robots.addresses import actuator_ids, free_joint_addresses, joint_addresses
-from vamos_sim.robots.frames import rotate_inverse, wrap_angle, yaw_of
+from vamos_sim.robots.frames import clip, rotate_inverse, stack_last, wrap_angle, yaw_of
 
 #: Joint (and actuator) order of the Spot-proxy: front-left, front-right, hind-left, hind-right;
 #: per leg hip abduction (hx), hip flexion (hy), knee (kn).
@@ -69,8 +69,8 @@ def spot_leg_ik(extension: NDArray[np.float64]) -> NDArray[np.float64]:
     fx = np.broadcast_to(foot[:, 0], ext.shape)
     fz = foot[:, 1] - ext
     l1, l2 = THIGH_LENGTH, SHANK_LENGTH
-    reach = np.clip(np.hypot(fx, fz), 0.25, 0.97 * (l1 + l2))
-    cos_kn = np.clip((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
+    reach = clip(np.hypot(fx, fz), 0.25, 0.97 * (l1 + l2))
+    cos_kn = clip((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
     kn = -np.arccos(cos_kn)
     phi = np.arctan2(-fx, -fz)  # direction of the foot from straight down, toward -x positive
     hy = phi - np.arctan2(l2 * np.sin(kn), l1 + l2 * np.cos(kn))
@@ -101,7 +101,7 @@ def spot_foot_fk(joints: NDArray[np.float64]) -> NDArray[np.float64]:
     fx, fz = sag[..., 0], sag[..., 1]
     d = np.asarray(HIP_OFFSETS)
     c, s = np.cos(hx), np.sin(hx)
-    out = np.stack([fx, c * d - s * fz, s * d + c * fz], axis=-1)
+    out = stack_last([fx, c * d - s * fz, s * d + c * fz])
     return np.asarray(out + np.asarray(HIP_POSITIONS))
 
 
@@ -123,11 +123,11 @@ def spot_foot_ik(feet: NDArray[np.float64]) -> NDArray[np.float64]:
     hx = np.arctan2(pz, py) - np.arctan2(fz, d)
     hx = (hx + np.pi) % (2.0 * np.pi) - np.pi
     l1, l2 = THIGH_LENGTH, SHANK_LENGTH
-    reach = np.clip(np.hypot(px, fz), 0.25, 0.97 * (l1 + l2))
-    cos_kn = np.clip((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
+    reach = clip(np.hypot(px, fz), 0.25, 0.97 * (l1 + l2))
+    cos_kn = clip((reach**2 - l1**2 - l2**2) / (2 * l1 * l2), -1.0, 1.0)
     kn = -np.arccos(cos_kn)
     hy = np.arctan2(-px, -fz) - np.arctan2(l2 * np.sin(kn), l1 + l2 * np.cos(kn))
-    out = np.stack([hx, hy, kn], axis=-1)
+    out = stack_last([hx, hy, kn])
     return out.reshape(*out.shape[:-2], 12)
 
 
@@ -274,10 +274,10 @@ class SpotController:
         c, s = np.cos(yaw), np.sin(yaw)
         vx = c * self._cmd[:, 0] + s * self._cmd[:, 1]
         vy = -s * self._cmd[:, 0] + c * self._cmd[:, 1]
-        wz = np.clip(
+        wz = clip(
             self._gain * wrap_angle(self._yaw0 - yaw), -self._max_yaw_rate, self._max_yaw_rate
         )
-        return np.stack([vx, vy, wz], axis=1)
+        return stack_last([vx, vy, wz])
 
     def __call__(
         self, qpos: NDArray[np.float64], qvel: NDArray[np.float64], time_s: float
@@ -285,7 +285,7 @@ class SpotController:
         """(N, nq), (N, nv), seconds -> (N, nu) controls (joint position targets, rad)."""
         targets = self.policy(self.state(qpos, qvel, time_s), self.body_command(qpos))
         ctrl = np.zeros((qpos.shape[0], self._nu))
-        ctrl[:, self._act] = np.clip(targets, self._lo, self._hi)
+        ctrl[:, self._act] = clip(targets, self._lo, self._hi)
         return ctrl
 
 
