@@ -446,7 +446,7 @@ class TrotGait:
             self._feet = np.zeros((n, 4, 3))
             self._zero_rows(n)
             self.restart_rows(state, np.arange(n))
-        standing = np.linalg.norm(cmd[:, :2], axis=1) < cfg.stand_speed
+        standing = _norm(cmd[:, :2]) < cfg.stand_speed
         pose: Pose | None = None
         att_des, ground_rp = np.zeros((n, 2)), None
         if self.terrain is not None:
@@ -502,7 +502,7 @@ class TrotGait:
         # Soft start: above cruise_above_mps the speed grows at cruise_accel at most.
         cap = np.maximum(
             cfg.cruise_above_mps,
-            np.linalg.norm(self._v_cmd, axis=1) + cfg.cruise_accel * cfg.control_dt,
+            _norm(self._v_cmd) + cfg.cruise_accel * cfg.control_dt,
         )
         v_cmd = _cap_norm(v_cmd, cap)
         self._v_cmd = v_cmd
@@ -614,7 +614,7 @@ class TrotGait:
         gain = np.array([cfg.raibert_gain, cfg.raibert_gain_lateral])
         offset = 0.5 * t_stance * motion.v_cmd + gain * (motion.v - motion.v_cmd)
         target = target + offset[:, None, :] - nominal[None, :, :2]
-        norm = np.linalg.norm(target, axis=-1, keepdims=True)
+        norm = _norm(target, axis=-1)[..., None]
         return nominal[None, :, :2] + target * np.minimum(1.0, cfg.max_step_m / (norm + 1e-12))
 
     def _aim_touchdowns(
@@ -731,25 +731,22 @@ class TrotGait:
         up = ~down & ((z1 - z0) > STEP_DETECT_M)
         z1 = z1 + DOWN_LAND_ABOVE_M * down
 
-        def shape(s: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
-            """Swing progress s, (L, K) or (K,) (the same for every robot) -> (horizontal
-            fraction, line fraction, bump fraction), each (N, L, K): height = z0 + line (z1 -
-            z0) + amp bump."""
-            plain_h, plain_b = swing_profile(s)
-            lead, _ = swing_profile(clip(s / STEP_LEAD, 0.0, 1.0))
-            u = clip(s / DOWN_RISE, 0.0, 1.0)
-            rise = 0.5 * (1.0 - np.cos(np.pi * u))
-            fall, _ = swing_profile(clip((s - DOWN_RISE) / (1.0 - DOWN_RISE), 0.0, 1.0))
+        def shape(
+            s: NDArray[np.float64], profiles: tuple[NDArray[np.float64], ...]
+        ) -> tuple[NDArray[np.float64], ...]:
+            """Swing progress s, (L, K) or (K,) (the same for every robot), and its
+            ``_swing_profiles`` -> (horizontal fraction, line fraction, bump fraction), each
+            (N, L, K): height = z0 + line (z1 - z0) + amp bump."""
+            plain_h, plain_b, lead, down_bump, fall = profiles
             dn = down[..., None]
             full = (*dn.shape[:2], s.shape[-1])
             horiz = np.broadcast_to(np.where(dn, lead, plain_h), full)
             line = np.broadcast_to(np.where(up[..., None], lead, np.where(dn, fall, plain_h)), full)
-            down_bump = np.where(s < DOWN_RISE, rise, 1.0 - fall)
             bump = np.broadcast_to(np.where(dn, down_bump, plain_b), full)
             return horiz, line, bump
 
-        s_k = np.linspace(0.15, 0.85, 8)
-        horiz_k, line_k, bump_k = shape(s_k)
+        s_k = _SWING_SAMPLES
+        horiz_k, line_k, bump_k = shape(s_k, _SWING_SAMPLE_PROFILES)
         drift = np.maximum(s_k[None, :] - s_now[:, None], 0.0) * swing_s  # (L, 8) seconds
         path = start[:, :, None, :] + horiz_k[..., None] * (target - start)[:, :, None]
         path = path + drift[None, :, :, None] * v_cmd[:, None, None, :]
@@ -762,8 +759,33 @@ class TrotGait:
         amp = clip(np.maximum(amp, cfg.step_height_m), 0.0, cfg.max_swing_apex_m)
         amp = np.maximum(self._amp[:, legs], amp)
         self._amp[:, legs] = amp
-        horiz, line, bump = (a[..., 0] for a in shape(s_now[:, None]))
+        s_col = s_now[:, None]
+        horiz, line, bump = (a[..., 0] for a in shape(s_col, _swing_profiles(s_col)))
         return z0 + line * (z1 - z0) + amp * bump, horiz
+
+
+def _swing_profiles(s: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+    """Swing progress ``s`` -> the fractions ``TrotGait._terrain_swing`` combines, each shaped
+    as ``s``: (plain horizontal, plain bump, leading motion of a step, bump of a step down,
+    descent of a step down)."""
+    plain_h, plain_b = swing_profile(s)
+    lead, _ = swing_profile(clip(s / STEP_LEAD, 0.0, 1.0))
+    u = clip(s / DOWN_RISE, 0.0, 1.0)
+    rise = 0.5 * (1.0 - np.cos(np.pi * u))
+    fall, _ = swing_profile(clip((s - DOWN_RISE) / (1.0 - DOWN_RISE), 0.0, 1.0))
+    down_bump = np.where(s < DOWN_RISE, rise, 1.0 - fall)
+    return plain_h, plain_b, lead, down_bump, fall
+
+
+#: Swing fractions at which ``_terrain_swing`` samples the ground ahead of a swing foot, and
+#: their profiles (the same every step: computed once).
+_SWING_SAMPLES = np.linspace(0.15, 0.85, 8)
+_SWING_SAMPLE_PROFILES = _swing_profiles(_SWING_SAMPLES)
+
+
+def _norm(v: NDArray[np.float64], axis: int = 1) -> NDArray[np.float64]:
+    """``np.linalg.norm(v, axis=axis)`` of a real array, its arithmetic, without its overhead."""
+    return np.sqrt(np.add.reduce(v * v, axis=axis))
 
 
 def _descent_limit(
@@ -773,7 +795,7 @@ def _descent_limit(
     ``max_speed_mps`` where the ground's slope along ``v`` (from its (N, 2) roll / pitch,
     ``_body_reference``) is above -``descent_slope[0]``, ``descent_speed_mps`` below
     -``descent_slope[1]``, linear between."""
-    speed = np.linalg.norm(v, axis=1)
+    speed = _norm(v)
     slope_x, slope_y = -np.tan(ground_rp[:, 1]), np.tan(ground_rp[:, 0])
     along = (slope_x * v[:, 0] + slope_y * v[:, 1]) / np.maximum(speed, 1e-12)
     lo, hi = cfg.descent_slope
@@ -783,7 +805,7 @@ def _descent_limit(
 
 def _cap_norm(v: NDArray[np.float64], cap: float | NDArray[np.float64]) -> NDArray[np.float64]:
     """(N, 2) vectors scaled down where longer than ``cap`` (a scalar or (N,)), else as given."""
-    norm = np.linalg.norm(v, axis=1)
+    norm = _norm(v)
     return v * np.minimum(1.0, cap / np.maximum(norm, 1e-12))[:, None]
 
 

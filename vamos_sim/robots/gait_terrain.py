@@ -167,8 +167,7 @@ class HeightMap:
         smallest for every point, then all of them for the points it does not suit (most
         touchdowns need none: the same points as trying all at once, at a fraction of the
         samples)."""
-        shifts = np.linspace(-0.12, 0.12, 13)
-        shifts = shifts[np.argsort(np.abs(shifts), kind="stable")]
+        shifts = _EDGE_SHIFTS
         out = target.copy()
         first_ok = self._landing_ok(pose, _shifted(target[:, :, None, :], shifts[:1]))[..., 0]
         n_idx, l_idx = np.nonzero(~first_ok)
@@ -198,6 +197,11 @@ class HeightMap:
             rise -= self.ground.height_at(w)[..., None]
             ok &= np.all(rise <= self.shank_slope * back, axis=-1)
         return ok
+
+
+#: Fore-aft shifts ``avoid_edges`` tries, metres, smallest first.
+_EDGE_SHIFTS = np.linspace(-0.12, 0.12, 13)
+_EDGE_SHIFTS = _EDGE_SHIFTS[np.argsort(np.abs(_EDGE_SHIFTS), kind="stable")]
 
 
 def _shifted(points: NDArray[np.float64], shifts: NDArray[np.float64]) -> NDArray[np.float64]:
