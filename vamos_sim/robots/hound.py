@@ -15,7 +15,6 @@ still within ``goal_tolerance`` of the last waypoint.
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 
 import mujoco
@@ -82,14 +81,6 @@ class PurePursuitController:
         self._s = np.zeros((0, 2))
         self._progress = np.zeros(0)
         self._speed = np.zeros(0)
-
-    def fork(self) -> PurePursuitController:
-        """A fresh controller of the same gains and vehicle, for other environments (the
-        engine runs a batch's halves pipelined with one each)."""
-        twin = copy.copy(self)
-        twin._path, twin._s = np.zeros((0, 2, 2)), np.zeros((0, 2))
-        twin._progress, twin._speed = np.zeros(0), np.zeros(0)
-        return twin
 
     # --- episode set-up -------------------------------------------------------------------
     def reset(self, qpos: NDArray[np.float64], commands: NDArray[np.float64]) -> None:
