@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -141,9 +142,10 @@ def test_clutter_is_small_objects_on_flat_ground(seed: int) -> None:
         ("clutter", "n_objects", (1, 10_000)),
     ],
 )
-def test_bad_ranges_are_refused_naming_the_field(kind: str, field: str, value: object) -> None:
+def test_bad_ranges_are_refused_naming_the_field(kind: str, field: str, value: Any) -> None:
+    overrides: dict[str, Any] = {field: value}
     with pytest.raises(ValueError, match=field):
-        make_config(kind, **{field: value})
+        make_config(kind, **overrides)
 
 
 def test_difficulty_narrows_each_feature_range() -> None:
