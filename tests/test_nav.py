@@ -55,7 +55,7 @@ def test_tracks_the_first_m_waypoints_then_replans() -> None:
     assert a.mode == "track" and a.waypoints is not None and len(a.waypoints) == 3
     a = sm.update(1.0, np.array([1.1, 0.0]), 0.0, True)  # first reached: two left
     assert a.mode == "track" and a.waypoints is not None and len(a.waypoints) == 2
-    assert sm.reached == [(1.0, 0.0)]
+    assert sm.reached == [(1.1, 0.0)]  # where the base stood when it reached it
     assert sm.update(2.0, np.array([2.0, 0.1]), 0.0, True).mode == "track"
     assert sm.update(3.0, np.array([2.9, 0.0]), 0.0, True).mode == "plan"  # m = 3 reached
 

@@ -70,7 +70,7 @@ def test_bench_cli_end_to_end_json(tiny_model: Path, capsys: pytest.CaptureFixtu
         (["--scenario", "cross-embodiment", "--robot", "cat"], "valid robots"),
         (["--scenario", "cross-embodiment", "--runs", "0"], "--runs must be"),
         (["--all"], "--out"),
-        ([], "either --scenario"),
+        ([], "give one of --scenario"),
         (["--scenario", "cross-embodiment", "--affordance", "/nonexistent/m"], "train-affordance"),
     ],
 )

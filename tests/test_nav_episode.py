@@ -142,7 +142,7 @@ def _straight(batch: EpisodeBatch) -> object:
     return decide
 
 
-def test_a_stall_puts_back_at_the_last_waypoint_facing_the_goal_then_ends_stuck() -> None:
+def test_a_stall_puts_back_clear_of_the_wall_facing_the_goal_then_ends_stuck() -> None:
     spec = get_robot("hound")
     sc = _scene(_flat(wall_x=5.8), (2.0, 3.0, 0.4))
     cfg = EpisodeConfig(stuck_window_s=1.0, stuck_m=0.2, max_interventions=1, timeout_s=30.0)
@@ -150,18 +150,22 @@ def test_a_stall_puts_back_at_the_last_waypoint_facing_the_goal_then_ends_stuck(
         b.reset(np.array([sc.start]))
         decide = _straight(b)
         while b.running[0] and b.results[0].interventions == 0:
+            x_fail, y_fail = b.qpos(0)[:2]
             b.step(decide)  # type: ignore[arg-type]
         res = b.results[0]
         assert res.interventions == 1 and res.events[0][1] == "intervention (stuck)"
         t_fail = b.t[0]
-        # The first plan's (3, 3), (4, 3), (5, 3), then the next plan's first, 1 m further,
-        # reached at the wall (x = 5.8) before the stall: back there, where it stands.
+        # The first plan's (3, 3), (4, 3), (5, 3), each reached from within 0.5 m (the base's
+        # position is what is kept), then the next plan's first, reached at the wall (x = 5.8)
+        # before the stall: back where the base stood at the last one 1 m or more from the wall.
         reached = b.machines[0].reached
-        assert len(reached) >= 4 and reached[2] == pytest.approx((5.0, 3.0), abs=0.01)
+        assert len(reached) >= 4 and reached[2] == pytest.approx((4.5, 3.0), abs=0.1)
+        clear = [p for p in reached if np.hypot(p[0] - x_fail, p[1] - y_fail) >= 1.0]
+        assert clear and clear[-1] != reached[-1]
         q = b.qpos(0)
         yaw, _, _ = euler(q)
-        goal_yaw = math.atan2(3.0 - reached[-1][1], 9.0 - reached[-1][0])
-        assert np.hypot(*(q[:2] - reached[-1])) < 0.02 and abs(yaw - goal_yaw) < 0.02
+        goal_yaw = math.atan2(3.0 - clear[-1][1], 9.0 - clear[-1][0])
+        assert np.hypot(*(q[:2] - clear[-1])) < 0.02 and abs(yaw - goal_yaw) < 0.02
         assert standable(b.scene.model, sc.terrain, b.placement(0)[None], robot=spec).all()
         # It settles again (its first settle step taken with the put-back): the clock stands.
         assert b.settle_left[0] == b.settle_steps - 1

@@ -262,7 +262,7 @@ def test_a_file_without_routes_is_refused_by_the_scripted_proposer(
         with pytest.raises(ValueError, match="has no routes, and the scripted proposer"):
             proposer_for(sc)
         argv = ["bench", "--scenario", str(tmp_path / "bare.json"), "--robot", "hound"]
-        assert cli.main(argv) == 2
+        assert cli.main([*argv, "--proposer", "scripted"]) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and '"routes"' in err, err
 
@@ -279,6 +279,7 @@ def test_bench_on_an_exported_file_prints_the_builtins_line(
     lines = []
     for scenario in (str(out), "obstacle-filter"):
         argv = ["bench", "--scenario", scenario, "--robot", "hound", "--runs", "1", "--seed", "1"]
+        argv += ["--proposer", "scripted"]  # a file's default is the sampler
         assert cli.main([*argv, "--timeout-s", "8", "--json", "--quiet"]) == 0
         doc = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         doc.pop("wall_s")
@@ -318,9 +319,8 @@ def test_nav_v0_takes_a_file_and_matches_the_builtin_id(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        ({"proposer": "sampler"}, "proposer 'sampler' is not built yet"),
         ({"proposer": "planner:runs/p"}, "proposer 'planner:runs/p' is not built yet"),
-        ({"proposer": "vlm"}, "unknown proposer 'vlm'; valid: 'scripted'"),
+        ({"proposer": "vlm"}, "unknown proposer 'vlm'; valid: 'sampler', 'scripted'"),
         ({"scene_seed": 3}, "scene_seed=3 builds a built-in scenario"),
         ({"scenario": "courses"}, "is a suite"),
         ({"scenario": "nope.json"}, "scenario file 'nope.json': no such file"),

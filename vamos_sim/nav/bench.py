@@ -3,6 +3,7 @@
     vamos-sim bench --scenario cross-embodiment --robot hound --runs 10 [--seed 0] [--json]
     vamos-sim bench --scenario my-scene.json --robot hound --runs 10     a scenario file
     vamos-sim bench --all --out DIR [--runs 10]      markdown report, tables and plots
+    vamos-sim bench --worlds 30 --world-seed S --robot hound [--json]   procedural worlds
 
 Each invocation runs every run once per selection mode (with: the robot's affordance model
 re-ranks the scripted planner's candidates; without: the planner's first candidate) on the same
@@ -30,8 +31,14 @@ from typing import Any
 from vamos_sim.errors import UserError
 from vamos_sim.nav.metrics import by_mode, format_table, summarise
 from vamos_sim.nav.runner import RunConfig, RunResult, run_batch
-from vamos_sim.nav.scenario_file import is_scenario_file, load_scenario, proposer_for
+from vamos_sim.nav.scenario_file import (
+    default_proposer,
+    is_scenario_file,
+    load_scenario,
+    proposer_for,
+)
 from vamos_sim.nav.scenarios import COURSES, Scenario, expand
+from vamos_sim.nav.worlds import FAMILIES
 from vamos_sim.robots import BUILTIN_ROBOTS, check_robot
 
 log = logging.getLogger(__name__)
@@ -75,21 +82,39 @@ class BenchConfig:
     """Affordance model directory (default: the robot's shipped model)."""
     timeout_s: float = 180.0
     """Time-out of a run, seconds (the paper's 3 minutes)."""
+    proposer: str | None = None
+    """The planner: ``sampler`` (told no routes; the default for a scenario file and for
+    worlds) or ``scripted`` (along the scene's routes; the default for a built-in)."""
+    worlds: int | None = None
+    """Run procedural worlds instead of a scenario: this many per family (``nav.worlds``)."""
+    world_seed: int = 0
+    """Seed of the worlds (``--seed`` seeds the runs)."""
+    families: tuple[str, ...] = FAMILIES
+    """World families to run (``stairs-ramp``, ``wall-gap``, ``boxes``, ``mounds``, ``wfc``,
+    ``corridor``)."""
+    runs_per_world: int = 1
+    """Runs per world and mode."""
+    save_worlds: Path | None = None
+    """Write each world as a scenario file here (``bench --scenario DIR/NAME.json`` runs one
+    again alone)."""
+    min_score: float | None = None
+    """The least score a candidate needs with modulation (default ``EpisodeConfig``'s)."""
 
     def __post_init__(self) -> None:
         RunConfig(runs=self.runs, seed=self.seed, timeout_s=self.timeout_s)  # the runs' checks
 
 
-def scenes(value: str, seed: int) -> list[Scenario]:
+def scenes(value: str, seed: int, proposer: str | None = None) -> list[Scenario]:
     """The scenarios a ``--scenario`` value stands for: a file's one, a built-in's, a suite's
-    (built from ``seed``), each checked and with a proposer (``proposer_for``); a bad file,
-    unknown name or route-less scene is a one-line ``UserError``."""
+    (built from ``seed``), each checked and with its proposer (``proposer_for``; None: the
+    value's default); a bad file, unknown name or proposer, or a route-less scene for the
+    scripted proposer is a one-line ``UserError``."""
     if is_scenario_file(value):
         found = [load_scenario(value)]
     else:
         found = [load_scenario(name, seed) for name in expand(value)]
     for sc in found:
-        proposer_for(sc)
+        proposer_for(sc, proposer or default_proposer(value))
     return found
 
 
@@ -97,11 +122,31 @@ def _check(cfg: BenchConfig) -> list[Scenario]:
     """The options checked; the scenarios to run (none with ``--all``)."""
     if isinstance(cfg.runs, bool) or int(cfg.runs) != cfg.runs or cfg.runs < 1:
         raise UserError(f"--runs must be an integer >= 1, got {cfg.runs!r}.")
-    if cfg.all == (cfg.scenario is not None):
-        raise UserError("give either --scenario NAME (or FILE.json) or --all --out DIR.")
+    chosen = [cfg.all, cfg.scenario is not None, cfg.worlds is not None]
+    if sum(chosen) != 1:
+        raise UserError(
+            "give one of --scenario NAME (or FILE.json), --worlds N or --all --out DIR."
+        )
+    if cfg.worlds is not None:
+        if isinstance(cfg.worlds, bool) or int(cfg.worlds) != cfg.worlds or cfg.worlds < 1:
+            raise UserError(f"--worlds must be an integer >= 1, got {cfg.worlds!r}.")
+        bad = [f for f in cfg.families if f not in FAMILIES]
+        if bad or not cfg.families:
+            raise UserError(
+                f"--families: unknown {', '.join(map(repr, bad)) or '(none given)'}; valid: "
+                f"{', '.join(FAMILIES)}."
+            )
+        if int(cfg.runs_per_world) != cfg.runs_per_world or cfg.runs_per_world < 1:
+            raise UserError(
+                f"--runs-per-world must be an integer >= 1, got {cfg.runs_per_world!r}."
+            )
+        if cfg.proposer is not None and cfg.proposer != "sampler":
+            raise UserError(
+                f"--proposer {cfg.proposer!r}: worlds have no planner routes; use the sampler."
+            )
     if cfg.all and cfg.out is None:
         raise UserError("--all writes a report: give --out DIR.")
-    found = scenes(cfg.scenario, cfg.seed) if cfg.scenario is not None else []
+    found = scenes(cfg.scenario, cfg.seed, cfg.proposer) if cfg.scenario is not None else []
     check_robot(cfg.robot)
     return found
 
@@ -114,14 +159,18 @@ def bench_one(
     seed: int,
     affordance: str | None = None,
     timeout_s: float = 180.0,
+    proposer: str | None = None,
 ) -> tuple[list[RunResult], dict[str, Any]]:
     """Run one scenario (not a suite: a built-in's name, built from ``seed``, a file's path, or a
-    ``Scenario``) for one robot in both modes, the runs seeded by ``seed``; (results, summary by
-    mode)."""
+    ``Scenario``) for one robot in both modes, the runs seeded by ``seed``, with ``proposer``
+    (None: ``default_proposer``'s; the scripted planner for a ``Scenario``); (results, summary
+    by mode)."""
     from vamos_sim import affordance as aff
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario, seed)
-    prop = proposer_for(sc)
+    if proposer is None:
+        proposer = "scripted" if isinstance(scenario, Scenario) else default_proposer(scenario)
+    prop = proposer_for(sc, proposer)
     model = aff.load(affordance if affordance is not None else robot, robot=robot)
     t0 = time.perf_counter()
     res = run_batch(sc, robot, prop, model, RunConfig(runs=runs, seed=seed, timeout_s=timeout_s))
@@ -134,6 +183,28 @@ def bench(cfg: BenchConfig) -> Iterator[str]:
     ``--all`` the report's path once it is written; else each scenario's table when its runs
     end, the wall time, and with ``--json`` one JSON line. The options are checked first."""
     found = _check(cfg)
+    if cfg.worlds is not None:
+        from vamos_sim.nav.world_bench import bench_worlds, format_worlds
+
+        if cfg.save_worlds is not None:
+            cfg.save_worlds.mkdir(parents=True, exist_ok=True)
+        found_doc, _ = bench_worlds(
+            cfg.worlds,
+            cfg.world_seed,
+            cfg.robot,
+            families=cfg.families,
+            runs_per_world=cfg.runs_per_world,
+            seed=cfg.seed,
+            affordance=cfg.affordance,
+            timeout_s=cfg.timeout_s,
+            min_score=cfg.min_score,
+            save_worlds=cfg.save_worlds,
+        )
+        yield format_worlds(found_doc)
+        yield f"wall time {found_doc['wall_s']:.1f} s (world checks {found_doc['check_s']:.1f} s)"
+        if cfg.json:
+            yield json.dumps(found_doc)
+        return
     if cfg.all:
         from vamos_sim.nav.report import write_report
 
@@ -156,6 +227,7 @@ def bench(cfg: BenchConfig) -> Iterator[str]:
             seed=cfg.seed,
             affordance=cfg.affordance,
             timeout_s=cfg.timeout_s,
+            proposer=cfg.proposer or default_proposer(cfg.scenario),
         )
         everything += res
         per[name] = summ

@@ -17,20 +17,20 @@ times that share, so it cannot beat one that goes on over the same ground by bei
 **The minimum** (``EpisodeConfig.min_score``, with modulation): when no candidate of a step
 reaches it, :func:`plan_step` samples again, ``resample_rounds`` times (:func:`resampled`: the
 scripted planner with more candidates, ``RESAMPLE_CANDIDATES``, at twice the temperature each
-round, up to 1.0 or the base's if higher; any other proposer: another draw); the step's
+round, up to 1.0 or the base's if higher; the route-free sampler likewise; any other proposer:
+another draw); the step's
 candidates are those of the first round with one at the minimum (or of the last). If still none
 reaches it the caller decides ``episode.LOOK``.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from vamos_sim.nav.proposer import PlannerView, Proposal, Proposer, ScriptedProposer
+from vamos_sim.nav.proposer import PlannerView, Proposal, Proposer
 from vamos_sim.nav.sensing import SensingConfig, elevation_map, map_origin
 from vamos_sim.planner import Affordance, RerankResult, rerank
 
@@ -160,17 +160,19 @@ def score(
 
 
 def resampled(proposer: Proposer, round_: int) -> Proposer:
-    """The proposer of sampling round ``round_`` (>= 1; module docstring)."""
-    if not isinstance(proposer, ScriptedProposer):
+    """The proposer of sampling round ``round_`` (>= 1; module docstring): one with a
+    ``resampled(temperature, num_candidates)`` method (the scripted planner, the sampler) with
+    more candidates at a higher temperature; any other, itself (another draw)."""
+    again = getattr(proposer, "resampled", None)
+    if again is None:
         return proposer  # another draw from its own sampler
-    c = proposer.config
+    c = proposer.config  # type: ignore[attr-defined]
     hottest = max(RESAMPLE_TEMPERATURE, c.temperature)
-    cfg = dataclasses.replace(
-        c,
-        num_candidates=max(c.num_candidates, RESAMPLE_CANDIDATES),
+    out: Proposer = again(
         temperature=min(c.temperature * 2.0**round_, hottest),
+        num_candidates=max(c.num_candidates, RESAMPLE_CANDIDATES),
     )
-    return ScriptedProposer(cfg, mistake_rate=proposer.mistake_rate)
+    return out
 
 
 def plan_step(

@@ -10,16 +10,17 @@
 
 Importing this module registers ``vamos_sim/Nav-v0`` (keyword arguments ``scenario``: a
 built-in name or a scenario file, a value ending in ``.json``, as ``bench --scenario`` takes;
-``robot``; ``proposer``: ``"scripted"``, the only one built yet; ``scene_seed``: a built-in's
-seed) and every built-in scenario x robot as ``vamos_sim/<Scenario>-<Robot>-v0``
+``robot``; ``proposer``: ``"sampler"`` (told no routes; the default for a file) or
+``"scripted"`` (along the scene's routes; the default for a built-in); ``scene_seed``: a
+built-in's seed) and every built-in scenario x robot as ``vamos_sim/<Scenario>-<Robot>-v0``
 (``CrossEmbodiment``, ``ObstacleFilter``, ``CourseCorridor`` ...; ``Hound``, ``Spot``), the
 gymnasium convention; ``vamos_sim.nav`` itself does not import it. Both are :class:`NavEnv`;
 the scene and its proposer are ``bench``'s (``scenario_file.load_scenario``, ``proposer_for``:
-the scripted planner at the scene's temperature and mistake rate).
+the planner at the scene's temperature and mistake rate).
 
 Observation (a ``Dict``): ``goal`` (2,) the goal in normalised image coordinates (u / width,
 v / height; outside [0, 1] when out of view; clipped to [-4, 4]); ``candidates`` (P, 5, 2) the
-scripted planner's candidate pixel paths, normalised the same way (unused rows 0);
+planner's candidate pixel paths, normalised the same way (unused rows 0);
 ``candidate_mask`` (P,) which rows hold a candidate; ``elevation`` (64, 64) the 16 m x 16 m map
 around the robot on 0.25 m cells, metres relative to the ground under the robot (unknown: 0);
 ``elevation_known`` (64, 64) 1 where known. Row = y, column = x of the world, the robot at the
@@ -74,7 +75,7 @@ from vamos_sim.nav.candidates import MAP_MARGIN_M, PlanningStep, plan_step
 from vamos_sim.nav.episode import LOOK, EpisodeBatch, run_rng, run_start
 from vamos_sim.nav.proposer import PATH_POINTS, PlannerView, Proposal
 from vamos_sim.nav.rules import EpisodeConfig
-from vamos_sim.nav.scenario_file import load_scenario, proposer_for
+from vamos_sim.nav.scenario_file import default_proposer, load_scenario, proposer_for
 from vamos_sim.nav.scenarios import SCENARIOS, Scenario
 from vamos_sim.nav.sensing import SensingConfig, elevation_map
 from vamos_sim.planner import Affordance
@@ -112,7 +113,7 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         scenario: str | Scenario,
         robot: str,
         *,
-        proposer: str = "scripted",
+        proposer: str | None = None,
         scene_seed: int | None = None,
         timeout_s: float = 180.0,
         stuck_window_s: float = 8.0,
@@ -121,7 +122,9 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
         affordance: str | Affordance | None = None,
     ) -> None:
         """scenario: a built-in name, a scenario file (``.json``) or a ``Scenario``; robot: a
-        registered robot; proposer: ``"scripted"`` (``scenario_file.proposer_for``); scene_seed:
+        registered robot; proposer: ``"sampler"`` or ``"scripted"`` (``scenario_file.proposer_for``;
+        default ``default_proposer``'s: the sampler for a file, the scripted planner for a
+        built-in or a ``Scenario`` with routes); scene_seed:
         a built-in's seed (default 0; a file is one scene: refused with one); ``reset(seed)``
         seeds the start jitter and the planner; timeout_s: episode time-out, seconds;
         stuck_window_s, stuck_m: the stall test (``EpisodeConfig``); min_score: the least score a
@@ -138,6 +141,12 @@ class NavEnv(gym.Env[dict[str, NDArray[Any]], int]):
             self.scenario = scenario
         else:
             self.scenario = load_scenario(scenario, 0 if scene_seed is None else scene_seed)
+        if proposer is None:
+            routed = any(not r.mistake for r in self.scenario.routes)
+            if isinstance(scenario, Scenario):
+                proposer = "scripted" if routed else "sampler"
+            else:
+                proposer = default_proposer(scenario)
         self.proposer = proposer_for(self.scenario, proposer)
         self.robot = robot
         self.timeout_s, self.stuck_window_s, self.stuck_m = timeout_s, stuck_window_s, stuck_m

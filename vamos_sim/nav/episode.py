@@ -6,7 +6,8 @@ rotates, the robot's driver (``RobotSpec.make_driver``) turning each command int
 Interventions (the paper's): after a fall (roll or pitch past ``fall_tilt_deg``, the base within
 ``off_map_margin_m`` of the terrain's edge, diverged physics) or when stuck (the base moved less
 than ``stuck_m`` in ``stuck_window_s`` while tracking or holding; rotating in place clears the
-history), the robot is put back at the last waypoint it reached (or its start), facing the goal,
+history), the robot is put back where its base stood at the last waypoint it reached at least
+``PUT_BACK_CLEAR_M`` from where it failed (or its start), facing the goal,
 and settles again; the next fall or stall after ``max_interventions`` ends the episode as
 failed (``"fall"`` or ``"stuck"``). An episode that has not reached the goal after ``timeout_s``
 is a time-out. The rules and their config are ``rules.py``'s (``vamos_sim.data.labels``'
@@ -72,6 +73,9 @@ PATH_EVERY_S = 0.5
 """Seconds between samples of ``EpisodeResult.path`` (and the observers' poses)."""
 PUT_BACK_TURNS_DEG = (0.0, 30.0, -30.0, 60.0, -60.0, 90.0, -90.0, 180.0)
 """Headings tried when putting a robot back, degrees from facing the goal, in order."""
+PUT_BACK_CLEAR_M = 1.0
+"""A put-back goes where the base stood at least this far from where it failed, metres, when it
+stood anywhere that far (``EpisodeBatch.placement``)."""
 LOOK: Final = "look"
 """A planning step's decision when no candidate reached the minimum score (module docstring)."""
 Decision = NDArray[np.float64] | Literal["look"] | None
@@ -138,6 +142,10 @@ def run_rng(seed: int, run: int, stream: Literal["planner", "map"]) -> np.random
 class EpisodeBatch:
     """``n`` episodes of one robot in one scenario, stepped together (module docstring).
 
+    ``episodes`` (default: ``scenario`` for each) gives each episode a scenario of its own on the
+    batch's terrain (its goals, routes, regions, ``track_m`` and goal tolerance): the worlds of a
+    ``bench --worlds`` family, tiled on one terrain, run as one batch.
+
     ``scene``: the robot on the scenario's terrain (``sim.Scene``: model, spec, terrain, state
     layout, base addresses), built once for the batch.
     Arrays, one row per episode: ``t`` (n,) run time, seconds (settle phases excluded);
@@ -156,8 +164,17 @@ class EpisodeBatch:
         n: int,
         *,
         num_threads: int | None = None,
+        episodes: Sequence[Scenario] | None = None,
     ) -> None:
         self.scenario, self.cfg, self.n = scenario, cfg, int(n)
+        self.episodes = list(episodes) if episodes is not None else [scenario] * self.n
+        if len(self.episodes) != self.n or any(
+            e.terrain is not scenario.terrain for e in self.episodes
+        ):
+            raise ValueError(
+                f"episodes: give one scenario per episode ({self.n}), each on the batch's "
+                "terrain (the same Terrain object as scenario.terrain)"
+            )
         self.scene = make_scene(scenario.terrain, spec)
         model = self.scene.model
         if self.scene.base_qpos != 0 or self.scene.base_qvel != 0:
@@ -169,9 +186,10 @@ class EpisodeBatch:
         self.control_dt = float(self.drivers[0].control_dt)
         self.nsub = substeps(model, self.control_dt)
         self.settle_steps = max(0, round(spec.settle_s / self.control_dt))
-        self.machine_config = StateMachineConfig(
-            track_m=scenario.track_m, replan_s=cfg.replan_s, goal_m=scenario.goal_tolerance_m
-        )
+        self.machine_configs = [
+            StateMachineConfig(track_m=e.track_m, replan_s=cfg.replan_s, goal_m=e.goal_tolerance_m)
+            for e in self.episodes
+        ]
         self.on_pose: PoseObserver | None = None
         self._path_every = max(1, round(PATH_EVERY_S / self.control_dt))
         self.phys = make_backend("native", model, num_threads=num_threads, max_batch=self.n)
@@ -200,7 +218,10 @@ class EpisodeBatch:
         self.states = make_initial_state(model, qpos0.reshape(n, model.nq))
         self.warm = np.zeros((n, model.nv))
         self.ctrl = np.zeros((n, model.nu))
-        self.machines = [StateMachine(self.scenario.goals, self.machine_config) for _ in range(n)]
+        self.machines = [
+            StateMachine(e.goals, c)
+            for e, c in zip(self.episodes, self.machine_configs, strict=True)
+        ]
         self.results = list(results) if results is not None else [EpisodeResult() for _ in range(n)]
         if len(self.results) != n:
             raise ValueError(f"results: give one per episode ({n}), got {len(self.results)}")
@@ -231,7 +252,7 @@ class EpisodeBatch:
             return pending
         q = self.qpos(k)
         goal = self.machines[k].goal
-        return self._view(q, goal, self.goal_pixel(q, goal)[0])
+        return self._view(k, q, goal, self.goal_pixel(q, goal)[0])
 
     def goal_pixel(
         self, qpos: NDArray[np.float64], goal: tuple[float, float]
@@ -247,14 +268,19 @@ class EpisodeBatch:
         return uv[0], bool(front[0] and self.rig.camera.in_image(uv)[0])
 
     def placement(self, k: int) -> NDArray[np.float64]:
-        """(nq,) where episode ``k`` is put back: at the last waypoint it reached (else an
-        earlier one, else its start) where it can stand (``sim.standable``), facing its current
-        goal or as near that as it can (``PUT_BACK_TURNS_DEG``); nowhere standable: its start
-        pose, as the episode began."""
+        """(nq,) where episode ``k`` is put back: where its base stood when it reached its last
+        waypoint at least ``PUT_BACK_CLEAR_M`` from where it failed (else the last nearer one,
+        else its start; a robot stuck at a wall is not put back against it), where it can stand
+        (``sim.standable``), facing its current goal or as near that as it can
+        (``PUT_BACK_TURNS_DEG``); nowhere standable: its start pose, as the episode began."""
         sm, start = self.machines[k], self.starts[k]
         turns = np.radians(PUT_BACK_TURNS_DEG)
         g = sm.goal
-        for x, y in [*reversed(sm.reached), (float(start[0]), float(start[1]))]:
+        here = self.qpos(k)[:2]
+        back = list(reversed(sm.reached))
+        clear = [p for p in back if math.hypot(p[0] - here[0], p[1] - here[1]) >= PUT_BACK_CLEAR_M]
+        near = [p for p in back if p not in clear]
+        for x, y in [*clear, *near, (float(start[0]), float(start[1]))]:
             yaws = math.atan2(g[1] - y, g[0] - x) + turns
             xs, ys = np.full(len(turns), x), np.full(len(turns), y)
             qs = np.asarray(self.scene.initial_qpos(xs, ys, yaws))
@@ -326,7 +352,7 @@ class EpisodeBatch:
             if self.on_pose is not None:
                 self.on_pose(k, t, q)
         if res.choice == "none":
-            for name, (x0, x1, y0, y1) in self.scenario.regions.items():
+            for name, (x0, x1, y0, y1) in self.episodes[k].regions.items():
                 if x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1:
                     res.choice = name
                     break
@@ -339,13 +365,13 @@ class EpisodeBatch:
 
         act = sm.update(t, xy, yaw, in_view)
         if act.mode == "plan":
-            self._views[k] = self._view(q, sm.goal, seen[-1])
+            self._views[k] = self._view(k, q, sm.goal, seen[-1])
             self.waiting[k] = True
         else:
             self._acted_on(k, act)
 
     def _view(
-        self, q: NDArray[np.float64], goal: tuple[float, float], uv: NDArray[np.float64]
+        self, k: int, q: NDArray[np.float64], goal: tuple[float, float], uv: NDArray[np.float64]
     ) -> PlannerView:
         return PlannerView(
             rig=self.rig,
@@ -353,7 +379,7 @@ class EpisodeBatch:
             goal_world=goal,
             goal_pixel=uv,
             terrain=self.scene.terrain,
-            routes=self.scenario.routes,
+            routes=self.episodes[k].routes,
         )
 
     def _acted_on(self, k: int, act: Action) -> None:

@@ -21,7 +21,7 @@ interface (an image rendered offscreen where OpenGL works, else a grey image).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol
 
 import numpy as np
@@ -193,6 +193,11 @@ class ScriptedProposer:
         rate = self.config.mistake_rate
         self.mistake_rate = float(mistake_rate if rate is None else rate)
 
+    def resampled(self, temperature: float, num_candidates: int) -> ScriptedProposer:
+        """The same planner at another temperature and candidate count (sampling again)."""
+        cfg = replace(self.config, temperature=temperature, num_candidates=num_candidates)
+        return ScriptedProposer(cfg, mistake_rate=self.mistake_rate)
+
     def propose(self, view: PlannerView, rng: np.random.Generator) -> Proposal:
         """Pixel paths toward the goal (module docstring)."""
         cfg = self.config
@@ -240,6 +245,151 @@ class ScriptedProposer:
             paths.append(_resample(uv))
             labels.append(name)
         return Proposal(pixel_paths=paths, labels=labels)
+
+
+@dataclass(frozen=True, kw_only=True)
+class SamplerProposerConfig:
+    """How the route-free sampler spreads its candidates."""
+
+    num_candidates: int = 6
+    """Candidates per planning step (an even number gives whole mirrored pairs)."""
+    horizon_m: float = 8.0
+    """Longest candidate along its curve, metres (each drawn between ``min_fraction`` and 1 of
+    it, then cut where the camera stops seeing the ground)."""
+    min_fraction: float = 0.6
+    """Shortest drawn length, as a fraction of ``horizon_m`` (lengths are varied)."""
+    temperature: float = 0.3
+    """Spread, dimensionless: the lateral spread is ``lateral_std * sqrt(temperature / 0.3)``
+    and the pixel noise ``pixel_noise * temperature / 0.3``."""
+    lateral_std: float = 0.3
+    """Std of a candidate's lateral offset from the line to the goal at temperature 0.3, as a
+    fraction of min(distance to the goal, ``horizon_m``)."""
+    max_lateral: float = 0.6
+    """Largest lateral offset drawn, as the same fraction."""
+    pixel_noise: float = 2.0
+    """Std of the per-point pixel noise at temperature 0.3, pixels (224 x 224 image)."""
+    mistake_rate: float = 0.1
+    """Probability that a candidate is the straight line at the goal (a planner mistake)."""
+    min_length_m: float = 0.8
+    """Shortest visible candidate kept, metres; near the goal half the distance to it."""
+
+    def __post_init__(self) -> None:
+        if int(self.num_candidates) != self.num_candidates or self.num_candidates < 1:
+            raise ValueError(f"num_candidates must be >= 1, got {self.num_candidates!r}.")
+        for name in ("horizon_m", "temperature", "min_length_m", "max_lateral"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be a positive number, got {v!r}.")
+        for name in ("pixel_noise", "lateral_std"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be >= 0, got {v!r}.")
+        if not 0.0 < self.min_fraction <= 1.0:
+            raise ValueError(f"min_fraction must be in (0, 1], got {self.min_fraction!r}.")
+        if not 0.0 <= self.mistake_rate <= 1.0:
+            raise ValueError(f"mistake_rate must be in [0, 1], got {self.mistake_rate!r}.")
+
+
+SAMPLER_DENSE = 48
+"""Samples of a sampler candidate's curve before the visible part is cut out."""
+
+
+class SamplerProposer:
+    """Candidates toward the goal told nothing of the scene's routes: a stand-in for a sampled
+    VLM that knows where the goal is and what it sees, not what the robot can drive.
+
+    Each candidate leaves the line from the robot to the current goal and comes back to it: in
+    the frame of that line (``s`` the fraction of the way along it, ``D`` its length) its
+    lateral offset is ``o * rise(s / s1) * (1 - rise((s - s2) / (1 - s2)))``, ``rise`` the
+    smoothstep, so it bends out over the first ``s1`` of the way, holds ``o`` metres aside, and
+    comes back after ``s2`` (a detour around something, or through a gap to one side). ``o`` is
+    drawn from a normal of std ``lateral_std`` x min(``D``, ``horizon_m``) (wider at a higher
+    temperature, clipped to ``max_lateral``), ``s1`` from 0.1-0.5 and ``s2`` from ``s1``-0.9:
+    curvature, offsets and lengths varied (each cut at a length drawn between ``min_fraction``
+    and 1 of ``horizon_m``). Mirrored pairs: every other candidate takes the previous one's
+    shape (length, bend, offset) and pixel noise flipped about the line. With probability
+    ``mistake_rate`` a candidate is the straight line at the goal. What the camera sees of it is
+    kept (:func:`visible_prefix`: cut where it leaves the image or goes behind something, the
+    scene's depth), as 5 points with pixel noise. It reads the view's camera, pose and goal,
+    and the terrain's surface for visibility only: no heights turned into costs, no
+    affordance, no robot.
+    """
+
+    def __init__(self, config: SamplerProposerConfig | None = None) -> None:
+        self.config = config or SamplerProposerConfig()
+
+    def resampled(self, temperature: float, num_candidates: int) -> SamplerProposer:
+        """The same sampler at another temperature and candidate count (sampling again)."""
+        return SamplerProposer(
+            replace(self.config, temperature=temperature, num_candidates=num_candidates)
+        )
+
+    @staticmethod
+    def curve(
+        pos: NDArray[np.float64],
+        goal: NDArray[np.float64],
+        offset: float,
+        s1: float,
+        s2: float,
+        length: float,
+    ) -> NDArray[np.float64]:
+        """(SAMPLER_DENSE, 2) world points of one candidate after ``pos`` (class docstring),
+        cut at ``length`` metres of arc."""
+        d = goal - pos
+        u = d / max(float(np.hypot(*d)), 1e-9)
+        s = np.linspace(0.0, 1.0, 8 * SAMPLER_DENSE + 1)
+        lateral = offset * _rise(s / s1) * (1.0 - _rise((s - s2) / max(1.0 - s2, 1e-9)))
+        pts = pos + s[:, None] * d + lateral[:, None] * np.array([-u[1], u[0]])
+        arc = np.linspace(0.0, min(length, float(_arc(pts)[-1])), SAMPLER_DENSE + 1)[1:]
+        return _at(pts, arc)
+
+    def propose(self, view: PlannerView, rng: np.random.Generator) -> Proposal:
+        """Pixel paths toward the goal (class docstring)."""
+        cfg = self.config
+        pos = np.array([view.pose.x, view.pose.y])
+        goal = np.asarray(view.goal_world, dtype=np.float64)
+        dist = float(np.hypot(*(goal - pos)))
+        spread = cfg.lateral_std * min(dist, cfg.horizon_m) * math.sqrt(cfg.temperature / 0.3)
+        limit = cfg.max_lateral * min(dist, cfg.horizon_m)
+        noise_px = cfg.pixel_noise * cfg.temperature / 0.3
+        min_length = min(cfg.min_length_m, 0.5 * dist)
+        cam = view.rig.camera
+        paths: list[NDArray[np.float64]] = []
+        labels: list[str] = []
+        offset, length, s1, s2 = 0.0, cfg.horizon_m, 0.1, 0.9
+        pair = np.zeros((PATH_POINTS, 2))
+        for i in range(cfg.num_candidates):
+            if i % 2 == 0:
+                length = cfg.horizon_m * rng.uniform(cfg.min_fraction, 1.0)
+                s1 = rng.uniform(0.1, 0.5)
+                s2 = rng.uniform(s1, 0.9)
+                offset = float(np.clip(rng.normal(0.0, spread), -limit, limit))
+                pair = rng.normal(0.0, noise_px, (PATH_POINTS, 2))
+                o, eps = offset, pair
+            else:  # the previous candidate mirrored about the line to the goal
+                o, eps = -offset, pair * np.array([-1.0, 1.0])
+            mistake = rng.random() < cfg.mistake_rate
+            dense = self.curve(pos, goal, 0.0 if mistake else o, s1, s2, length)
+            _, idx = visible_prefix(view.rig, view.pose, view.terrain, dense)
+            if len(idx) < 2 or np.hypot(*(dense[idx[-1]] - pos)) < min_length:
+                continue
+            world = _resample(dense[idx])
+            uv, idx = visible_prefix(view.rig, view.pose, view.terrain, world)
+            n = len(idx)
+            if n < 2:
+                continue
+            ramp = np.linspace(0.3, 1.0, PATH_POINTS)[:, None]  # far points spread more
+            uv = np.clip(uv + (eps * ramp)[:n], 0.0, [cam.width, cam.height])
+            paths.append(_resample(uv))
+            labels.append("mistake" if mistake else "sampler")
+        return Proposal(pixel_paths=paths, labels=labels)
+
+
+def _rise(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Smoothstep: 0 below 0, 1 above 1, 3x^2 - 2x^3 between."""
+    c = np.clip(x, 0.0, 1.0)
+    out: NDArray[np.float64] = c * c * (3.0 - 2.0 * c)
+    return out
 
 
 def _toward(route: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.float64]:

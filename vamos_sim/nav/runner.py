@@ -234,14 +234,21 @@ def run_batch(
     proposer: Proposer,
     affordance: Affordance,
     cfg: RunConfig,
+    *,
+    episodes: Sequence[Scenario] | None = None,
 ) -> list[RunResult]:
     """``cfg.runs`` runs per mode of ``robot`` in ``scenario`` (module docstring), in one batch.
-    Returns results ordered mode by mode, run by run."""
+    Returns results ordered mode by mode, run by run. ``episodes`` (``cfg.runs`` of them, on
+    ``scenario.terrain``) gives run ``i`` a scenario of its own, in both modes: its start, goals,
+    routes and regions (``bench --worlds``: worlds tiled on one terrain)."""
     spec = get_robot(robot)
     jobs = [(mode, i) for mode in cfg.modes for i in range(cfg.runs)]
     n = len(jobs)
     results = [RunResult(run=i, mode=m) for m, i in jobs]
-    starts = np.stack([run_start(scenario, cfg.seed, i) for _, i in jobs])
+    runs = list(episodes) if episodes is not None else [scenario] * cfg.runs
+    if len(runs) != cfg.runs:
+        raise ValueError(f"episodes: give one per run ({cfg.runs}), got {len(runs)}")
+    starts = np.stack([run_start(runs[i], cfg.seed, i) for _, i in jobs])
     obs = _OBSERVER.get()
     choose = Chooser(proposer, affordance, cfg, results, obs)
     # Progress in simulated seconds over the batch: each run counts up to its time-out, a run
@@ -249,7 +256,13 @@ def run_batch(
     # runs are still going, as they do together to the end for a slow robot.
     budget = math.ceil(n * cfg.timeout_s)
     bar = progress(budget, desc=f"bench {scenario.name}/{robot} ({n} runs)", unit="sim-s")
-    with bar, EpisodeBatch(scenario, spec, cfg, n, num_threads=cfg.num_threads) as batch:
+    per_job = [runs[i] for _, i in jobs]
+    with (
+        bar,
+        EpisodeBatch(
+            scenario, spec, cfg, n, num_threads=cfg.num_threads, episodes=per_job
+        ) as batch,
+    ):
         batch.reset(starts, results)
         if obs is not None:
             batch.on_pose = obs.pose

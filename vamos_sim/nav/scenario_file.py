@@ -39,7 +39,13 @@ from typing import Any, NoReturn
 import numpy as np
 
 from vamos_sim.errors import UserError
-from vamos_sim.nav.proposer import ScriptedProposer, ScriptedProposerConfig
+from vamos_sim.nav.proposer import (
+    Proposer,
+    SamplerProposer,
+    SamplerProposerConfig,
+    ScriptedProposer,
+    ScriptedProposerConfig,
+)
 from vamos_sim.nav.scenarios import Route, Scenario, check_scenario, get_scenario
 from vamos_sim.outputs import atomic_write
 from vamos_sim.terrain import Terrain
@@ -364,27 +370,42 @@ def _scenario_heights(path: Path) -> str | None:
 # --- the proposer a scenario runs with ----------------------------------------------------------
 
 
-def proposer_for(sc: Scenario, proposer: str = "scripted") -> ScriptedProposer:
-    """The proposer ``proposer`` set up for ``sc``: ``"scripted"`` (the only one built so far),
-    sampling at the scene's ``temperature`` and ``mistake_rate`` along its routes. A scene
-    without a route that is not a mistake is refused (the scripted proposer would be left
-    with the straight line at the goal, a guess, not a planner), as are ``"sampler"`` and
-    ``"planner:DIR"``, which are not built yet."""
-    if proposer == "sampler" or proposer.startswith("planner:"):
+PROPOSERS = ("sampler", "scripted")
+"""The proposers built in: the route-free sampler and the scripted planner along the routes."""
+
+
+def default_proposer(value: str | Path) -> str:
+    """The proposer a ``--scenario`` value runs with when none is given: ``"sampler"`` for a
+    file (its routes, if any, are the author's, not the planner's), ``"scripted"`` for a
+    built-in (whose routes are what the paper's scripted planner is told)."""
+    return "sampler" if is_scenario_file(value) else "scripted"
+
+
+def proposer_for(sc: Scenario, proposer: str = "scripted") -> Proposer:
+    """The proposer ``proposer`` set up for ``sc``, sampling at the scene's ``temperature`` and
+    ``mistake_rate``: ``"sampler"`` (:class:`~vamos_sim.nav.proposer.SamplerProposer`, told no
+    routes) or ``"scripted"`` (along its routes; a scene without a route that is not a mistake
+    is refused: the scripted proposer would be left with the straight line at the goal, a
+    guess, not a planner). ``"planner:DIR"`` (a trained planner) is not built yet."""
+    if proposer.startswith("planner:"):
         raise UserError(
-            f"proposer {proposer!r} is not built yet (the route-free sampler and the trained "
-            "planner are issue 25's next items); use proposer 'scripted'"
+            f"proposer {proposer!r} is not built yet (a trained planner is issue 28's); use "
+            "proposer 'sampler' or 'scripted'"
         )
-    if proposer != "scripted":
+    if proposer not in PROPOSERS:
         raise UserError(
-            f"unknown proposer {proposer!r}; valid: 'scripted' ('sampler' and 'planner:DIR' "
-            "are not built yet)"
+            f"unknown proposer {proposer!r}; valid: {', '.join(repr(p) for p in PROPOSERS)} "
+            "('planner:DIR' is not built yet)"
+        )
+    if proposer == "sampler":
+        return SamplerProposer(
+            SamplerProposerConfig(temperature=sc.temperature, mistake_rate=sc.mistake_rate)
         )
     if not any(not r.mistake for r in sc.routes):
         raise UserError(
-            f"scenario {sc.name!r} has no routes, and the scripted proposer (the only one built "
-            'yet) proposes along routes; add "routes": [{"name": ..., "points": [[x, y], ...]}] '
-            "to the file (a route-free sampler proposer is not built yet)"
+            f"scenario {sc.name!r} has no routes, and the scripted proposer proposes along "
+            "routes; run it with proposer 'sampler' (told no routes), or add \"routes\": "
+            '[{"name": ..., "points": [[x, y], ...]}] to the file'
         )
     cfg = ScriptedProposerConfig(temperature=sc.temperature)
     return ScriptedProposer(cfg, mistake_rate=sc.mistake_rate)

@@ -121,7 +121,7 @@ class StateMachine:
         self.plan_time = -math.inf
         self.retry_until = -math.inf
         self.plans = 0
-        self.reached: list[tuple[float, float]] = []  # tracked waypoints reached, in order
+        self.reached: list[tuple[float, float]] = []  # base (x, y) at each waypoint reached
         self.looks = 0  # looks taken this stretch
         self._look: tuple[float, float] | None = None  # (target yaw rad, started at s)
         self._look_from = np.zeros(2)  # where this stretch's looking began, metres
@@ -164,9 +164,9 @@ class StateMachine:
                 self.plan_index < len(self.plan)
                 and math.hypot(*(self.plan[self.plan_index] - xy)) <= cfg.reach_m
             ):
-                self.reached.append(
-                    (float(self.plan[self.plan_index, 0]), float(self.plan[self.plan_index, 1]))
-                )
+                # Where the base stood, not the waypoint: a waypoint cut short at a wall's face
+                # is "reached" from 0.5 m before it, and a put-back there lands in the wall.
+                self.reached.append((float(xy[0]), float(xy[1])))
                 self.plan_index += 1
             if self.plan_index < len(self.plan) and t - self.plan_time < cfg.replan_s:
                 return Action("track", waypoints=self.plan[self.plan_index :])
