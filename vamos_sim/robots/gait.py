@@ -383,10 +383,6 @@ class TrotGait:
         one; before it, the next call starts every row)."""
         return self._feet is not None
 
-    def fork(self) -> TrotGait:
-        """A fresh gait of the same parameters and terrain (``SpotController.fork``)."""
-        return TrotGait(self.config, terrain=self.terrain, terrain_origin=self.terrain_origin)
-
     def reset(self, num_envs: int) -> None:
         """Forget the feet of the previous episodes; ``num_envs`` is checked on the next call."""
         self._feet = None

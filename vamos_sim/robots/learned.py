@@ -18,7 +18,6 @@ with one warning. torch is imported only when a policy is loaded.
 
 from __future__ import annotations
 
-import copy
 import hashlib
 import json
 import warnings
@@ -152,17 +151,6 @@ class ResidualTrotPolicy:
     def control_dt(self) -> float:
         """Seconds between calls: the trot's step (the actor runs every ``policy_every``)."""
         return self.trot.control_dt
-
-    def fork(self) -> ResidualTrotPolicy:
-        """A fresh policy of the same actor (shared: it keeps no state), terrain and action
-        settings (``SpotController.fork``)."""
-        twin = copy.copy(self)
-        twin.trot = TrotDriver(self.terrain, self.origin, 1, config=self.trot.gait.config)
-        twin._k = 0
-        twin._last = np.zeros((1, NUM_ACTIONS))
-        twin._dq = np.zeros((1, 12))
-        twin._dcmd = np.zeros((1, 3))
-        return twin
 
     def reset(self, num_envs: int) -> None:
         """New episodes: the trot's memory, the clock, the last action."""

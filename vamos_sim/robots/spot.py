@@ -9,7 +9,6 @@ collection command into the body frame at every control step and calls the polic
 
 from __future__ import annotations
 
-import copy
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -182,10 +181,6 @@ class DefaultPosePD:
     def reset(self, num_envs: int) -> None:
         """Nothing to reset: the policy is memoryless."""
 
-    def fork(self) -> DefaultPosePD:
-        """A policy of the same kind (``SpotController.fork``): itself, it has no memory."""
-        return self
-
     def __call__(self, state: LocomotionState, command: NDArray[np.float64]) -> NDArray[np.float64]:
         """(N, 12) copies of ``pose``."""
         return np.broadcast_to(np.asarray(self.pose), (state.joint_pos.shape[0], 12)).copy()
@@ -222,19 +217,6 @@ class SpotController:
         self._max_yaw_rate = float(max_yaw_rate)
         self._cmd = np.zeros((0, 2))
         self._yaw0 = np.zeros(0)
-
-    def fork(self) -> SpotController | None:
-        """A fresh controller of the same kind, for other environments (the engine runs a
-        batch's halves pipelined with one each), or None where the policy cannot fork (one
-        without a ``fork()`` returning a fresh policy of its kind)."""
-        fork = getattr(self.policy, "fork", None)
-        policy = fork() if fork is not None else None
-        if policy is None:
-            return None
-        twin = copy.copy(self)
-        twin.policy = policy
-        twin._cmd, twin._yaw0 = np.zeros((0, 2)), np.zeros(0)
-        return twin
 
     def reset(self, qpos: NDArray[np.float64], commands: NDArray[np.float64]) -> None:
         """qpos: (N, nq); commands: (N, 2) world-frame planar velocity, m/s."""

@@ -27,7 +27,6 @@ import logging
 import math
 import os
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from typing import Protocol
 
@@ -42,7 +41,6 @@ from vamos_sim.sim.state import MAX_ABS_STATE, Rows, StateLayout, StepResult, st
 __all__ = [
     "BACKENDS",
     "MAX_ABS_STATE",
-    "PIPELINE_MIN_ROWS",
     "PhysicsBackend",
     "StateLayout",
     "StopFn",
@@ -226,12 +224,9 @@ def simulate(
 
     The controller is always called on all N rows (its per-environment state stays aligned);
     rows of stopped or diverged environments hold their last state and their controls are unused.
-    On a native backend of two threads or more, a controller that can ``fork`` (a fresh
-    controller of the same kind) and at least ``2 * PIPELINE_MIN_ROWS`` environments, the
-    batch runs as two halves, each with its own controller (``controller`` itself is then not
-    reset), pipelined: one half's controller is evaluated while the other half's physics runs
-    on the worker threads. Each row's controls and physics are those of the whole batch: a
-    controller's rows are independent of one another (``tests/test_engine.py`` checks it).
+    Each control step: the controls (``_Rollout.controls``), the physics of the running rows
+    (``PhysicsBackend.step``), then their results (``_Rollout.advance``: divergence, the
+    trajectory row, early stops).
     """
     states = np.array(initial_state, dtype=np.float64, ndmin=2)
     lay = state_layout(model)
@@ -249,6 +244,7 @@ def simulate(
     control_dt = float(controller.control_dt)
     horizon = max(1, round(horizon_s / control_dt))
     run = _Rollout(model, states, base_body, control_dt, horizon, stop_fn)
+    controller.reset(states[:, lay.qpos].copy(), cmd.copy())
     own = isinstance(backend, str)
     phys: PhysicsBackend = (
         make_backend(backend, model, num_threads=num_threads, max_batch=n)
@@ -256,13 +252,11 @@ def simulate(
         else backend
     )
     try:
-        lanes = _lanes(controller, phys, n)
-        for lane in lanes:
-            lane.controller.reset(states[lane.rows, lay.qpos].copy(), cmd[lane.rows].copy())
-        if len(lanes) == 1:
-            _run_serial(run, lanes[0], phys)
-        else:
-            _run_pipelined(run, lanes, phys)
+        for k in range(1, horizon + 1):
+            u = run.controls(controller, k)
+            run.advance(k, u, run.step(phys, u))
+            if not len(run.active):
+                break
     finally:
         if own:
             phys.close()
@@ -276,39 +270,9 @@ def simulate(
     return replace(run.traj, env_steps=run.env_steps)
 
 
-#: Fewest environments per half of a pipelined batch (``simulate``): with fewer, the halves'
-#: controllers would cost more per environment than the overlap wins (and a small batch's
-#: policy network may round differently from a large one's).
-PIPELINE_MIN_ROWS = 16
-
-
-@dataclass(eq=False)
-class _Lane:
-    """Environments ``rows`` (sorted batch indices) under one controller; ``active``: those
-    still simulated."""
-
-    rows: NDArray[np.int64]
-    controller: BatchController
-    active: NDArray[np.int64]
-
-
-def _lanes(controller: BatchController, phys: PhysicsBackend, n: int) -> list[_Lane]:
-    """One lane of all rows, or two halves (``simulate``'s pipelining) where it applies."""
-    everyone = np.arange(n, dtype=np.int64)
-    fork = getattr(controller, "fork", None)
-    threads = int(getattr(phys, "num_threads", 1))
-    native = getattr(phys, "name", None) == "native"
-    if not native or threads < 2 or n < 2 * PIPELINE_MIN_ROWS or fork is None:
-        return [_Lane(everyone, controller, everyone)]
-    forks = [fork(), fork()]
-    if any(f is None for f in forks):
-        return [_Lane(everyone, controller, everyone)]
-    halves = (everyone[: n // 2], everyone[n // 2 :])
-    return [_Lane(h, f, h) for h, f in zip(halves, forks, strict=True)]
-
-
 class _Rollout:
-    """The arrays of one ``simulate`` call: states, warm starts, the trajectory so far."""
+    """The arrays of one ``simulate`` call: states, warm starts, the trajectory so far and the
+    rows still simulated (``active``)."""
 
     def __init__(
         self,
@@ -326,6 +290,7 @@ class _Rollout:
         self.qadr, self.vadr = free_joint_addresses(model, base_body)
         self.warm = np.zeros((n, model.nv))
         self.env_steps = 0
+        self.active = np.arange(n, dtype=np.int64)
         self.traj = Trajectory(
             control_dt=control_dt,
             base_pos=np.full((n, horizon + 1, 3), np.nan),
@@ -336,7 +301,12 @@ class _Rollout:
             final_state=states,
             env_steps=0,
         )
-        self.record(np.arange(n, dtype=np.int64), 0)
+        self.record(self.active, 0)
+
+    @property
+    def everyone(self) -> bool:
+        """Whether every environment is still simulated."""
+        return len(self.active) == len(self.states)
 
     def record(self, rows: NDArray[np.int64], k: int) -> None:
         """Row ``k`` of the trajectory of environments ``rows`` from their current states."""
@@ -346,34 +316,30 @@ class _Rollout:
         t.base_quat[rows, k] = q[:, qadr + 3 : qadr + 7]
         t.base_linvel[rows, k] = self.states[rows, lay.qvel][:, vadr : vadr + 3]
 
-    def controls(self, lane: _Lane, k: int) -> NDArray[np.float64]:
-        """(len(lane.active), nu) the controls of step ``k`` (1-based) of the lane's active
-        rows: its controller evaluated on all of the lane's rows."""
-        lay, s = self.lay, self.states[lane.rows]
-        ctrl = np.asarray(
-            lane.controller(
-                s[:, lay.qpos].copy(), s[:, lay.qvel].copy(), (k - 1) * self.traj.control_dt
-            ),
-            dtype=np.float64,
-        )
-        if ctrl.shape != (len(lane.rows), self.model.nu):
+    def controls(self, controller: BatchController, k: int) -> NDArray[np.float64]:
+        """(len(active), nu) the controls of step ``k`` (1-based) of the running rows: the
+        controller evaluated on all N rows."""
+        lay, s, n = self.lay, self.states, len(self.states)
+        t = (k - 1) * self.traj.control_dt
+        out = controller(s[:, lay.qpos].copy(), s[:, lay.qvel].copy(), t)
+        ctrl = np.asarray(out, dtype=np.float64)
+        if ctrl.shape != (n, self.model.nu):
             raise ValueError(
                 f"controller returned controls of shape {ctrl.shape}, expected "
-                f"(N={len(lane.rows)}, nu={self.model.nu})."
+                f"(N={n}, nu={self.model.nu})."
             )
-        if len(lane.active) == len(lane.rows):
-            return ctrl
-        return ctrl[np.searchsorted(lane.rows, lane.active)]
+        return ctrl if self.everyone else ctrl[self.active]
 
-    def physics_inputs(self, lane: _Lane) -> tuple[Rows, Rows]:
-        """(states, warm starts) of the lane's active rows (copies: the physics may run while
-        the other lane's results are written)."""
-        return self.states[lane.active], self.warm[lane.active]
+    def step(self, phys: PhysicsBackend, u: NDArray[np.float64]) -> StepResult:
+        """The physics of one control interval of the running rows under controls ``u``."""
+        if self.everyone:
+            return phys.step(self.states, self.warm, u, self.nsub)
+        return phys.step(self.states[self.active], self.warm[self.active], u, self.nsub)
 
-    def advance(self, lane: _Lane, k: int, u: NDArray[np.float64], result: StepResult) -> None:
-        """Take step ``k``'s physics ``result`` for the lane's active rows (controls ``u``):
-        states, divergence, the trajectory row, early stops (``lane.active`` shrinks)."""
-        rows = lane.active
+    def advance(self, k: int, u: NDArray[np.float64], result: StepResult) -> None:
+        """Take step ``k``'s physics ``result`` for the running rows (controls ``u``): states,
+        divergence, the trajectory row, early stops (``active`` shrinks)."""
+        rows = self.active
         new, new_warm, ok = result
         self.env_steps += len(rows) * self.nsub
         ok &= np.isfinite(u).all(axis=1)
@@ -392,51 +358,4 @@ class _Rollout:
         self.record(good, k)
         if self.stop_fn is not None and len(good):
             good = good[~self.stop_fn(k, good, traj)]
-        lane.active = good
-
-
-def _run_serial(run: _Rollout, lane: _Lane, phys: PhysicsBackend) -> None:
-    """Control step after control step: the controller, then the physics, on the main thread."""
-    n = len(lane.rows)
-    for k in range(1, run.horizon + 1):
-        u = run.controls(lane, k)
-        if len(lane.active) == n:
-            result = phys.step(run.states, run.warm, u, run.nsub)
-        else:
-            result = phys.step(*run.physics_inputs(lane), u, run.nsub)
-        run.advance(lane, k, u, result)
-        if not len(lane.active):
-            break
-
-
-def _run_pipelined(run: _Rollout, lanes: list[_Lane], phys: PhysicsBackend) -> None:
-    """Two lanes, their steps interleaved: while one lane's physics runs (one physics step at
-    a time, on a helper thread and the backend's workers), the main thread evaluates the other
-    lane's controller and takes its previous physics result."""
-    pending: list[tuple[Future[StepResult], NDArray[np.float64], int] | None] = [None, None]
-    with ThreadPoolExecutor(1, thread_name_prefix="vamos-physics") as lane_thread:
-
-        def finish(i: int) -> None:
-            job = pending[i]
-            if job is not None:
-                future, u, k = job
-                run.advance(lanes[i], k, u, future.result())
-                pending[i] = None
-
-        try:
-            for k in range(1, run.horizon + 1):
-                for i, lane in enumerate(lanes):
-                    finish(i)
-                    if not len(lane.active):
-                        continue
-                    u = run.controls(lane, k)
-                    states, warm = run.physics_inputs(lane)
-                    pending[i] = (lane_thread.submit(phys.step, states, warm, u, run.nsub), u, k)
-                if all(p is None for p in pending):
-                    break
-            for i in range(len(lanes)):
-                finish(i)
-        finally:
-            for job in pending:
-                if job is not None:
-                    job[0].cancel()
+        self.active = good
