@@ -20,6 +20,7 @@ from vamos_sim.affordance.probes import (
     ProbeSuite,
     _probe,
     monotonicity,
+    outcome,
     probe_geometry,
     run_probes,
     summarise,
@@ -91,7 +92,7 @@ def test_probe_geometry_hand_worked() -> None:
 
 def _p(feature: str, d: float, score: float, causes: list[str], heading: float = 0.0) -> Any:
     cause = np.array(causes)
-    return _probe(feature, d, heading, d, 3.0, score, cause == "timeout", cause)
+    return _probe(feature, d, heading, d, 3.0, score, outcome(cause == "timeout", cause), 5)
 
 
 def test_probe_status_and_agreement_rules() -> None:
@@ -105,8 +106,9 @@ def test_probe_status_and_agreement_rules() -> None:
     assert (gone["status"], gone["labelled"]) == ("unlabelled", 2)
     low = _p("wall", 0.3, 0.1, ["wall"] * 5)
     assert low["agree"] is True and low["causes"] == {"wall": 5}
+    five = np.array(["timeout"] * 5)
     far = _probe("flat", 3.0, 45.0, 3.0 / math.cos(math.radians(45)), 3.0, 0.9,
-                 np.ones(5, bool), np.array(["timeout"] * 5))  # fmt: skip
+                 outcome(five == "timeout", five), 5)  # fmt: skip
     s = summarise([ok, wrong, split, gone, low, far], reach_m=3.0)
     assert s["overall"] == {
         "probes": 4, "agree": 3, "agreement": 0.75, "borderline": 1, "unlabelled": 1
@@ -206,3 +208,32 @@ def test_bad_input_is_one_line_exit_2(
     assert cli.main(["affordance-probe", *args]) == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and "vamos-sim affordance-probe: error:" in err[0] and fragment in err[0]
+
+
+def test_truth_of_an_earlier_report_is_reused_and_checked(
+    tmp_path: Path, models: dict[str, str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    first, second = tmp_path / "first", tmp_path / "second"
+    argv = ["affordance-probe", "--robot", "hound", *TINY, "--json"]
+    assert cli.main([*argv, "--affordance", models["hound"], "--out", str(first)]) == 0
+    before = json.loads((first / "report.json").read_text())
+    capsys.readouterr()
+    no = str(_constant_model(tmp_path / "no", "hound", logit=-5.0))  # scores 0.007 everywhere
+    assert cli.main([*argv, "--affordance", no, "--truth", str(first), "--out", str(second)]) == 0
+    last = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    after = json.loads((second / "report.json").read_text())
+    assert after["timings"]["rollouts_n"] == 0  # nothing rolled out
+    assert [(p["truth"], p["causes"]) for p in after["probes"]] == [
+        (p["truth"], p["causes"]) for p in before["probes"]
+    ]
+    # The yes-model agreed on flat ground and nowhere else; the no-model the other way round.
+    assert last["by_feature"] == {
+        "flat": {"probes": 2, "agree": 0, "agreement": 0.0, "borderline": 0, "unlabelled": 0},
+        "step_up": {"probes": 2, "agree": 2, "agreement": 1.0, "borderline": 0, "unlabelled": 0},
+    }
+    other = [*argv[:-1], "--distances-m", "0.6", "--affordance", no, "--truth", str(first)]
+    assert cli.main(other) == 2
+    err = capsys.readouterr().err
+    assert "--truth: its rollouts differ from these probes' in distances_m" in err
+    assert cli.main([*argv, "--affordance", no, "--truth", str(tmp_path / "none")]) == 2
+    assert "holds no report.json" in capsys.readouterr().err

@@ -30,7 +30,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -185,65 +185,139 @@ def settings_of(robot: str, cfg: ProbeSuite, affordance: str | None = None) -> d
     }
 
 
+#: The settings a report's truth depends on: another report with these equal holds the same
+#: rollouts, whatever model it scored (``run_probes(truth=...)``).
+TRUTH_SETTINGS = (
+    "robot", "controller", "features", "distances_m", "headings_deg", "starts", "start_spacing_m"
+)  # fmt: skip
+
+
 def run_probes(
     robot: str,
     cfg: ProbeSuite | None = None,
     *,
     affordance: str | None = None,
+    truth: Mapping[str, Any] | None = None,
 ) -> ProbeReport:
     """Roll out ``robot`` and score its model on every probe of ``cfg`` (default the whole
     suite; module doc). The model: ``affordance`` (a directory), else the robot's shipped one,
-    loaded first, so that a missing one fails before any rollout."""
+    loaded first, so that a missing one fails before any rollout. truth: an earlier report
+    (``ProbeReport.to_dict()``, ``report.json``) of the same ``TRUTH_SETTINGS`` (the same robot
+    and controller identity, the same probes) whose rollouts are reused instead of rolled out
+    again: a model probed in a fraction of a second; another controller or other probes are a
+    ``UserError`` naming what differs."""
     t0 = time.perf_counter()
     cfg = cfg or ProbeSuite()
     model = load_probed(robot, affordance)
     spec = get_robot(robot)
+    settings = settings_of(robot, cfg, affordance)
     names = cfg.feature_names()
     tiles = [scene(n) for n in names]
     grid = [(d, h) for d in cfg.distances_m for h in cfg.headings_deg]
     geo = [probe_geometry(d, h, cfg.starts, cfg.start_spacing_m) for d, h in grid]
-    starts = [np.concatenate([g[0] for g in geo]) for _ in names]
-    headings = np.repeat(np.radians([h for _, h in grid]), cfg.starts)
     labels = LabelConfig()
     t1 = time.perf_counter()
-    lab = label_rollouts_batch(
-        spec,
-        tiles,
-        starts,
-        [headings] * len(names),
-        seed=0,
-        num_threads=cfg.num_threads,
-        config=labels,
-    )
+    if truth is None:
+        outcomes, rolled = _roll_out(spec, cfg, tiles, grid, geo, labels), len(names) * len(geo)
+    else:
+        outcomes, rolled = reused_outcomes(truth, settings, names, grid), 0
     t2 = time.perf_counter()
     centres = np.array([g[1] for g in geo])
-    scores = [
-        model.score(t.heights, t.cell_size, centres, np.radians([h for _, h in grid]))
-        for t in tiles
-    ]
+    heads = np.radians([h for _, h in grid])
+    scores = [model.score(t.heights, t.cell_size, centres, heads) for t in tiles]
     t3 = time.perf_counter()
     reach = spec.command_speed * labels.horizon_s
-    probes = []
-    per = len(grid) * cfg.starts
-    for i, name in enumerate(names):
-        for j, (d, h) in enumerate(grid):
-            rows = slice(i * per + j * cfg.starts, i * per + (j + 1) * cfg.starts)
-            probes.append(
-                _probe(name, d, h, geo[j][2], reach, float(scores[i][j]), lab.success[rows],
-                       lab.cause[rows])
-            )  # fmt: skip
+    probes = [
+        _probe(name, d, h, geo[j][2], reach, float(scores[i][j]), outcomes[i][j], cfg.starts)
+        for i, name in enumerate(names)
+        for j, (d, h) in enumerate(grid)
+    ]
     return ProbeReport(
         robot=robot,
         probes=probes,
         summary=summarise(probes, reach_m=reach),
-        settings=settings_of(robot, cfg, affordance),
+        settings=settings,
         timings={
             "rollouts": round(t2 - t1, 2),
             "scores": round(t3 - t2, 3),
             "total": round(time.perf_counter() - t0, 2),
-            "rollouts_n": len(lab),
+            "rollouts_n": rolled * cfg.starts,
         },
     )
+
+
+Outcome = dict[str, Any]
+"""What a probe's rollouts say: ``{truth, labelled, causes}`` (``ProbeReport.probes``)."""
+
+
+def _roll_out(
+    spec: Any,
+    cfg: ProbeSuite,
+    tiles: Sequence[Any],
+    grid: Sequence[tuple[float, float]],
+    geo: Sequence[tuple[NDArray[np.float64], NDArray[np.float64], float]],
+    labels: LabelConfig,
+) -> list[list[Outcome]]:
+    """Every probe's rollouts in one engine batch (the tiles side by side): ``[feature][probe]``
+    outcomes."""
+    starts = np.concatenate([g[0] for g in geo])
+    headings = np.repeat(np.radians([h for _, h in grid]), cfg.starts)
+    lab = label_rollouts_batch(
+        spec,
+        tiles,
+        [starts] * len(tiles),
+        [headings] * len(tiles),
+        seed=0,
+        num_threads=cfg.num_threads,
+        config=labels,
+    )
+    per, n = len(grid) * cfg.starts, cfg.starts
+    return [
+        [outcome(lab.success[i * per + j * n : i * per + (j + 1) * n],
+                 lab.cause[i * per + j * n : i * per + (j + 1) * n]) for j in range(len(grid))]
+        for i in range(len(tiles))
+    ]  # fmt: skip
+
+
+def outcome(success: NDArray[np.bool_], cause: NDArray[np.str_]) -> Outcome:
+    """A probe's outcome from its rollouts' ``success`` and ``cause`` (n,): the success rate of
+    the labelled ones (cause timeout, wall or fall; None if none), how many, and the causes."""
+    labelled = np.isin(cause, LABEL_CAUSES)
+    n = int(labelled.sum())
+    return {
+        "truth": float(success[labelled].mean()) if n else None,
+        "labelled": n,
+        "causes": {str(c): int((cause == c).sum()) for c in np.unique(cause)},
+    }
+
+
+def reused_outcomes(
+    doc: Mapping[str, Any],
+    settings: Mapping[str, Any],
+    names: Sequence[str],
+    grid: Sequence[tuple[float, float]],
+) -> list[list[Outcome]]:
+    """The outcomes of an earlier report ``doc`` for these probes, ``[feature][probe]``, if it
+    was rolled out with the same ``TRUTH_SETTINGS`` (else a one-line ``UserError``)."""
+    old = doc.get("settings") if isinstance(doc, Mapping) else None
+    if not isinstance(old, Mapping) or not isinstance(doc.get("probes"), list):
+        raise UserError("--truth: not a probe report (no settings or probes in its report.json)")
+    differ = [k for k in TRUTH_SETTINGS if old.get(k) != settings[k]]
+    if differ:
+        raise UserError(
+            f"--truth: its rollouts differ from these probes' in {', '.join(differ)} (another "
+            "controller, robot or probe set); leave --truth out to roll them out again"
+        )
+    by_key = {(p["feature"], p["distance_m"], p["heading_deg"]): p for p in doc["probes"]}
+    try:
+        return [
+            [{k: by_key[(n, d, h)][k] for k in ("truth", "labelled", "causes")} for d, h in grid]
+            for n in names
+        ]
+    except KeyError as e:
+        raise UserError(
+            f"--truth: its report.json lacks the probe {e}; leave --truth out"
+        ) from None
 
 
 def _probe(
@@ -253,20 +327,17 @@ def _probe(
     path: float,
     reach: float,
     score: float,
-    success: NDArray[np.bool_],
-    cause: NDArray[np.str_],
+    out: Outcome,
+    starts: int,
 ) -> dict[str, Any]:
-    """One probe's record (``ProbeReport.probes``)."""
-    labelled = np.isin(cause, LABEL_CAUSES)
-    n = int(labelled.sum())
-    truth = float(success[labelled].mean()) if n else None
-    if truth is None or 2 * n < len(cause):
+    """One probe's record (``ProbeReport.probes``) from its outcome of ``starts`` rollouts."""
+    truth = out["truth"]
+    if truth is None or 2 * out["labelled"] < starts:
         status, agree = "unlabelled", None
     elif BORDERLINE[0] <= truth <= BORDERLINE[1]:
         status, agree = "borderline", None
     else:
         status, agree = "scored", bool((score >= 0.5) == (truth > 0.5))
-    causes = {str(c): int((cause == c).sum()) for c in np.unique(cause)}
     return {
         "feature": name,
         "family": family(name),
@@ -276,8 +347,8 @@ def _probe(
         "beyond_reach": bool(path > reach),
         "score": round(score, 4),
         "truth": truth,
-        "labelled": n,
-        "causes": causes,
+        "labelled": out["labelled"],
+        "causes": out["causes"],
         "status": status,
         "agree": agree,
     }
