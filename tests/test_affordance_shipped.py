@@ -116,8 +116,6 @@ def test_manifest_records_what_it_describes(robot: str) -> None:
 
 
 REPO = Path(__file__).resolve().parents[1]
-DATASETS = {"hound": "hound_paper1000", "spot": "spot_policy_paper1000"}
-"""The committed data set each shipped model is trained on (``tests/test_datasets_shipped.py``)."""
 AUC_TOLERANCE = 0.002
 """How far below its manifest's ROC-AUC a recomputed one may come out (the same model, rows and
 terrains give the same number; this leaves room for float32 summation order only)."""
@@ -170,7 +168,7 @@ def test_held_out_roc_auc_recomputed(
     from vamos_sim.data import load_dataset
 
     model = _model(robot)
-    data = REPO / "datasets" / DATASETS[robot]
+    data = REPO / model.manifest["settings"]["data"]  # as train-affordance was given it
     if not (data / "manifest.json").is_file():
         pytest.skip(f"no committed {robot} data set")
     ds = load_dataset(data, terrains=_terrain_set_for(data, *terrain_sets))  # checks the hash
