@@ -410,3 +410,41 @@ def test_bilinear_sampler_equals_terrain_height_at() -> None:
     pts[0, 0] = [0.0, 0.0]
     pts[0, 1] = [53 * 0.05, 37 * 0.05]
     np.testing.assert_array_equal(Bilinear(ter).height_at(pts), ter.height_at(pts))
+
+
+def test_edge_avoidance_in_two_rounds_equals_trying_every_shift() -> None:
+    """``HeightMap.avoid_edges`` tries the smallest shift for every point first and all 13 only
+    for the points it does not suit: the same touchdowns, bit for bit, as trying all shifts
+    for every point (the search written out here, as it was before), shank test included, on
+    stairs where many points need a shift."""
+    from vamos_sim.robots.gait_terrain import SHANK_REACH_M, SHANK_SAMPLES
+
+    ter = generate("stairs", seed=4, step_rise=(0.15, 0.15))
+    hm = HeightMap(terrain=ter, edge_margin_m=0.06, edge_drop_m=0.03, shank_slope=1.0)
+    rng = np.random.default_rng(5)
+    n = 200
+    sx, sy = ter.size
+    base = np.column_stack([rng.uniform(1, sx - 1, n), rng.uniform(1, sy - 1, n), np.ones(n)])
+    yaw = rng.uniform(-np.pi, np.pi, n)
+    target = rng.uniform(-0.5, 0.5, (n, 2, 2))
+
+    shifts = np.linspace(-0.12, 0.12, 13)
+    shifts = shifts[np.argsort(np.abs(shifts), kind="stable")]
+    pts = np.repeat(target[:, :, None, :], len(shifts), axis=2)
+    pts[..., 0] += shifts
+    w = hm.world(base, yaw, pts)
+    rows, cols = hm.flat.shape
+    ci = np.clip(np.floor(w[..., 0] / ter.cell_size).astype(np.intp), 0, cols - 1)
+    ri = np.clip(np.floor(w[..., 1] / ter.cell_size).astype(np.intp), 0, rows - 1)
+    ok = hm.flat[ri, ci]
+    back = np.arange(1, SHANK_SAMPLES + 1) * (SHANK_REACH_M / SHANK_SAMPLES)
+    behind = np.repeat(pts[..., None, :], len(back), axis=-2)
+    behind[..., 0] -= back
+    rise = hm.dilated.height_at(hm.world(base, yaw, behind)) - ter.height_at(w)[..., None]
+    ok &= np.all(rise <= back, axis=-1)
+    want = target.copy()
+    want[..., 0] += np.where(ok.any(axis=-1), shifts[np.argmax(ok, axis=-1)], 0.0)
+
+    got = hm.avoid_edges(base, yaw, target)
+    assert 20 < (~ok[..., 0]).sum() < 2 * n - 20  # both rounds are exercised
+    np.testing.assert_array_equal(got, want)
