@@ -401,7 +401,8 @@ def test_height_map_samples_and_moves_touchdowns_off_riser_edges() -> None:
 
 def test_bilinear_sampler_equals_terrain_height_at() -> None:
     """``gait_terrain.Bilinear`` (the trot's and the height scan's sampler) gives
-    ``Terrain.height_at``'s heights bit for bit, inside the grid and clamped outside it."""
+    ``Terrain.height_at``'s heights bit for bit, inside the grid and clamped outside it, in
+    one pass or in blocks."""
     from vamos_sim.robots.gait_terrain import Bilinear
 
     rng = np.random.default_rng(3)
@@ -410,6 +411,8 @@ def test_bilinear_sampler_equals_terrain_height_at() -> None:
     pts[0, 0] = [0.0, 0.0]
     pts[0, 1] = [53 * 0.05, 37 * 0.05]
     np.testing.assert_array_equal(Bilinear(ter).height_at(pts), ter.height_at(pts))
+    many = rng.uniform(-0.5, 3.2, size=(5, 9000, 2))  # sampled in blocks
+    np.testing.assert_array_equal(Bilinear(ter).height_at(many), ter.height_at(many))
 
 
 def test_edge_avoidance_in_two_rounds_equals_trying_every_shift() -> None:
