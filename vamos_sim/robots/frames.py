@@ -50,7 +50,7 @@ def quat_from_matrix(rot: NDArray[np.float64]) -> NDArray[np.float64]:
 def clip(a: NDArray[np.float64], lo: object, hi: object) -> NDArray[np.float64]:
     """``np.clip(a, lo, hi)``, the same values (NaN stays NaN), without its per-call overhead
     (a few microseconds, which the controllers pay dozens of times per control step)."""
-    return np.minimum(np.maximum(a, lo), hi)  # type: ignore[call-overload, no-any-return]
+    return np.minimum(np.maximum(a, lo), hi)  # type: ignore[call-overload]
 
 
 def stack_last(arrays: list[NDArray[np.float64]]) -> NDArray[np.float64]:
