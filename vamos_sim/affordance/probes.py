@@ -204,7 +204,7 @@ def run_probes(
     loaded first, so that a missing one fails before any rollout. truth: an earlier report
     (``ProbeReport.to_dict()``, ``report.json``) of the same ``TRUTH_SETTINGS`` (the same robot
     and controller identity, the same probes) whose rollouts are reused instead of rolled out
-    again: a model probed in a fraction of a second; another controller or other probes are a
+    again: a model probed in seconds; another controller or other probes are a
     ``UserError`` naming what differs."""
     t0 = time.perf_counter()
     cfg = cfg or ProbeSuite()

@@ -8,7 +8,7 @@ monotonicity, the disagreements), and with ``--json`` ends with one JSON line ``
 ``figures.probe_figure``), ``run.json`` and ``manifest.json`` (format ``vamos-sim affordance
 probe``): ``--out`` is checked before any rollout, so a refused one costs nothing. ``--truth
 DIR`` reuses the rollouts of an earlier ``--out DIR`` (same robot, controller identity and probes)
-and only scores: a retrained model is probed in a second.
+and only scores: a retrained model is probed in seconds.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ class AffordanceProbeConfig(ProbeSuite):
     """Replace a probe report in --out made with other settings (its own files only)."""
     truth: Path | None = None
     """An earlier affordance-probe --out of the same robot, controller and probes: reuse its
-    rollouts and only score (a retrained model probed in a second); default: roll out."""
+    rollouts and only score (a retrained model probed in seconds); default: roll out."""
 
 
 def _changes(settings: dict[str, Any]) -> Any:
