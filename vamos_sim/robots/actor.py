@@ -124,9 +124,13 @@ def build_actor(arrays: dict[str, NDArray[Any]], network: dict[str, Any]) -> Any
 
         def forward(self, x: torch.Tensor) -> torch.Tensor:
             x = torch.div(torch.sub(x, self.obs_mean), torch.add(self.obs_std, eps))
+            last = len(self.linears) - 1
             for i, lin in enumerate(self.linears):
-                x = lin(x)
-                if i < len(self.linears) - 1:
+                # Linear.forward's own call, without a module call per layer (the policy runs
+                # every other control step).
+                assert isinstance(lin, torch.nn.Linear)
+                x = torch.nn.functional.linear(x, lin.weight, lin.bias)
+                if i < last:
                     x = torch.nn.functional.elu(x)
             return x
 
