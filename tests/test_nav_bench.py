@@ -114,8 +114,8 @@ def test_same_seeds_give_the_same_runs() -> None:
     a = run_batch(sc, "hound", ScriptedProposer(), _Flat(), cfg)
     b = run_batch(sc, "hound", ScriptedProposer(), _Flat(), cfg)
     assert [r.path for r in a] == [r.path for r in b]
-    # Same run index, same start in both modes (greedy on a flat score = the first candidate).
-    assert a[0].path[:4] == a[2].path[:4]
+    # Same run index, same start in both modes.
+    assert a[0].path[0] == a[2].path[0] and a[1].path[0] == a[3].path[0]
 
 
 def test_gymnasium_check_env_and_an_episode() -> None:

@@ -61,9 +61,13 @@ def test_reach_hand_worked() -> None:
     assert reach(_east(3.0), GOAL) == pytest.approx(3.0 / REACH_M)  # 6 m of a 9 m route
     assert reach(_east(3.0), _at(4.0, 0.0)) == pytest.approx(3.0 / 4.0)  # goal 4 m away
     assert reach(_east(7.0), GOAL) == 1.0 and reach(_east(4.0), _at(4.0, 0.0)) == 1.0
-    # A 3 m dog-leg (2 m east, 1 m north) toward a goal 9 m east: the rest is 7.07 m away.
+    # A 3 m dog-leg (2 m east, 1 m north) toward a goal 9 m east: the rest is 7.07 m away,
+    # 1.93 m of progress for 3 m of path (efficiency 0.64).
     leg = np.array([HERE, _at(2.0, 0.0), _at(2.0, 1.0)])
-    assert reach(leg, GOAL) == pytest.approx(3.0 / 6.0)
+    e = (9.0 - math.sqrt(50.0)) / 3.0
+    assert reach(leg, GOAL) == pytest.approx(3.0 / 6.0 * (0.5 + 0.5 * e))
+    # 6 m square to the line to the goal (north): no progress, half its share.
+    assert reach(np.array([HERE, _at(0.0, 6.0)]), GOAL) == pytest.approx(0.5)
     assert reach(HERE[None], HERE) == 1.0  # at the goal already
     assert reach(HERE[None], GOAL) == 0.0
     r = rerank([_east(3.0), _east(6.5)], Field(0.8, 0.8), FLAT, CELL, goal=GOAL)

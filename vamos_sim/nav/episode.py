@@ -5,7 +5,8 @@ Each episode: the robot is placed at its start and held still for ``RobotSpec.se
 rotates, the robot's driver (``RobotSpec.make_driver``) turning each command into controls.
 Interventions (the paper's): after a fall (roll or pitch past ``fall_tilt_deg``, the base within
 ``off_map_margin_m`` of the terrain's edge, diverged physics) or when stuck (the base moved less
-than ``stuck_m`` in ``stuck_window_s`` while tracking or holding; rotating in place clears the
+than ``stuck_m`` in ``stuck_window_s`` while tracking or holding; turning (each ``TURNED_RAD``
+of it while rotating) clears the
 history), the robot is put back where its base stood at the last waypoint it reached at least
 ``PUT_BACK_CLEAR_M`` from where it failed (or its start), facing the goal,
 and settles again; the next fall or stall after ``max_interventions`` ends the episode as
@@ -66,6 +67,7 @@ from vamos_sim.nav.scenarios import Scenario
 from vamos_sim.nav.sensing import camera_rig, euler, robot_pose
 from vamos_sim.nav.statemachine import Action, StateMachine, StateMachineConfig
 from vamos_sim.robots import RobotSpec
+from vamos_sim.robots.frames import wrap_angle, yaw_of
 from vamos_sim.sim import make_backend, make_initial_state, make_scene
 from vamos_sim.sim.engine import substeps
 
@@ -73,6 +75,9 @@ PATH_EVERY_S = 0.5
 """Seconds between samples of ``EpisodeResult.path`` (and the observers' poses)."""
 PUT_BACK_TURNS_DEG = (0.0, 30.0, -30.0, 60.0, -60.0, 90.0, -90.0, 180.0)
 """Headings tried when putting a robot back, degrees from facing the goal, in order."""
+TURNED_RAD = 0.1
+"""A rotating episode's stall history is cleared each time it has turned this far, radians
+(turning in place is not a stall; a rotation that does not turn is)."""
 PUT_BACK_CLEAR_M = 1.0
 """A put-back goes where the base stood at least this far from where it failed, metres, when it
 stood anywhere that far (``EpisodeBatch.placement``)."""
@@ -231,6 +236,7 @@ class EpisodeBatch:
         self.running = np.ones(n, dtype=bool)
         self.waiting = np.zeros(n, dtype=bool)
         self.history = StallHistory(n, self.cfg.stuck_window_s, self.control_dt)
+        self._turn_yaw = np.zeros(n)  # yaw at a rotating episode's last clear of its history
         self._acts: list[Action | None] = [None] * n  # sensed this step, not yet acted on
         self._views: list[PlannerView | None] = [None] * n
         for k in range(n):
@@ -402,7 +408,12 @@ class EpisodeBatch:
         """Steps 4 and 5 on the state this control step starts from."""
         q = self.states[:, self.scene.layout.qpos]
         self.history.push(np.flatnonzero(moving), q[moving, :2])
-        self.history.clear(np.flatnonzero(rotating))  # turning in place is not a stall
+        # Turning is not a stall, but a turn that does not turn is (a car's tightest turn jammed
+        # against a wall): a rotating episode's history is cleared each TURNED_RAD it turns.
+        yaw = yaw_of(q[:, 3:7])
+        turned = rotating & (np.abs(wrap_angle(yaw - self._turn_yaw)) >= TURNED_RAD)
+        self.history.clear(np.flatnonzero(turned))
+        self._turn_yaw = np.where(turned | ~rotating, yaw, self._turn_yaw)
         fall, off, stuck = terminations(
             xy=q[:, :2],
             vz=self.states[:, self.scene.layout.qvel][:, 2],

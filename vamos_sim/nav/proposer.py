@@ -304,15 +304,15 @@ class SamplerProposer:
     smoothstep, so it bends out over the first ``s1`` of the way, holds ``o`` metres aside, and
     comes back after ``s2`` (a detour around something, or through a gap to one side). ``o`` is
     drawn from a normal of std ``lateral_std`` x min(``D``, ``horizon_m``) (wider at a higher
-    temperature, clipped to ``max_lateral``), ``s1`` from 0.1-0.5 and ``s2`` from ``s1``-0.9:
-    curvature, offsets and lengths varied (each cut at a length drawn between ``min_fraction``
-    and 1 of ``horizon_m``). Mirrored pairs: every other candidate takes the previous one's
-    shape (length, bend, offset) and pixel noise flipped about the line. With probability
-    ``mistake_rate`` a candidate is the straight line at the goal. What the camera sees of it is
-    kept (:func:`visible_prefix`: cut where it leaves the image or goes behind something, the
-    scene's depth), as 5 points with pixel noise. It reads the view's camera, pose and goal,
-    and the terrain's surface for visibility only: no heights turned into costs, no
-    affordance, no robot.
+    temperature, clipped to ``max_lateral``), ``s1`` from 0.1-0.5 and ``s2`` from ``s1``-1 (1:
+    it holds its offset to the end): curvature, offsets and lengths varied (each cut at a
+    length drawn between ``min_fraction`` and 1 of ``horizon_m``). Mirrored pairs: every other
+    candidate takes the previous one's shape (length, bend, offset) and pixel noise flipped
+    about the line. With probability ``mistake_rate`` a candidate is the straight line at the
+    goal. What the camera sees of it is kept (:func:`visible_prefix`: cut where it leaves the
+    image or goes behind something, the scene's depth), as 5 points with pixel noise. It reads
+    the view's camera, pose and goal, and the terrain's surface for visibility only: no heights
+    turned into costs, no affordance, no robot.
     """
 
     def __init__(self, config: SamplerProposerConfig | None = None) -> None:
@@ -362,7 +362,7 @@ class SamplerProposer:
             if i % 2 == 0:
                 length = cfg.horizon_m * rng.uniform(cfg.min_fraction, 1.0)
                 s1 = rng.uniform(0.1, 0.5)
-                s2 = rng.uniform(s1, 0.9)
+                s2 = rng.uniform(s1, 1.0)
                 offset = float(np.clip(rng.normal(0.0, spread), -limit, limit))
                 pair = rng.normal(0.0, noise_px, (PATH_POINTS, 2))
                 o, eps = offset, pair

@@ -4,8 +4,9 @@ Six families, each world drawn from ``(world_seed, family, index, attempt)`` alo
 worlds of a seed are the same for every robot:
 
 - ``stairs-ramp``: a flight of 3-6 risers of 0.10-0.18 m and a ramp of slope 0.08-0.15 side
-  by side up to one terrace (its face elsewhere a wall of the flight's height), lanes 1.5-3 m
-  wide 0.5-3 m apart, the start 4-10 m before the flight, the goal on the terrace;
+  by side up to one terrace (its face elsewhere a wall of the flight's height), the flight
+  1.5-3 m wide, the ramp 2.5-4 m, 0.5-3 m apart, the start 4-10 m before the flight, the
+  goal on the terrace;
 - ``wall-gap``: a 0.6-1.0 m wall across the straight line at up to 30 deg from square to it,
   with one or two gaps of 1.2-3 m, none on the straight line;
 - ``boxes``: a field of boxes and isolated steps of 0.05-0.40 m, a lane kept clear along a
@@ -196,7 +197,8 @@ def _stairs_ramp(
         if slope <= 0.15 and up + 2.5 <= REACH_R_M:
             break
     ramp_len = top / slope
-    w_s, w_r = rng.uniform(1.5, 3.0, 2)
+    w_s = float(rng.uniform(1.5, 3.0))
+    w_r = float(rng.uniform(2.5, 4.0))
     gap = float(rng.uniform(0.5, 3.0))
     mid = float(rng.uniform(-1.5, 1.5))
     sign = 1.0 if rng.integers(2) else -1.0  # the stairs to the left (+v) or the right

@@ -14,11 +14,16 @@ length-weighted mean of its covered part (scored by its minimum) and that unknow
 over the first ``reach_m`` metres (6 m) of the route the candidate implies (its own points, then
 the remainder)::
 
-    score = covered * reach,   reach = min(L, reach_m) / min(L + d, reach_m)   (:func:`reach`)
+    score = covered * reach,   reach = min(L, reach_m) / min(L + d, reach_m) * (0.5 + 0.5 e)
 
-with ``L`` the candidate's length from its first point and ``d`` the distance from its last
-point to the goal. A candidate that ends at the goal, or covers ``reach_m`` metres, has
-``reach = 1`` and scores as the paper's minimum; a shorter one scores its minimum times the
+with ``L`` the candidate's length from its first point, ``d`` the distance from its last point
+to the goal and ``e = clip((d0 - d) / L, 0, 1)`` its efficiency, ``d0`` the distance from its
+first point (:func:`reach`): a candidate that makes no progress toward the goal (along a wall's
+face, away from it) counts half its length, one heading straight at it all of it, so a long
+candidate sideways does not beat a shorter one that gets somewhere; a detour that must first
+turn away (a corridor, a ramp's foot behind the robot) still scores half. A candidate that
+ends at the goal, or covers ``reach_m`` metres heading at it, has ``reach = 1`` and scores as
+the paper's minimum; a shorter one scores its minimum times the
 share of the route it covers. So one that stops short cannot beat one that goes on over the same
 ground merely by being shorter: its minimum is at most as high as the longer one's on that
 ground would be, and its reach is lower (``tests/test_nav_loop_rules.py``). 6 m: the candidates
@@ -130,18 +135,29 @@ def densify(
 
 
 def reach(path: ArrayLike, goal: ArrayLike, reach_m: float = REACH_M) -> float:
-    """The share, in [0, 1], of the route a candidate implies that it covers (module docstring).
+    """The share, in [0, 1], of the route a candidate implies that it covers, weighed by its
+    progress toward the goal (module docstring).
 
     path: (k, 2) metres, its first point where the robot stands; goal: (2,) metres, the same
-    frame. With ``L`` the path's length and ``d`` the distance from its last point to the goal:
-    ``min(L, reach_m) / min(L + d, reach_m)``; 1 when both are 0 (at the goal already).
+    frame. With ``L`` the path's length, ``d`` the distance from its last point to the goal and
+    ``d0`` from its first: ``min(L, reach_m) / min(L + d, reach_m) * (0.5 + 0.5 * e)``, ``e =
+    clip((d0 - d) / L, 0, 1)`` its efficiency (1 heading straight at the goal, 0 making no
+    progress); 1 when ``L + d`` is 0 (at the goal already).
     Hand-worked: a straight 3 m path toward a goal 10 m away, ``reach_m`` 6: 3 / 6 = 0.5; the
-    same path toward a goal 4 m away: 3 / 4; a 7 m path: 1."""
+    same path toward a goal 4 m away: 3 / 4; a 7 m path: 1; a 6 m path square to the line to a
+    goal 10 m away: 1 * (0.5 + 0.5 * (10 - 11.66) / 6 clipped to 0) = 0.5."""
     p = np.asarray(path, dtype=np.float64)[:, :2]
+    g = np.asarray(goal, dtype=np.float64)[:2]
     length = float(np.hypot(*np.diff(p, axis=0).T).sum()) if len(p) > 1 else 0.0
-    d = float(np.hypot(*(np.asarray(goal, dtype=np.float64)[:2] - p[-1])))
+    d = float(np.hypot(*(g - p[-1])))
     route = min(length + d, reach_m)
-    return 1.0 if route <= 0.0 else min(length, reach_m) / route
+    if route <= 0.0:
+        return 1.0
+    share = min(length, reach_m) / route
+    if length <= 0.0:
+        return share
+    e = min(max((float(np.hypot(*(g - p[0]))) - d) / length, 0.0), 1.0)
+    return share * (0.5 + 0.5 * e)
 
 
 def softmax_probabilities(scores: ArrayLike, beta: float) -> NDArray[np.float64]:
