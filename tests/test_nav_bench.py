@@ -190,6 +190,12 @@ def test_report_writes_tables_and_figures_and_refuses_other_outputs(
     assert "train-affordance" in res["cross-embodiment/spot"]["error"]
     text = (out / "report.md").read_text()
     assert "| cross-embodiment | hound | with |" in text and "not run" in text
+    # The paper's Table 1 layout: a row per course, SR / NI / T per robot and mode.
+    assert "## Table 1 layout" in text
+    table1 = text.split("## Table 1 layout", 1)[1].splitlines()
+    row = next(x for x in table1 if x.startswith("| cross-embodiment | "))
+    s = res["cross-embodiment/hound"]["with_modulation"]
+    assert f"{s['success_rate']:.0%} / " in row and row.count(" - ") >= 2  # Spot not run
     assert (out / "paths_cross-embodiment_hound.png").read_bytes()[:4] == b"\x89PNG"
     m = read_manifest(out)
     assert m is not None and m["format"] == "vamos-sim nav report" and m["complete"]

@@ -2,9 +2,10 @@
 
 DIR holds ``manifest.json`` (format ``"vamos-sim nav report"``), ``results.json`` (every
 summary), ``report.md`` (the paper-style tables: success, interventions on successful runs,
-time-outs, path choices, with and without modulation) and one ``paths_<scenario>_<robot>.png``
-per row (the runs' paths over the scene, both modes). A robot whose affordance model is missing
-is reported as such, not run.
+time-outs, path choices, with and without modulation; then the paper's Table 1 layout, a row
+per course: SR %, NI averaged over the successful runs, T a count, :func:`table1`) and one
+``paths_<scenario>_<robot>.png`` per row (the runs' paths over the scene, both modes). A robot
+whose affordance model is missing is reported as such, not run.
 
 The settings are the runs, seed, time-out, the (scenario, robot) pairs and the sha256 of each
 robot's model weights. A re-run with the same settings reuses every pair already done
@@ -83,6 +84,29 @@ def _row(scenario: str, robot: str, mode: str, s: dict[str, Any]) -> str:
     )
 
 
+def table1(results: dict[str, Any]) -> list[str]:
+    """The paper's Table 1 layout of ``results`` (``"scenario/robot"`` -> summary by mode): a
+    row per course, per robot and mode SR (success, %), NI (interventions averaged over the
+    successful runs) and T (time-outs, a count)."""
+    scenarios = list(dict.fromkeys(k.split("/")[0] for k in results))
+    robots = sorted({k.split("/")[1] for k in results})
+    cols = [(r, m) for r in robots for m in ("with", "without")]
+    head = "| course | " + " | ".join(f"{r} {m}: SR / NI / T" for r, m in cols) + " |"
+    lines = ["## Table 1 layout", "", head, "|---|" + "---|" * len(cols)]
+    for sc in scenarios:
+        cells = []
+        for r, m in cols:
+            s = results.get(f"{sc}/{r}", {}).get(f"{m}_modulation")
+            if not isinstance(s, dict):
+                cells.append("-")
+                continue
+            ok = round(s["success_rate"] * s["runs"]) if "runs" in s else None
+            ni = f"{s['interventions'] / ok:.2f}" if ok else "-"
+            cells.append(f"{s['success_rate']:.0%} / {ni} / {s['timeouts']}")
+        lines.append(f"| {sc} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def write_report(
     out: Path,
     *,
@@ -149,7 +173,7 @@ def write_report(
                 lines.append(_row(scenario, robot, mode.split("_")[0], s))
     if reused:
         log.info("%s: %d of %d results reused (the same settings)", out, reused, len(which))
-    lines += ["", "Paths: `paths_<scenario>_<robot>.png`."]
+    lines += ["", *table1(results), "", "Paths: `paths_<scenario>_<robot>.png`."]
     write_json(out / "results.json", results)
     atomic_write(out / "report.md", "\n".join(lines) + "\n")
     write_manifest(out, FORMAT, FORMAT_VERSION, complete=True, settings=settings)
