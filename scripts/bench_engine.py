@@ -239,7 +239,8 @@ def main() -> None:
         "          'raw replay' = the same call replaying the controls the engine applied, step\n"
         "          by step (bit-identical trajectories: exactly the engine's physics, so\n"
         "          engine/replay is the engine's own overhead: controller, Python, threads).\n"
-        "target: engine+controller >= 75% of raw on 2 threads."
+        "targets on 2 threads: engine+controller >= 75% of raw zero / held; >= 90% of raw\n"
+        "         replay (issue 27: the controller off the physics' critical path)."
     )
     for robot in a.robots:
         model, s0, cmd, spec = setup(robot, a.envs)
@@ -261,7 +262,7 @@ def main() -> None:
                 f"  {threads} thread(s): engine+controller {e:8,.0f} steps/s | raw zero "
                 f"{b['raw_zero']:8,.0f} -> {verdict(e / b['raw_zero'])} | raw held "
                 f"{b['raw_held']:8,.0f} -> {verdict(e / b['raw_held'])} | raw replay "
-                f"{b['raw_replay']:8,.0f} -> {e / b['raw_replay']:6.1%}"
+                f"{b['raw_replay']:8,.0f} -> {verdict(e / b['raw_replay'], 0.9)}"
                 + ("" if threads == 2 else "   (target is for 2 threads)")
             )
         if not a.no_mjx:
