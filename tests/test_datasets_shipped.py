@@ -20,7 +20,7 @@ from vamos_sim.data.rows import controller_identity, rows_code_hash
 from vamos_sim.robots import get_robot
 
 DATASETS = Path(__file__).resolve().parents[1] / "datasets"
-DEFAULTS = {"hound": "hound_paper1000", "spot": "spot_policy_paper1000"}
+DEFAULTS = {"hound": "hound_mix", "spot": "spot_policy_mix"}
 
 
 def _manifest(robot: str) -> dict:  # type: ignore[type-arg]

@@ -90,7 +90,7 @@ def bench_worlds(
     if save_worlds is not None:
         for ws in worlds.worlds.values():
             for w in ws:
-                write_scenario(w.scenario, save_worlds / f"{w.scenario.name}.json")
+                write_scenario(w.scenario, save_worlds / f"{w.scenario.name}.json", force=True)
     model = aff.load(affordance if affordance is not None else robot, robot=robot)
     doc: dict[str, Any] = {
         "robot": robot,
