@@ -1,7 +1,7 @@
 """Per terrain kind: a shipped model's held-out ROC-AUC beside the repeatability of its labels.
 
-    .venv/bin/python scripts/auc_repeatability.py hound datasets/hound_paper1000
-    .venv/bin/python scripts/auc_repeatability.py spot datasets/spot_policy_paper1000
+    .venv/bin/python scripts/auc_repeatability.py hound datasets/hound_mix
+    .venv/bin/python scripts/auc_repeatability.py spot datasets/spot_policy_mix
 
 On the model's held-out **test** terrains (the split its ``metrics.json`` records), up to
 ``--failures`` failure rows and ``--successes`` success rows of each kind (drawn at random, seed

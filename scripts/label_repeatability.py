@@ -1,7 +1,7 @@
 """Label repeatability: a data set's rows rolled out again from starts moved by a few cm.
 
-    .venv/bin/python scripts/label_repeatability.py datasets/spot_policy_paper1000 --shift-m 0.02
-    .venv/bin/python scripts/label_repeatability.py datasets/hound_paper1000 --shift-m 0.02
+    .venv/bin/python scripts/label_repeatability.py datasets/spot_policy_mix --shift-m 0.02
+    .venv/bin/python scripts/label_repeatability.py datasets/hound_mix --shift-m 0.02
     .venv/bin/python scripts/label_repeatability.py DATA --policy policies/spot_proxy
 
 ``--policy DIR`` rolls Spot out with that learned policy (for a data set collected with it);

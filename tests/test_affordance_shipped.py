@@ -226,7 +226,7 @@ def test_spot_default_data_and_model_name_the_shipped_policy() -> None:
     _, manifest = load_actor(policy_dir())  # checks the weights against the manifest
     weights = policy_identity(manifest)
     assert make_policy_controller.artifact_sha256 == weights  # type: ignore[attr-defined]
-    data = Path(__file__).resolve().parents[1] / "datasets" / "spot_policy_paper1000"
+    data = Path(__file__).resolve().parents[1] / "datasets" / "spot_policy_mix"
     assert (
         json.loads((data / "manifest.json").read_text())["controller"]["artifact_sha256"] == weights
     )

@@ -335,7 +335,7 @@ def test_a_data_set_of_the_older_layout_still_loads(terrains: Path, tmp_path: Pa
     for f in committed:
         cm = read_manifest(f.parent)
         rec = run_record(f.parent, cm)
-        if "collection" not in cm:  # collected again since run.json (hound_paper1000): run.json
+        if "collection" not in cm:  # collected again since run.json (the mix sets): run.json
             assert rec == read_run(f.parent) and "path" not in cm["terrain_set"], f
             continue
         assert rec["collection"] == cm["collection"], f
