@@ -408,7 +408,9 @@ def test_demo_writes_a_set_previews_and_a_sheet(tmp_path: Path) -> None:
     assert hound["with_modulation"]["success_rate"] == 1.0
     assert hound["with_modulation"]["choices"] == {"ramp": 1}
     assert hound["without_modulation"]["success_rate"] == 0.0
-    assert hound["without_modulation"]["choices"] == {"stairs": 1}
+    # It drives at the stairs and stalls at the first riser's foot, short of the stairs' region
+    # (put back 1 m clear of where it stalled, it never climbs onto them).
+    assert hound["without_modulation"]["chosen_routes"].get("stairs", 0) >= 1
     assert (tmp_path / "demo" / "nav" / "paths_cross-embodiment_hound.png").is_file()
     assert set(nav["spot"]) >= {"with_modulation", "without_modulation"}
     assert len(load_set(tmp_path / "demo" / "terrains")) == 3
