@@ -223,14 +223,8 @@ class ScriptedProposer:
                 r = routes[int(rng.choice(len(routes), p=w))]
                 dense = route_samples(_toward(r.points, goal), pos, cfg.horizon_m)
                 name = r.name
-            # What the camera sees of it, as 5 points evenly spaced along the seen part.
-            _, idx = visible_prefix(view.rig, view.pose, view.terrain, dense)
-            if len(idx) < 2 or np.hypot(*(dense[idx[-1]] - pos)) < min_length:
-                continue
-            world = _resample(dense[idx])
-            uv, idx = visible_prefix(view.rig, view.pose, view.terrain, world)
-            n = len(idx)
-            if n < 2:
+            uv = seen_pixels(view, dense, min_length)
+            if uv is None:
                 continue
             # Mirrored pairs: every other candidate takes the previous one's noise, flipped.
             if i % 2 == 0 or pair is None:
@@ -238,11 +232,7 @@ class ScriptedProposer:
                 eps = pair
             else:
                 eps = pair * np.array([-1.0, 1.0])
-            ramp = np.linspace(0.3, 1.0, PATH_POINTS)[:, None]  # far points spread more
-            uv = uv + (eps * ramp)[:n]
-            cam = view.rig.camera
-            uv = np.clip(uv, 0.0, [cam.width, cam.height])
-            paths.append(_resample(uv))
+            paths.append(_with_noise(view, uv, eps))
             labels.append(name)
         return Proposal(pixel_paths=paths, labels=labels)
 
@@ -353,7 +343,6 @@ class SamplerProposer:
         limit = cfg.max_lateral * min(dist, cfg.horizon_m)
         noise_px = cfg.pixel_noise * cfg.temperature / 0.3
         min_length = min(cfg.min_length_m, 0.5 * dist)
-        cam = view.rig.camera
         paths: list[NDArray[np.float64]] = []
         labels: list[str] = []
         offset, length, s1, s2 = 0.0, cfg.horizon_m, 0.1, 0.9
@@ -370,17 +359,10 @@ class SamplerProposer:
                 o, eps = -offset, pair * np.array([-1.0, 1.0])
             mistake = rng.random() < cfg.mistake_rate
             dense = self.curve(pos, goal, 0.0 if mistake else o, s1, s2, length)
-            _, idx = visible_prefix(view.rig, view.pose, view.terrain, dense)
-            if len(idx) < 2 or np.hypot(*(dense[idx[-1]] - pos)) < min_length:
+            uv = seen_pixels(view, dense, min_length)
+            if uv is None:
                 continue
-            world = _resample(dense[idx])
-            uv, idx = visible_prefix(view.rig, view.pose, view.terrain, world)
-            n = len(idx)
-            if n < 2:
-                continue
-            ramp = np.linspace(0.3, 1.0, PATH_POINTS)[:, None]  # far points spread more
-            uv = np.clip(uv + (eps * ramp)[:n], 0.0, [cam.width, cam.height])
-            paths.append(_resample(uv))
+            paths.append(_with_noise(view, uv, eps))
             labels.append("mistake" if mistake else "sampler")
         return Proposal(pixel_paths=paths, labels=labels)
 
@@ -390,6 +372,30 @@ def _rise(x: NDArray[np.float64]) -> NDArray[np.float64]:
     c = np.clip(x, 0.0, 1.0)
     out: NDArray[np.float64] = c * c * (3.0 - 2.0 * c)
     return out
+
+
+def seen_pixels(
+    view: PlannerView, dense: NDArray[np.float64], min_length: float
+) -> NDArray[np.float64] | None:
+    """What the camera sees of a dense (n, 2) world path from the robot: the pixels (k, 2), k
+    >= 2, of 5 points evenly spaced along its visible prefix (:func:`visible_prefix`), or None
+    when that prefix ends within ``min_length`` metres of the robot or holds under 2 points."""
+    pos = np.array([view.pose.x, view.pose.y])
+    _, idx = visible_prefix(view.rig, view.pose, view.terrain, dense)
+    if len(idx) < 2 or np.hypot(*(dense[idx[-1]] - pos)) < min_length:
+        return None
+    uv, idx = visible_prefix(view.rig, view.pose, view.terrain, _resample(dense[idx]))
+    return uv if len(idx) >= 2 else None
+
+
+def _with_noise(
+    view: PlannerView, uv: NDArray[np.float64], eps: NDArray[np.float64]
+) -> NDArray[np.float64]:
+    """(5, 2): ``uv`` plus the (5, 2) pixel noise ``eps`` (far points spread more), clipped to
+    the image, resampled to 5 points."""
+    ramp = np.linspace(0.3, 1.0, PATH_POINTS)[:, None]
+    cam = view.rig.camera
+    return _resample(np.clip(uv + (eps * ramp)[: len(uv)], 0.0, [cam.width, cam.height]))
 
 
 def _toward(route: NDArray[np.float64], goal: NDArray[np.float64]) -> NDArray[np.float64]:
